@@ -1,0 +1,331 @@
+//! `thaw`: the command-line interface. Parses arguments, loads scenes, and calls the
+//! library; every bit of simulation lives in the `thaw` crate.
+
+use anyhow::Context;
+use clap::{Parser, Subcommand};
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use thaw::materials::Phase;
+use thaw::output::{OutputOptions, RunWriter};
+use thaw::run::{RunError, frame_count, run_to_end};
+use thaw::scene::{self, BUILTIN_SCENES, DEFAULT_SCENE, Scene};
+use thaw::simulation::DEFAULT_MAX_PARTICLES;
+use thaw::{SceneError, SetupOptions, SimError, Simulation};
+
+#[derive(Parser)]
+#[command(
+    name = "thaw",
+    version,
+    about = "Simulate ice and snow melting into water"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run a scene and write frames, statistics and pictures.
+    Run {
+        /// Scene file, or the name of a built-in scene (default: ice-cube).
+        scene: Option<String>,
+        /// Output directory (default: out/NAME).
+        #[arg(short, long)]
+        output: Option<PathBuf>,
+        /// Worker threads (default: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// Also write VTK XML frames and particles.pvd for ParaView.
+        #[arg(long)]
+        vtk: bool,
+        /// No progress bar.
+        #[arg(short, long)]
+        quiet: bool,
+        /// Refuse scenes with more particles than this.
+        #[arg(long, default_value_t = DEFAULT_MAX_PARTICLES)]
+        max_particles: u64,
+    },
+    /// Parse and voxelise a scene; print particle counts, memory and time-step estimates.
+    Check {
+        /// Scene file, or the name of a built-in scene.
+        scene: String,
+        #[arg(long, default_value_t = DEFAULT_MAX_PARTICLES)]
+        max_particles: u64,
+    },
+    /// List the built-in scenes, or print one as TOML.
+    Scenes {
+        /// Name of a built-in scene to print.
+        name: Option<String>,
+    },
+}
+
+/// Exit code for invalid input (scene, mesh, arguments).
+const EXIT_INPUT: u8 = 2;
+/// Exit code for a failure during a run.
+const EXIT_RUN: u8 = 1;
+
+fn main() -> ExitCode {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    let cli = Cli::parse();
+    match dispatch(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(exit_code(&e))
+        }
+    }
+}
+
+/// Input errors exit 2, everything else 1.
+fn exit_code(e: &anyhow::Error) -> u8 {
+    for cause in e.chain() {
+        if cause.downcast_ref::<SceneError>().is_some() {
+            return EXIT_INPUT;
+        }
+        if let Some(s) = cause.downcast_ref::<SimError>() {
+            return match s {
+                SimError::Scene(_) | SimError::TooManyParticles { .. } | SimError::TimeStep(_) => {
+                    EXIT_INPUT
+                }
+                SimError::Unstable(_) => EXIT_RUN,
+            };
+        }
+        if let Some(RunError::Sim(s)) = cause.downcast_ref::<RunError>() {
+            return match s {
+                SimError::Scene(_) | SimError::TooManyParticles { .. } | SimError::TimeStep(_) => {
+                    EXIT_INPUT
+                }
+                SimError::Unstable(_) => EXIT_RUN,
+            };
+        }
+        if cause.downcast_ref::<InputError>().is_some() {
+            return EXIT_INPUT;
+        }
+    }
+    EXIT_RUN
+}
+
+/// A bad command-line value.
+#[derive(Debug)]
+struct InputError(String);
+
+impl std::fmt::Display for InputError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for InputError {}
+
+fn dispatch(cli: Cli) -> anyhow::Result<()> {
+    match cli.command {
+        Command::Run {
+            scene,
+            output,
+            threads,
+            vtk,
+            quiet,
+            max_particles,
+        } => run(scene, output, threads, vtk, quiet, max_particles),
+        Command::Check {
+            scene,
+            max_particles,
+        } => check(&scene, max_particles),
+        Command::Scenes { name } => scenes(name),
+    }
+}
+
+/// Load a scene by path, or by built-in name when no such file exists.
+fn load_scene(arg: &str) -> Result<(Scene, String), SceneError> {
+    let path = Path::new(arg);
+    if path.exists() || arg.ends_with(".toml") || arg.contains('/') {
+        let name = path
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_else(|| "scene".into());
+        return Ok((scene::parse_scene_file(path)?, name));
+    }
+    Ok((scene::builtin_scene(arg)?, arg.to_string()))
+}
+
+fn run(
+    scene_arg: Option<String>,
+    output: Option<PathBuf>,
+    threads: Option<usize>,
+    vtk: bool,
+    quiet: bool,
+    max_particles: u64,
+) -> anyhow::Result<()> {
+    if threads == Some(0) {
+        return Err(InputError("--threads must be at least 1".into()).into());
+    }
+    if let Some(n) = threads {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build_global()
+            .context("cannot start the thread pool")?;
+    }
+    let arg = scene_arg.unwrap_or_else(|| DEFAULT_SCENE.to_string());
+    let (scene, name) = load_scene(&arg)?;
+    let dir = output.unwrap_or_else(|| PathBuf::from("out").join(&name));
+    let started = std::time::Instant::now();
+    let mut sim = Simulation::new(scene, &SetupOptions { max_particles })?;
+    for w in &sim.warnings {
+        tracing::warn!("{w}");
+        if quiet {
+            continue;
+        }
+        eprintln!("warning: {w}");
+    }
+    sim.check_time_step()?;
+    let s = &sim.scene.file.simulation;
+    let frames = frame_count(s.duration, s.frame_rate);
+    if !quiet {
+        eprintln!(
+            "thaw {}: {} ({} particles, {} frames over {} s) -> {}",
+            thaw::VERSION,
+            sim.scene.origin,
+            sim.particles.len(),
+            frames,
+            s.duration,
+            dir.display()
+        );
+    }
+    let mut writer = RunWriter::create(&dir, &sim, OutputOptions { vtk })?;
+    let bar = if !quiet && std::io::stderr().is_terminal() {
+        let b = indicatif::ProgressBar::new(frames);
+        b.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{bar:40} frame {pos}/{len}  t = {msg}  [{elapsed} elapsed, ETA {eta}]",
+            )
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        );
+        Some(b)
+    } else {
+        None
+    };
+    let result = run_to_end(&mut sim, &mut writer, |st, _| {
+        if let Some(b) = &bar {
+            b.set_position(st.frame + 1);
+            b.set_message(format!("{:.3} s, {} water", st.time, st.water));
+        }
+    });
+    if let Some(b) = &bar {
+        b.finish_and_clear();
+    }
+    result.with_context(|| format!("run of {} stopped", sim.scene.origin))?;
+    let wall = started.elapsed().as_secs_f64();
+    let stages: serde_json::Map<String, serde_json::Value> = thaw::simulation::Stage::ALL
+        .iter()
+        .map(|s| (s.name().to_string(), sim.stage_times.0[*s as usize].into()))
+        .collect();
+    let info = serde_json::json!({
+        "thaw_version": thaw::VERSION,
+        "scene": sim.scene.origin,
+        "threads": rayon::current_num_threads(),
+        "wall_seconds": wall,
+        "particles": sim.particles.len(),
+        "particles_per_object": sim.per_object,
+        "frames": writer.frames(),
+        "steps": sim.steps,
+        "thermal_substeps": sim.thermal_substeps,
+        "simulated_seconds": sim.time,
+        "thermal_seconds": sim.time * sim.scene.file.simulation.thermal_time_scale,
+        "stage_seconds": stages,
+        "complete": true,
+    });
+    writer.finish(&info)?;
+    if !quiet {
+        let last = sim.stats(writer.frames().saturating_sub(1));
+        eprintln!(
+            "done in {wall:.1} s: {} steps, {} of {} particles melted; open {}/frames/*.ply, {}/stats.csv",
+            sim.steps,
+            last.water,
+            last.particles,
+            dir.display(),
+            dir.display()
+        );
+    }
+    Ok(())
+}
+
+fn check(arg: &str, max_particles: u64) -> anyhow::Result<()> {
+    let (scene, _) = load_scene(arg)?;
+    let sim = Simulation::new(scene, &SetupOptions { max_particles })?;
+    let s = &sim.scene.file.simulation;
+    println!("scene {}: format 1, OK", sim.scene.origin);
+    println!(
+        "particle spacing {} m, preset {:?}, heat formulation {:?}, thermal_time_scale {}",
+        s.particle_spacing, s.preset, s.heat_formulation, s.thermal_time_scale
+    );
+    println!("particles per object:");
+    for (i, o) in sim.scene.file.objects.iter().enumerate() {
+        println!(
+            "  {:<24} {:>10}  {}",
+            sim.scene.object_name(i),
+            sim.per_object[i],
+            o.material.name()
+        );
+    }
+    println!("particles per material:");
+    for ph in Phase::ALL {
+        let n = sim.particles.phase.iter().filter(|&&p| p == ph).count();
+        if n > 0 {
+            println!("  {:<24} {:>10}", ph.name(), n);
+        }
+    }
+    println!("  {:<24} {:>10}", "total", sim.particles.len());
+    let n = sim.particles.len() as f64;
+    let nb = sim.neighbors.total() as f64;
+    let bytes = n * thaw::particles::Particles::BYTES_PER_PARTICLE as f64 + nb * 4.0 + n * 200.0;
+    println!(
+        "memory: about {:.1} MiB ({:.0} B per particle, {:.0} neighbours each)",
+        bytes / 1048576.0,
+        bytes / n.max(1.0),
+        nb / n.max(1.0)
+    );
+    let lim = sim.heat.time_step_limit();
+    let mech = s.max_time_step.min(1.0 / s.frame_rate);
+    let sub = (mech / lim.dt).ceil().max(1.0);
+    println!(
+        "time step: {mech:.3e} s mechanical; thermal limit {:.3e} s ({} thermal sub-steps per step)",
+        lim.dt, sub
+    );
+    println!("  thermal limit set by {}", lim.cause);
+    println!(
+        "estimated: {:.0} steps, {:.0} thermal sub-steps for {} s ({} frames)",
+        (s.duration / mech).ceil(),
+        (s.duration / mech).ceil() * sub,
+        s.duration,
+        frame_count(s.duration, s.frame_rate)
+    );
+    for w in &sim.warnings {
+        println!("warning: {w}");
+    }
+    sim.check_time_step()?;
+    Ok(())
+}
+
+fn scenes(name: Option<String>) -> anyhow::Result<()> {
+    match name {
+        Some(n) => print!("{}", scene::builtin_scene_source(&n)?),
+        None => {
+            for (n, desc, _) in BUILTIN_SCENES {
+                let mark = if *n == DEFAULT_SCENE {
+                    " (default)"
+                } else {
+                    ""
+                };
+                println!("{n:<12} {desc}{mark}");
+            }
+        }
+    }
+    Ok(())
+}

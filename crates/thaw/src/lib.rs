@@ -1,0 +1,32 @@
+//! # thaw
+//!
+//! A particle-based simulator of ice and snow melting into water (see `docs/model.md` and
+//! the scene format in `docs/scene-format.md`).
+//!
+//! Data flows one way: a [`scene`] file is validated, its objects are voxelised into
+//! [`particles`] by [`geometry`], and a [`simulation::Simulation`] advances them through the
+//! stages of a step — [`neighbors`], densities ([`kernels`]), heat and phase change
+//! ([`thermal`], [`materials`]) — while [`run`] writes frames through [`output`] and
+//! [`render`] draws pictures of them. Physics modules do no I/O; I/O modules do no physics.
+//!
+//! All quantities are SI: m, kg, s, K, J, W.
+
+pub mod error;
+pub mod geometry;
+pub mod kernels;
+pub mod materials;
+pub mod neighbors;
+pub mod output;
+pub mod particles;
+pub mod run;
+pub mod scene;
+pub mod simulation;
+pub mod stats;
+pub(crate) mod sum;
+pub mod thermal;
+
+pub use error::{OutputError, SceneError, SimError};
+pub use simulation::{SetupOptions, Simulation};
+
+/// Version of this library, written into every output file.
+pub const VERSION: &str = env!("CARGO_PKG_VERSION");

@@ -1,0 +1,92 @@
+//! The particle store: structure-of-arrays, one entry per particle, with reordering along
+//! a space-filling curve.
+
+use crate::materials::Phase;
+use glam::DVec3;
+
+/// Per-particle flags.
+pub mod flags {
+    /// The particle belongs to an object with `fixed = true`: it never moves.
+    pub const FIXED: u8 = 1 << 0;
+    /// The particle is held at its initial temperature (`fixed_temperature = true`).
+    pub const FIXED_TEMPERATURE: u8 = 1 << 1;
+}
+
+/// All particles of a simulation as structure-of-arrays.
+///
+/// Thermal state is the specific enthalpy `enthalpy` (J/kg); `temperature` and `beta` are
+/// derived from it after every thermal step and kept for output and neighbours.
+#[derive(Clone, Debug, Default)]
+pub struct Particles {
+    /// Position, m.
+    pub position: Vec<DVec3>,
+    /// Velocity, m/s.
+    pub velocity: Vec<DVec3>,
+    /// Mass, kg.
+    pub mass: Vec<f64>,
+    /// Rest volume `m / rho_0`, m^3.
+    pub volume: Vec<f64>,
+    /// SPH density, kg/m^3.
+    pub density: Vec<f64>,
+    /// Specific enthalpy relative to solid ice at the melting point, J/kg.
+    pub enthalpy: Vec<f64>,
+    /// Temperature, K (derived from `enthalpy`).
+    pub temperature: Vec<f64>,
+    /// Melted fraction, 0..1 (derived from `enthalpy`).
+    pub beta: Vec<f64>,
+    /// Material state.
+    pub phase: Vec<Phase>,
+    /// Snow content `eta` of the material the particle started as (0 unless snow).
+    pub snow_content: Vec<f32>,
+    /// Rigid body the particle belongs to, -1 for none.
+    pub body: Vec<i32>,
+    /// Scene object the particle came from.
+    pub object: Vec<u32>,
+    /// Bit flags, see [`flags`].
+    pub flags: Vec<u8>,
+    /// Stable identity: the particle's index at creation (survives reordering).
+    pub id: Vec<u32>,
+}
+
+impl Particles {
+    /// Number of particles.
+    pub fn len(&self) -> usize {
+        self.position.len()
+    }
+
+    /// True when there are none.
+    pub fn is_empty(&self) -> bool {
+        self.position.is_empty()
+    }
+
+    /// True if particle `i` has flag `f`.
+    pub fn has(&self, i: usize, f: u8) -> bool {
+        self.flags[i] & f != 0
+    }
+
+    /// Reorder every array so that new index `k` holds old particle `order[k]`.
+    pub fn permute(&mut self, order: &[u32]) {
+        fn apply<T: Copy>(v: &mut Vec<T>, order: &[u32]) {
+            let new: Vec<T> = order.iter().map(|&i| v[i as usize]).collect();
+            *v = new;
+        }
+        debug_assert_eq!(order.len(), self.len());
+        apply(&mut self.position, order);
+        apply(&mut self.velocity, order);
+        apply(&mut self.mass, order);
+        apply(&mut self.volume, order);
+        apply(&mut self.density, order);
+        apply(&mut self.enthalpy, order);
+        apply(&mut self.temperature, order);
+        apply(&mut self.beta, order);
+        apply(&mut self.phase, order);
+        apply(&mut self.snow_content, order);
+        apply(&mut self.body, order);
+        apply(&mut self.object, order);
+        apply(&mut self.flags, order);
+        apply(&mut self.id, order);
+    }
+
+    /// Bytes used per particle by the arrays above.
+    pub const BYTES_PER_PARTICLE: usize = 2 * 24 + 6 * 8 + 1 + 4 + 4 + 4 + 1 + 4;
+}

@@ -1,0 +1,334 @@
+//! The scene file, format version 1: its types, parsing, validation and the built-in
+//! scenes. The keys, units, defaults and ranges are documented in `docs/scene-format.md`;
+//! the doc comment on each field below says the same in one line.
+
+mod builtin;
+mod parse;
+mod validate;
+
+pub use builtin::{BUILTIN_SCENES, DEFAULT_SCENE, builtin_scene, builtin_scene_source};
+pub use parse::{parse_scene_file, parse_scene_str};
+
+use crate::materials::{MaterialTable, Phase, Preset};
+use serde::{Deserialize, Serialize};
+use std::path::PathBuf;
+
+/// The scene format version this build reads and writes.
+pub const FORMAT_VERSION: u32 = 1;
+
+/// A scene as written in a file (format 1). Unknown keys are rejected.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct SceneFile {
+    /// Format version; must be 1.
+    pub format: u32,
+    #[serde(default)]
+    pub simulation: SimulationSpec,
+    #[serde(default)]
+    pub air: AirSpec,
+    /// The ground plane `y = height`; absent means no ground.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ground: Option<GroundSpec>,
+    /// An open-top box of walls; absent means none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub container: Option<ContainerSpec>,
+    /// The objects, in order; where two claim a voxel the later wins.
+    #[serde(default, rename = "object")]
+    pub objects: Vec<ObjectSpec>,
+    /// Per-material overrides of the preset's properties.
+    #[serde(default, skip_serializing_if = "MaterialOverrides::is_empty")]
+    pub materials: MaterialOverrides,
+    /// Camera of the pictures `thaw run` and `thaw render` draw.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub render: Option<RenderSpec>,
+}
+
+/// How heat diffuses between particles (SPEC §3.1).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum HeatFormulation {
+    /// Pairwise, harmonic-mean conductivity (Cleary & Monaghan 1999): conserves energy.
+    #[default]
+    Conservative,
+    /// The design notes' formula with a per-particle diffusivity (not conservative across
+    /// interfaces of different materials).
+    Seed,
+}
+
+/// `[simulation]`: spacing, duration, output rate, forces, the thermal model.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct SimulationSpec {
+    /// Voxel edge `d`, m. Default 0.005; > 0.
+    pub particle_spacing: f64,
+    /// Simulated time, s. Default 2.0; > 0.
+    pub duration: f64,
+    /// Frames written per simulated second, 1/s. Default 30; > 0.
+    pub frame_rate: f64,
+    /// Gravitational acceleration, m/s^2. Default [0, -9.81, 0].
+    pub gravity: [f64; 3],
+    /// `S_f`: the thermal clock runs this many times faster than the mechanical one.
+    /// Default 1; > 0.
+    pub thermal_time_scale: f64,
+    /// Diffusion formulation. Default `conservative`.
+    pub heat_formulation: HeatFormulation,
+    /// Material property preset. Default `physical`.
+    pub preset: Preset,
+    /// Whether water that gives up its latent heat freezes into ice. Default false.
+    pub freezing: bool,
+    /// Heat kernel support radius `H_h` in particle spacings. Default 3; 1.5..=6.
+    pub heat_support: f64,
+    /// Largest time step, s. Default 0.005; > 0.
+    pub max_time_step: f64,
+    /// Smallest acceptable time step, s: parameters that need a smaller one are rejected
+    /// with the parameter that causes it. Default 1e-6; > 0.
+    pub min_time_step: f64,
+}
+
+impl Default for SimulationSpec {
+    fn default() -> Self {
+        SimulationSpec {
+            particle_spacing: 0.005,
+            duration: 2.0,
+            frame_rate: 30.0,
+            gravity: [0.0, -9.81, 0.0],
+            thermal_time_scale: 1.0,
+            heat_formulation: HeatFormulation::default(),
+            preset: Preset::default(),
+            freezing: false,
+            heat_support: 3.0,
+            max_time_step: 0.005,
+            min_time_step: 1e-6,
+        }
+    }
+}
+
+/// `[air]`: the surrounding air.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct AirSpec {
+    /// Air temperature, K. Default 293.15; > 0.
+    pub temperature: f64,
+    /// Heat transfer coefficient to air for every material, W/(m^2 K); overrides the
+    /// materials' own. Default: each material's (preset). >= 0.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub heat_transfer_coefficient: Option<f64>,
+}
+
+impl Default for AirSpec {
+    fn default() -> Self {
+        AirSpec {
+            temperature: 293.15,
+            heat_transfer_coefficient: None,
+        }
+    }
+}
+
+/// `[ground]`: the plane `y = height`.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct GroundSpec {
+    /// Height of the plane, m. Default 0.
+    pub height: f64,
+    /// Ground temperature, K. Default 283.15; > 0.
+    pub temperature: f64,
+    /// Heat transfer coefficient between a particle and the ground, W/(m^2 K).
+    /// Default: 100 in the `physical` preset, the particle's material value in `seed`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub heat_transfer_coefficient: Option<f64>,
+}
+
+impl Default for GroundSpec {
+    fn default() -> Self {
+        GroundSpec {
+            height: 0.0,
+            temperature: 283.15,
+            heat_transfer_coefficient: None,
+        }
+    }
+}
+
+/// `[container]`: an open-top box of walls, `min` to `max`, m.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ContainerSpec {
+    /// Lower corner, m.
+    pub min: [f64; 3],
+    /// Upper corner, m; each component > `min`'s.
+    pub max: [f64; 3],
+}
+
+/// The geometric primitive of an object.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ShapeKind {
+    Box,
+    Sphere,
+    Cylinder,
+    Mesh,
+}
+
+/// One `[[object]]`. Which geometric keys apply depends on `shape`; validation rejects
+/// keys that do not belong to the shape.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ObjectSpec {
+    /// Name used in messages and statistics. Default `object N`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub name: Option<String>,
+    /// `box`, `sphere`, `cylinder` or `mesh`.
+    pub shape: ShapeKind,
+    /// Box: lower corner, m.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub min: Option<[f64; 3]>,
+    /// Box: upper corner, m.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max: Option<[f64; 3]>,
+    /// Sphere: centre, m.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub center: Option<[f64; 3]>,
+    /// Sphere, cylinder: radius, m; > 0.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub radius: Option<f64>,
+    /// Cylinder: centre of the bottom disc, m.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub base: Option<[f64; 3]>,
+    /// Cylinder: centre of the top disc, m.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub top: Option<[f64; 3]>,
+    /// Mesh: path of an `.obj` or `.stl` file, relative to the scene file.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub path: Option<PathBuf>,
+    /// Mesh: uniform scale applied before translation. Default 1; > 0.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub scale: Option<f64>,
+    /// Mesh: translation applied after scaling, m. Default [0, 0, 0].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub translation: Option<[f64; 3]>,
+    /// `ice`, `snow`, `water` or `rigid`.
+    pub material: Phase,
+    /// Initial temperature, K; > 0. Ice and snow: at most the melting point; water: at
+    /// least it (unless freezing is off, which allows supercooled water).
+    pub temperature: f64,
+    /// Snow only: snow content `eta`, 0 = pure ice, 1 = pure snow. Default 1.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub snow_content: Option<f64>,
+    /// Solids only: the object does not move. Default false.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub fixed: bool,
+    /// Rigid only: the object is held at `temperature` (a heat source or sink).
+    /// Default false.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub fixed_temperature: bool,
+    /// Initial velocity, m/s. Default [0, 0, 0].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub velocity: Option<[f64; 3]>,
+}
+
+/// `[materials.NAME]`: overrides of the preset's properties of one material.
+#[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct MaterialOverride {
+    /// Rest density, kg/m^3; > 0.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub density: Option<f64>,
+    /// Specific heat capacity, J/(kg K); > 0.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub specific_heat: Option<f64>,
+    /// Thermal conductivity, W/(m K); >= 0.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub conductivity: Option<f64>,
+    /// Heat transfer coefficient to air, W/(m^2 K); >= 0.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub heat_transfer_coefficient: Option<f64>,
+    /// Ice only (applies to all water substance): latent heat of fusion, J/kg; > 0.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub latent_heat: Option<f64>,
+    /// Ice only (applies to all water substance): melting point, K; > 0.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub melting_point: Option<f64>,
+    /// Thermal diffusivity for the `seed` formulation, m^2/s; > 0.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub thermal_diffusivity: Option<f64>,
+}
+
+/// `[materials]`: one optional table per material.
+#[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct MaterialOverrides {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ice: Option<MaterialOverride>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub snow: Option<MaterialOverride>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub water: Option<MaterialOverride>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rigid: Option<MaterialOverride>,
+}
+
+impl MaterialOverrides {
+    fn is_empty(&self) -> bool {
+        self.ice.is_none() && self.snow.is_none() && self.water.is_none() && self.rigid.is_none()
+    }
+}
+
+/// `[render]`: the camera of rendered pictures. Absent keys frame the scene automatically.
+#[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct RenderSpec {
+    /// Camera position, m.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub position: Option<[f64; 3]>,
+    /// Point the camera looks at, m.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub target: Option<[f64; 3]>,
+    /// Vertical field of view, degrees; 1..=170. Default 35.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub field_of_view: Option<f64>,
+}
+
+/// A parsed and validated scene, ready to voxelise: the file's content plus where it came
+/// from (for relative mesh paths and messages) and its resolved material table.
+#[derive(Clone, Debug)]
+pub struct Scene {
+    /// The scene as written, defaults filled in.
+    pub file: SceneFile,
+    /// Where the scene came from: a path, or `builtin:NAME`.
+    pub origin: String,
+    /// Directory that relative mesh paths start from.
+    pub base_dir: PathBuf,
+    /// Material properties after preset and overrides.
+    pub materials: MaterialTable,
+}
+
+impl Scene {
+    /// The display name of object `index`.
+    pub fn object_name(&self, index: usize) -> String {
+        object_display_name(&self.file.objects[index], index)
+    }
+
+    /// The scene as TOML, with every default written out (for `DIR/scene.toml`).
+    pub fn to_toml(&self) -> String {
+        toml::to_string_pretty(&self.file).unwrap_or_else(|e| format!("# cannot serialise: {e}\n"))
+    }
+
+    /// Heat transfer coefficient between a particle of the given material and the ground,
+    /// W/(m^2 K).
+    pub fn ground_heat_transfer(&self, material_htc: f64) -> f64 {
+        let ground = self.file.ground.as_ref();
+        match ground.and_then(|g| g.heat_transfer_coefficient) {
+            Some(h) => h,
+            None => match self.file.simulation.preset {
+                Preset::Physical => 100.0,
+                Preset::Seed => material_htc,
+            },
+        }
+    }
+}
+
+pub(crate) fn object_display_name(o: &ObjectSpec, index: usize) -> String {
+    match &o.name {
+        Some(n) => format!("object '{n}'"),
+        None => format!("object #{}", index + 1),
+    }
+}

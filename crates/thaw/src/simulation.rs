@@ -1,0 +1,413 @@
+//! The simulation: particles made from a scene, and the time loop that advances them
+//! through the stages of a step.
+//!
+//! A step runs its stages in this order (SPEC, STYLE): neighbours → densities → heat and
+//! phase change → forces → pressure → integration → bodies. The time step is the smallest
+//! of the limits the stages report, the `max_time_step` and the time to the next frame.
+//! The heat stage sub-steps itself when its stability limit is smaller than the step.
+//!
+//! Stages present today: neighbours, densities, heat and phase change. The mechanical
+//! stages (forces, pressure, integration, bodies) are not part of this version: particles
+//! keep their voxel positions, and meltwater stays where it melted.
+
+use crate::error::{SceneError, SimError};
+use crate::geometry::{Shape, TriMesh, VoxelGrid, voxelize_scene};
+use crate::kernels::CubicSpline;
+use crate::materials::Phase;
+use crate::neighbors::{NeighborList, morton_order};
+use crate::particles::{Particles, flags};
+use crate::scene::{Scene, ShapeKind};
+use crate::stats::FrameStats;
+use crate::thermal::{HeatModel, HeatParams, PhaseChanges};
+use glam::DVec3;
+use rayon::prelude::*;
+use std::time::Instant;
+
+/// Default of [`SetupOptions::max_particles`].
+pub const DEFAULT_MAX_PARTICLES: u64 = 20_000_000;
+
+/// Options of setting up a simulation that are not part of the scene.
+#[derive(Clone, Debug)]
+pub struct SetupOptions {
+    /// Refuse scenes that voxelise to more particles than this. Default 20 million.
+    pub max_particles: u64,
+}
+
+impl Default for SetupOptions {
+    fn default() -> Self {
+        SetupOptions {
+            max_particles: DEFAULT_MAX_PARTICLES,
+        }
+    }
+}
+
+/// The stages of a step, in order.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Stage {
+    Neighbors,
+    Densities,
+    Heat,
+    Forces,
+    Pressure,
+    Integration,
+    Bodies,
+}
+
+impl Stage {
+    /// All stages in execution order.
+    pub const ALL: [Stage; 7] = [
+        Stage::Neighbors,
+        Stage::Densities,
+        Stage::Heat,
+        Stage::Forces,
+        Stage::Pressure,
+        Stage::Integration,
+        Stage::Bodies,
+    ];
+
+    /// Name for reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            Stage::Neighbors => "neighbours",
+            Stage::Densities => "densities",
+            Stage::Heat => "heat and phase change",
+            Stage::Forces => "forces",
+            Stage::Pressure => "pressure",
+            Stage::Integration => "integration",
+            Stage::Bodies => "bodies",
+        }
+    }
+}
+
+/// Wall-clock seconds spent in each stage since the start.
+#[derive(Clone, Debug, Default)]
+pub struct StageTimes(pub [f64; 7]);
+
+impl StageTimes {
+    fn add(&mut self, s: Stage, since: Instant) {
+        self.0[s as usize] += since.elapsed().as_secs_f64();
+    }
+}
+
+/// What one step did.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct StepReport {
+    /// Mechanical time step, s.
+    pub dt: f64,
+    /// Thermal sub-steps taken.
+    pub thermal_substeps: usize,
+    pub phase_changes: PhaseChanges,
+}
+
+/// A running simulation.
+pub struct Simulation {
+    pub scene: Scene,
+    pub particles: Particles,
+    pub neighbors: NeighborList,
+    pub heat: HeatModel,
+    /// Simulated (mechanical) time, s.
+    pub time: f64,
+    /// Steps taken.
+    pub steps: u64,
+    /// Thermal sub-steps taken.
+    pub thermal_substeps: u64,
+    pub stage_times: StageTimes,
+    /// Warnings from setting up (overlapping objects, ...).
+    pub warnings: Vec<String>,
+    /// Particles per object.
+    pub per_object: Vec<u64>,
+    density_kernel: CubicSpline,
+    positions_changed: bool,
+}
+
+/// Build the shapes of a scene's objects (reading meshes).
+pub fn scene_shapes(scene: &Scene) -> Result<Vec<Shape>, SceneError> {
+    let v3 = |a: Option<[f64; 3]>| DVec3::from_array(a.unwrap_or([0.0; 3]));
+    scene
+        .file
+        .objects
+        .iter()
+        .enumerate()
+        .map(|(i, o)| {
+            Ok(match o.shape {
+                ShapeKind::Box => Shape::Box {
+                    min: v3(o.min),
+                    max: v3(o.max),
+                },
+                ShapeKind::Sphere => Shape::Sphere {
+                    center: v3(o.center),
+                    radius: o.radius.unwrap_or(0.0),
+                },
+                ShapeKind::Cylinder => Shape::Cylinder {
+                    base: v3(o.base),
+                    top: v3(o.top),
+                    radius: o.radius.unwrap_or(0.0),
+                },
+                ShapeKind::Mesh => {
+                    let rel = o.path.clone().unwrap_or_default();
+                    let path = scene.base_dir.join(&rel);
+                    let mesh = TriMesh::load(&path).map_err(|message| SceneError::Mesh {
+                        origin: scene.origin.clone(),
+                        key: format!("{}.path", scene.object_name(i)),
+                        path: path.clone(),
+                        message,
+                    })?;
+                    Shape::Mesh(mesh.transformed(o.scale.unwrap_or(1.0), v3(o.translation)))
+                }
+            })
+        })
+        .collect()
+}
+
+/// An upper estimate of the particle count of a scene, from the shapes' volumes.
+pub fn estimate_particles(shapes: &[Shape], spacing: f64) -> u64 {
+    let grid = VoxelGrid { spacing };
+    shapes
+        .iter()
+        .map(|s| match s {
+            Shape::Mesh(m) => grid.count_in(&m.bounds()),
+            _ => {
+                (s.volume_estimate() / spacing.powi(3)).ceil() as u64
+                    + grid.count_in(&s.bounds()) / 8
+            }
+        })
+        .sum()
+}
+
+impl Simulation {
+    /// Voxelise a scene into particles and prepare every stage.
+    pub fn new(scene: Scene, options: &SetupOptions) -> Result<Simulation, SimError> {
+        let d = scene.file.simulation.particle_spacing;
+        let shapes = scene_shapes(&scene)?;
+        let estimate = estimate_particles(&shapes, d);
+        if estimate > options.max_particles {
+            let suggested = d * (estimate as f64 / options.max_particles as f64).cbrt() * 1.01;
+            return Err(SimError::TooManyParticles {
+                count: estimate,
+                limit: options.max_particles,
+                suggested_spacing: suggested,
+            });
+        }
+        let grid = VoxelGrid { spacing: d };
+        let vox = voxelize_scene(&shapes, grid);
+        let mut warnings = Vec::new();
+        for &(a, b, n) in &vox.overlaps {
+            warnings.push(format!(
+                "{} and {} overlap in {n} voxels; the later, {}, takes them",
+                scene.object_name(a),
+                scene.object_name(b),
+                scene.object_name(b)
+            ));
+        }
+        for (i, &n) in vox.per_object.iter().enumerate() {
+            if n == 0 {
+                let o = &scene.file.objects[i];
+                let key = format!("{}.shape", scene.object_name(i));
+                let message = if vox.overlaps.iter().any(|&(a, _, _)| a == i) {
+                    "every voxel of it is taken by later objects; it would have no particles"
+                        .to_string()
+                } else {
+                    format!(
+                        "contains no voxel centre at particle_spacing = {d} m; make it larger \
+                         than the spacing or lower the spacing"
+                    )
+                };
+                return Err(SimError::Scene(match o.shape {
+                    ShapeKind::Mesh => SceneError::Mesh {
+                        origin: scene.origin.clone(),
+                        key,
+                        path: scene.base_dir.join(o.path.clone().unwrap_or_default()),
+                        message: format!("{message} (is the mesh closed, and is `scale` right?)"),
+                    },
+                    _ => SceneError::Invalid {
+                        origin: scene.origin.clone(),
+                        key,
+                        message,
+                    },
+                }));
+            }
+        }
+
+        let n = vox.cells.len();
+        let mut p = Particles::default();
+        let mats = &scene.materials;
+        for (k, (&cell, &obj)) in vox.cells.iter().zip(&vox.object).enumerate() {
+            let o = &scene.file.objects[obj as usize];
+            let eta = if o.material == Phase::Snow {
+                o.snow_content.unwrap_or(1.0)
+            } else {
+                0.0
+            };
+            let props = mats.properties(o.material, eta);
+            let vol = d * d * d;
+            p.position.push(grid.center(cell));
+            p.velocity
+                .push(DVec3::from_array(o.velocity.unwrap_or([0.0; 3])));
+            p.mass.push(props.density * vol);
+            p.volume.push(vol);
+            p.density.push(props.density);
+            p.enthalpy.push(0.0);
+            p.temperature.push(o.temperature);
+            p.beta
+                .push(if o.material == Phase::Water { 1.0 } else { 0.0 });
+            p.phase.push(o.material);
+            p.snow_content.push(eta as f32);
+            p.body.push(-1);
+            p.object.push(obj);
+            let mut f = 0;
+            if o.fixed {
+                f |= flags::FIXED;
+            }
+            if o.fixed_temperature {
+                f |= flags::FIXED_TEMPERATURE;
+            }
+            p.flags.push(f);
+            p.id.push(k as u32);
+        }
+        debug_assert_eq!(p.len(), n);
+
+        let params = HeatParams::from_scene(&scene);
+        let heat = HeatModel::new(params, scene.materials.clone());
+        heat.init_enthalpy(&mut p);
+        let mut sim = Simulation {
+            density_kernel: CubicSpline::new(2.0 * d),
+            per_object: vox.per_object.clone(),
+            scene,
+            particles: p,
+            neighbors: NeighborList::default(),
+            heat,
+            time: 0.0,
+            steps: 0,
+            thermal_substeps: 0,
+            stage_times: StageTimes::default(),
+            warnings,
+            positions_changed: true,
+        };
+        sim.update_neighbors();
+        sim.update_densities();
+        Ok(sim)
+    }
+
+    /// Neighbour search radius, m: the larger of the heat support and the density kernel's.
+    pub fn search_radius(&self) -> f64 {
+        let s = &self.scene.file.simulation;
+        (s.heat_support * s.particle_spacing).max(self.density_kernel.support())
+    }
+
+    /// Neighbours stage: Morton reordering and the grid search (only when positions moved).
+    fn update_neighbors(&mut self) {
+        if !self.positions_changed {
+            return;
+        }
+        let t0 = Instant::now();
+        let r = self.search_radius();
+        let order = morton_order(&self.particles.position, r);
+        self.particles.permute(&order);
+        self.neighbors = NeighborList::build(&self.particles.position, r);
+        self.heat.refresh(&self.particles, &self.neighbors);
+        self.stage_times.add(Stage::Neighbors, t0);
+    }
+
+    /// Densities stage: SPH density `rho_i = sum_j m_j W(r_ij)` with the cubic spline of
+    /// support `2 d` (Monaghan 1992), for every particle.
+    fn update_densities(&mut self) {
+        if !self.positions_changed {
+            return;
+        }
+        let t0 = Instant::now();
+        let w = self.density_kernel;
+        let h2 = w.support().powi(2);
+        let p = &self.particles;
+        let nl = &self.neighbors;
+        let rho: Vec<f64> = (0..p.len())
+            .into_par_iter()
+            .map(|i| {
+                let xi = p.position[i];
+                let mut s = p.mass[i] * w.w(0.0);
+                for &j in nl.of(i) {
+                    let r2 = xi.distance_squared(p.position[j as usize]);
+                    if r2 < h2 {
+                        s += p.mass[j as usize] * w.w(r2.sqrt());
+                    }
+                }
+                s
+            })
+            .collect();
+        self.particles.density = rho;
+        self.positions_changed = false;
+        self.stage_times.add(Stage::Densities, t0);
+    }
+
+    /// The largest step the stages allow now, s, before clipping to frame times.
+    pub fn max_step(&self) -> f64 {
+        self.scene.file.simulation.max_time_step
+    }
+
+    /// Check that the thermal limit is not absurd; returns the thermal step, s.
+    pub fn check_time_step(&self) -> Result<f64, SimError> {
+        let lim = self.heat.time_step_limit();
+        let min = self.scene.file.simulation.min_time_step;
+        if lim.dt < min {
+            return Err(SimError::TimeStep(format!(
+                "{}: the stable thermal time step is {:.3e} s, below min_time_step = {:.1e} s. \
+                 It is set by {}. Lower thermal_time_scale or raise particle_spacing (or lower \
+                 min_time_step if you really want this many steps).",
+                self.scene.origin, lim.dt, min, lim.cause
+            )));
+        }
+        Ok(lim.dt)
+    }
+
+    /// Advance by one step of at most `max_dt` seconds.
+    pub fn step(&mut self, max_dt: f64) -> Result<StepReport, SimError> {
+        let dt = max_dt.min(self.max_step());
+        self.update_neighbors();
+        self.update_densities();
+
+        let t0 = Instant::now();
+        let dt_th = self.check_time_step()?;
+        let n_sub = (dt / dt_th).ceil().max(1.0) as usize;
+        let sub = dt / n_sub as f64;
+        let mut changes = PhaseChanges::default();
+        for _ in 0..n_sub {
+            let c = self.heat.substep(&mut self.particles, &self.neighbors, sub);
+            changes.melted += c.melted;
+            changes.frozen += c.frozen;
+        }
+        self.stage_times.add(Stage::Heat, t0);
+        self.check_finite()?;
+
+        self.time += dt;
+        self.steps += 1;
+        self.thermal_substeps += n_sub as u64;
+        Ok(StepReport {
+            dt,
+            thermal_substeps: n_sub,
+            phase_changes: changes,
+        })
+    }
+
+    /// Stop on non-finite thermal state, naming the particle.
+    fn check_finite(&self) -> Result<(), SimError> {
+        let p = &self.particles;
+        if let Some(i) = (0..p.len())
+            .into_par_iter()
+            .find_first(|&i| !p.enthalpy[i].is_finite() || !p.temperature[i].is_finite())
+        {
+            return Err(SimError::Unstable(format!(
+                "at t = {:.6} s particle {} ({} of {}) has a non-finite temperature; \
+                 the thermal step is likely too large for the material parameters",
+                self.time,
+                p.id[i],
+                p.phase[i].name(),
+                self.scene.object_name(p.object[i] as usize)
+            )));
+        }
+        Ok(())
+    }
+
+    /// Statistics of the current state.
+    pub fn stats(&self, frame: u64) -> FrameStats {
+        FrameStats::compute(self, frame)
+    }
+}

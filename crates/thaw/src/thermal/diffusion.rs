@@ -1,0 +1,90 @@
+//! Heat diffusion between neighbouring particles (SPEC §3.1), with Müller et al.'s (2003)
+//! viscosity-kernel Laplacian `lapW(r, H) = 45/(pi H^6) (H - r)` scaled by the lattice
+//! normalisation `gamma`.
+//!
+//! - `conservative` (Cleary & Monaghan 1999, eq. 22, with the Brookshaw kernel Laplacian):
+//!   `P_i = sum_j V_i V_j kbar_ij (T_j - T_i) gamma lapW(r_ij)`,
+//!   `kbar_ij = 2 k_i k_j / (k_i + k_j)`. The pair term is evaluated with operands in a
+//!   symmetric order, so `P_ij = -P_ji` bit for bit: each pair's flux leaves one particle
+//!   exactly as it enters the other and total energy is conserved to round-off.
+//! - `seed` (the design notes' §1): `dT_i/dt = alpha_i sum_j (m_j/rho_j) (T_j - T_i)
+//!   gamma lapW(r_ij)` with the particle's own diffusivity, i.e. power
+//!   `P_i = m_i c_i dT_i/dt`. Not conservative across interfaces of unequal materials.
+//!
+//! `V_j = m_j / rho_0,j` is the particle's rest volume.
+
+use crate::kernels::ViscosityLaplacian;
+use crate::materials::MaterialProperties;
+use crate::neighbors::NeighborList;
+use crate::particles::Particles;
+use crate::scene::HeatFormulation;
+
+/// The diffusion operator.
+#[derive(Clone, Copy, Debug)]
+pub struct Diffusion {
+    pub formulation: HeatFormulation,
+    pub lap: ViscosityLaplacian,
+    pub gamma: f64,
+}
+
+/// Harmonic-mean pair conductivity `2 k_i k_j / (k_i + k_j)`, symmetric in its arguments
+/// bit for bit (0 when both are 0).
+#[inline]
+pub fn pair_conductivity(ki: f64, kj: f64) -> f64 {
+    let s = ki + kj;
+    if s > 0.0 { 2.0 * (ki * kj) / s } else { 0.0 }
+}
+
+impl Diffusion {
+    /// Power into particle `i` from its neighbours, W, and its conduction rate
+    /// `sum |dP/dT_i| / (m_i c_i)`, 1/s (for the stability limit).
+    #[inline]
+    pub fn power(
+        &self,
+        i: usize,
+        p: &Particles,
+        nl: &NeighborList,
+        props: &[MaterialProperties],
+    ) -> (f64, f64) {
+        let h = self.lap.support();
+        let h2 = h * h;
+        let xi = p.position[i];
+        let ti = p.temperature[i];
+        let vi = p.volume[i];
+        let mut power = 0.0;
+        let mut diag = 0.0;
+        match self.formulation {
+            HeatFormulation::Conservative => {
+                let ki = props[i].conductivity;
+                for &j in nl.of(i) {
+                    let j = j as usize;
+                    let r2 = xi.distance_squared(p.position[j]);
+                    if r2 >= h2 {
+                        continue;
+                    }
+                    let w = self.gamma * self.lap.lap(r2.sqrt());
+                    let g = (vi * p.volume[j]) * pair_conductivity(ki, props[j].conductivity) * w;
+                    power += g * (p.temperature[j] - ti);
+                    diag += g;
+                }
+                let mc = p.mass[i] * props[i].specific_heat;
+                (power, diag / mc)
+            }
+            HeatFormulation::Seed => {
+                let alpha = props[i].diffusivity();
+                for &j in nl.of(i) {
+                    let j = j as usize;
+                    let r2 = xi.distance_squared(p.position[j]);
+                    if r2 >= h2 {
+                        continue;
+                    }
+                    let w = self.gamma * self.lap.lap(r2.sqrt()) * p.volume[j];
+                    power += w * (p.temperature[j] - ti);
+                    diag += w;
+                }
+                let mc = p.mass[i] * props[i].specific_heat;
+                (mc * alpha * power, alpha * diag)
+            }
+        }
+    }
+}

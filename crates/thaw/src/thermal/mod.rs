@@ -1,0 +1,383 @@
+//! The thermal stage (SPEC §3): diffusion between particles, exchange with air and ground,
+//! latent heat through a per-particle specific enthalpy, and the phase change it drives.
+//!
+//! One call of [`HeatModel::substep`] advances every particle's enthalpy by `dt` of
+//! mechanical time, i.e. `S_f dt` of thermal time:
+//! 1. powers `P_i` (W) from neighbours ([`diffusion`]), air and ground ([`exchange`]);
+//! 2. `e_i += S_f dt P_i / m_i` for particles not held at a fixed temperature;
+//! 3. temperature, `beta` and phase from the enthalpy curve ([`crate::materials`]).
+//!
+//! Newton exchange is integrated exactly on the sensible branches of the enthalpy curve,
+//! `Q = h A (T_ext - T) dt (1 - exp(-x))/x` with `x = S_f dt h A/(m c)`, and explicitly
+//! on the melting plateau where `T` does not change; conduction is explicit (forward
+//! Euler) under the stability limit of [`HeatModel::time_step_limit`].
+
+pub mod diffusion;
+pub mod exchange;
+
+use crate::kernels::ViscosityLaplacian;
+use crate::materials::{EnthalpyCurve, MaterialProperties, MaterialTable, Phase, Preset};
+use crate::neighbors::NeighborList;
+use crate::particles::{Particles, flags};
+use crate::scene::{HeatFormulation, Scene};
+use crate::sum::deterministic_sum;
+use exchange::ExposedAreas;
+use rayon::prelude::*;
+
+/// Fraction of the conduction stability limit `1 / max_i D_i` used as the thermal step
+/// (forward Euler stays monotone for `dt D_i <= 1`).
+pub const CONDUCTION_SAFETY: f64 = 0.4;
+/// Largest `x = S_f dt h A/(m c)` of the Newton exchange per thermal step.
+pub const NEWTON_SAFETY: f64 = 0.25;
+
+/// Cumulative heat, J, since t = 0 (thermal clock).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct HeatTotals {
+    /// From the air into the particles.
+    pub air: f64,
+    /// From the ground into the particles.
+    pub ground: f64,
+    /// From fixed-temperature particles into the others.
+    pub sources: f64,
+}
+
+/// Parameters of the thermal stage, resolved from a scene.
+#[derive(Clone, Debug)]
+pub struct HeatParams {
+    pub formulation: HeatFormulation,
+    /// `S_f`.
+    pub thermal_time_scale: f64,
+    /// Particle spacing `d`, m.
+    pub spacing: f64,
+    /// Heat kernel support `H_h`, m.
+    pub support: f64,
+    /// Air temperature, K.
+    pub air_temperature: f64,
+    /// Ground plane: height (m), temperature (K), heat transfer coefficient override.
+    pub ground: Option<(f64, f64, Option<f64>)>,
+    pub freezing: bool,
+    pub preset: Preset,
+}
+
+impl HeatParams {
+    /// Parameters of a scene.
+    pub fn from_scene(scene: &Scene) -> HeatParams {
+        let s = &scene.file.simulation;
+        HeatParams {
+            formulation: s.heat_formulation,
+            thermal_time_scale: s.thermal_time_scale,
+            spacing: s.particle_spacing,
+            support: s.heat_support * s.particle_spacing,
+            air_temperature: scene.file.air.temperature,
+            ground: scene
+                .file
+                .ground
+                .as_ref()
+                .map(|g| (g.height, g.temperature, g.heat_transfer_coefficient)),
+            freezing: s.freezing,
+            preset: s.preset,
+        }
+    }
+}
+
+/// What limits the thermal step, for messages.
+#[derive(Clone, Debug)]
+pub struct ThermalLimit {
+    /// Largest stable thermal step in mechanical seconds.
+    pub dt: f64,
+    /// Human-readable cause: the process, the particle's material and the parameters.
+    pub cause: String,
+}
+
+/// The thermal model and its per-particle caches.
+#[derive(Clone, Debug)]
+pub struct HeatModel {
+    pub params: HeatParams,
+    pub materials: MaterialTable,
+    pub totals: HeatTotals,
+    lap: ViscosityLaplacian,
+    /// Lattice normalisation of the Laplacian.
+    gamma: f64,
+    // Per-particle caches, refreshed after reordering and phase changes.
+    props: Vec<MaterialProperties>,
+    h_ground: Vec<f64>,
+    areas: ExposedAreas,
+    /// Scratch: conduction, air and ground power (W), rates (1/s).
+    work: Vec<Powers>,
+    /// Stability rates from the latest pass: max conduction rate, its particle; Newton.
+    max_rates: (f64, usize, f64, usize),
+}
+
+/// Powers into one particle and its stability rates.
+#[derive(Clone, Copy, Debug, Default)]
+struct Powers {
+    conduction: f64,
+    air: f64,
+    ground: f64,
+    conduction_rate: f64,
+    newton_rate: f64,
+}
+
+/// What a thermal step changed.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct PhaseChanges {
+    pub melted: usize,
+    pub frozen: usize,
+}
+
+impl HeatModel {
+    /// A model for the particles of a scene.
+    pub fn new(params: HeatParams, materials: MaterialTable) -> HeatModel {
+        let lap = ViscosityLaplacian::new(params.support);
+        let gamma = lap.lattice_normalization(params.spacing);
+        HeatModel {
+            params,
+            materials,
+            totals: HeatTotals::default(),
+            lap,
+            gamma,
+            props: Vec::new(),
+            h_ground: Vec::new(),
+            areas: ExposedAreas::default(),
+            work: Vec::new(),
+            max_rates: (0.0, 0, 0.0, 0),
+        }
+    }
+
+    /// The enthalpy curve of a particle in `phase` with snow content `eta`.
+    pub fn curve(&self, phase: Phase, eta: f64) -> EnthalpyCurve {
+        let origin = match phase {
+            Phase::Snow => Phase::Snow,
+            Phase::Rigid => Phase::Rigid,
+            _ => Phase::Ice,
+        };
+        self.materials.curve(origin, eta, self.params.freezing)
+    }
+
+    /// Set enthalpy from temperature (and `beta`) for every particle: initial conditions.
+    pub fn init_enthalpy(&self, p: &mut Particles) {
+        for i in 0..p.len() {
+            let c = self.curve(p.phase[i], p.snow_content[i] as f64);
+            p.enthalpy[i] = c.enthalpy(p.phase[i], p.temperature[i], p.beta[i]);
+            let (t, b) = c.temperature_beta(p.phase[i], p.enthalpy[i]);
+            p.temperature[i] = t;
+            p.beta[i] = b;
+        }
+    }
+
+    /// Rebuild the per-particle caches after the particles were reordered or the
+    /// neighbour lists rebuilt.
+    pub fn refresh(&mut self, p: &Particles, nl: &NeighborList) {
+        self.props = (0..p.len())
+            .map(|i| {
+                self.materials
+                    .properties(p.phase[i], p.snow_content[i] as f64)
+            })
+            .collect();
+        self.h_ground = self.props.iter().map(|pr| self.ground_htc(pr)).collect();
+        self.areas = exchange::exposed_areas(
+            &p.position,
+            nl,
+            self.params.spacing,
+            self.params.ground.map(|g| g.0),
+        );
+        self.work.resize(p.len(), Powers::default());
+        self.compute_powers(p, nl, 0.0);
+    }
+
+    fn ground_htc(&self, pr: &MaterialProperties) -> f64 {
+        match self.params.ground {
+            Some((_, _, Some(h))) => h,
+            _ => match self.params.preset {
+                Preset::Physical => 100.0,
+                Preset::Seed => pr.heat_transfer_coefficient,
+            },
+        }
+    }
+
+    /// Exposed areas to air and ground of every particle, m^2 (valid after `refresh`).
+    pub fn exposed(&self) -> &ExposedAreas {
+        &self.areas
+    }
+
+    /// Largest stable thermal step (mechanical seconds) and what sets it.
+    pub fn time_step_limit(&self) -> ThermalLimit {
+        let (dr, di, nr, _) = self.max_rates;
+        let dt_c = if dr > 0.0 {
+            CONDUCTION_SAFETY / dr
+        } else {
+            f64::INFINITY
+        };
+        let dt_n = if nr > 0.0 {
+            NEWTON_SAFETY / nr
+        } else {
+            f64::INFINITY
+        };
+        let sf = self.params.thermal_time_scale;
+        if dt_c <= dt_n {
+            let pr = self.props.get(di).copied();
+            let what = pr.map_or(String::new(), |pr| {
+                format!(
+                    " (conductivity {} W/(m K), density {} kg/m^3, specific heat {} J/(kg K))",
+                    pr.conductivity, pr.density, pr.specific_heat
+                )
+            });
+            ThermalLimit {
+                dt: dt_c,
+                cause: format!(
+                    "heat conduction{what} with thermal_time_scale = {sf} and heat support \
+                     {:.3e} m (particle_spacing = {} m): the step scales as spacing^2 / \
+                     (thermal_time_scale * diffusivity)",
+                    self.params.support, self.params.spacing
+                ),
+            }
+        } else {
+            ThermalLimit {
+                dt: dt_n,
+                cause: format!(
+                    "heat exchange with air/ground (heat_transfer_coefficient) with \
+                     thermal_time_scale = {sf} and particle_spacing = {} m: the step scales as \
+                     density * specific_heat * spacing / (thermal_time_scale * h)",
+                    self.params.spacing
+                ),
+            }
+        }
+    }
+
+    /// Compute the powers into every particle from the current temperatures. `dt` (s) is
+    /// the step they will be applied over (0 to compute rates only).
+    fn compute_powers(&mut self, p: &Particles, nl: &NeighborList, dt: f64) {
+        let sf = self.params.thermal_time_scale;
+        let t_air = self.params.air_temperature;
+        let t_ground = self.params.ground.map_or(0.0, |g| g.1);
+        let kernel = diffusion::Diffusion {
+            formulation: self.params.formulation,
+            lap: self.lap,
+            gamma: self.gamma,
+        };
+        let props = &self.props;
+        let h_ground = &self.h_ground;
+        let areas = &self.areas;
+        let mut work = std::mem::take(&mut self.work);
+        let this = &*self;
+        work.par_iter_mut().enumerate().for_each(|(i, w)| {
+            let (cond, rate) = kernel.power(i, p, nl, props);
+            let pr = &props[i];
+            let mc = p.mass[i] * pr.specific_heat;
+            let ha = pr.heat_transfer_coefficient * areas.air[i];
+            let hg = h_ground[i] * areas.ground[i];
+            let newton_rate = (ha + hg) / mc;
+            let curve = this.curve(p.phase[i], p.snow_content[i] as f64);
+            // Exact relaxation factor on sensible branches; explicit on the plateau.
+            let x = sf * dt * newton_rate;
+            let phi = if x > 1e-12 && !on_plateau(&curve, p.phase[i], p.enthalpy[i]) {
+                -(-x).exp_m1() / x
+            } else {
+                1.0
+            };
+            let t = p.temperature[i];
+            *w = Powers {
+                conduction: cond,
+                air: ha * (t_air - t) * phi,
+                ground: hg * (t_ground - t) * phi,
+                conduction_rate: sf * rate,
+                newton_rate: sf * newton_rate,
+            };
+        });
+        let mut m = (0.0, 0, 0.0, 0);
+        for (i, w) in work.iter().enumerate() {
+            if p.has(i, flags::FIXED_TEMPERATURE) {
+                continue;
+            }
+            if w.conduction_rate > m.0 {
+                m.0 = w.conduction_rate;
+                m.1 = i;
+            }
+            if w.newton_rate > m.2 {
+                m.2 = w.newton_rate;
+                m.3 = i;
+            }
+        }
+        self.max_rates = m;
+        self.work = work;
+    }
+
+    /// Advance the thermal state by `dt` mechanical seconds (`S_f dt` thermal seconds).
+    pub fn substep(&mut self, p: &mut Particles, nl: &NeighborList, dt: f64) -> PhaseChanges {
+        self.compute_powers(p, nl, dt);
+        let sdt = self.params.thermal_time_scale * dt;
+        // Heat totals, summed in a fixed order so results do not depend on threads.
+        let work = &self.work;
+        let fixed: Vec<bool> = (0..p.len())
+            .map(|i| p.has(i, flags::FIXED_TEMPERATURE))
+            .collect();
+        let air = deterministic_sum(work.len(), |i| if fixed[i] { 0.0 } else { work[i].air });
+        let ground = deterministic_sum(work.len(), |i| if fixed[i] { 0.0 } else { work[i].ground });
+        let sources =
+            deterministic_sum(
+                work.len(),
+                |i| if fixed[i] { -work[i].conduction } else { 0.0 },
+            );
+        self.totals.air += sdt * air;
+        self.totals.ground += sdt * ground;
+        self.totals.sources += sdt * sources;
+
+        let this = &*self;
+        let changes: Vec<(usize, Phase)> = p
+            .enthalpy
+            .par_iter_mut()
+            .zip(p.temperature.par_iter_mut())
+            .zip(p.beta.par_iter_mut())
+            .enumerate()
+            .filter_map(|(i, ((e, t), b))| {
+                if fixed[i] {
+                    return None;
+                }
+                let w = &work[i];
+                *e += sdt * (w.conduction + w.air + w.ground) / p.mass[i];
+                let phase = p.phase[i];
+                let curve = this.curve(phase, p.snow_content[i] as f64);
+                let next = curve.phase_after(phase, *e);
+                let (tt, bb) = this
+                    .curve(next, p.snow_content[i] as f64)
+                    .temperature_beta(next, *e);
+                *t = tt;
+                *b = bb;
+                (next != phase).then_some((i, next))
+            })
+            .collect();
+        let mut report = PhaseChanges::default();
+        for (i, next) in changes {
+            if next == Phase::Water {
+                report.melted += 1;
+            } else {
+                report.frozen += 1;
+            }
+            p.phase[i] = next;
+            self.props[i] = self.materials.properties(next, p.snow_content[i] as f64);
+            self.h_ground[i] = self.ground_htc(&self.props[i]);
+        }
+        report
+    }
+
+    /// Total thermal energy `sum m e` of the particles not held at a fixed temperature, J,
+    /// relative to solid ice at the melting point.
+    pub fn energy(&self, p: &Particles) -> f64 {
+        deterministic_sum(p.len(), |i| {
+            if p.has(i, flags::FIXED_TEMPERATURE) {
+                0.0
+            } else {
+                p.mass[i] * p.enthalpy[i]
+            }
+        })
+    }
+}
+
+/// True when the particle sits on the melting plateau of its curve (`T = T_m`, `beta`
+/// between 0 and 1), where heat changes `beta` and not `T`.
+fn on_plateau(curve: &EnthalpyCurve, phase: Phase, e: f64) -> bool {
+    if !curve.melts || (phase == Phase::Water && !curve.freezing) {
+        return false;
+    }
+    e > 0.0 && e < curve.latent_heat
+}
