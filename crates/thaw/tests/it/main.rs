@@ -1,0 +1,6 @@
+//! The library's integration tests, one binary with a module per subsystem.
+
+mod geometry;
+mod neighbors;
+mod output;
+mod thermal;
