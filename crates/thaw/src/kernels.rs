@@ -194,7 +194,7 @@ mod tests {
     #[test]
     fn viscosity_laplacian_is_brookshaw_of_a_normalised_kernel() {
         // lapW = -2 W'(r)/r for W = 15/(4 pi h^6)(h-r)^2(h+2r), which integrates to one.
-        let h = 1.0;
+        let h: f64 = 1.0;
         let c = 15.0 / (4.0 * PI * h.powi(6));
         let wk = |r: f64| c * (h - r).powi(2) * (h + 2.0 * r);
         let l = ViscosityLaplacian::new(h);
