@@ -376,8 +376,11 @@ impl HeatModel {
 /// True when the particle sits on the melting plateau of its curve (`T = T_m`, `beta`
 /// between 0 and 1), where heat changes `beta` and not `T`.
 fn on_plateau(curve: &EnthalpyCurve, phase: Phase, e: f64) -> bool {
-    if !curve.melts || (phase == Phase::Water && !curve.freezing) {
+    if !curve.melts {
         return false;
     }
-    e > 0.0 && e < curve.latent_heat
+    match phase {
+        Phase::Water => curve.freezing && e > 0.0 && e <= curve.latent_heat,
+        _ => e >= 0.0 && e < curve.latent_heat,
+    }
 }
