@@ -485,3 +485,35 @@ temperature = 268.15
     assert!((melted - st.melted_mass).abs() < 1e-12);
     assert!(st.water_mass <= st.melted_mass);
 }
+
+/// The same scene gives bitwise identical thermal states on 1 and 2 threads.
+#[test]
+fn results_do_not_depend_on_thread_count() {
+    let src = thaw::scene::builtin_scene_source("snowman").unwrap_or_else(|e| panic!("{e}"));
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap_or_else(|e| panic!("{e}"));
+        pool.install(|| {
+            let mut s = sim(src);
+            advance(&mut s, 0.5);
+            let st = s.stats(0);
+            (
+                s.particles.enthalpy.clone(),
+                st.heat_air,
+                st.heat_ground,
+                st.energy,
+            )
+        })
+    };
+    let (a, b) = (run(1), run(2));
+    assert!(
+        a.0.iter()
+            .zip(&b.0)
+            .all(|(x, y)| x.to_bits() == y.to_bits())
+    );
+    assert_eq!(a.1.to_bits(), b.1.to_bits());
+    assert_eq!(a.2.to_bits(), b.2.to_bits());
+    assert_eq!(a.3.to_bits(), b.3.to_bits());
+}
