@@ -77,33 +77,46 @@ fn main() -> ExitCode {
     match dispatch(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            eprintln!("error: {}", describe(&e));
             ExitCode::from(exit_code(&e))
         }
     }
 }
 
+/// The error and its causes, `: `-separated, leaving out a cause whose text the message
+/// already contains (errors that print their source as well as returning it).
+fn describe(e: &anyhow::Error) -> String {
+    let mut text = String::new();
+    for cause in e.chain() {
+        let part = cause.to_string();
+        if text.contains(&part) {
+            continue;
+        }
+        if !text.is_empty() {
+            text.push_str(": ");
+        }
+        text.push_str(&part);
+    }
+    text
+}
+
 /// Input errors exit 2, everything else 1.
 fn exit_code(e: &anyhow::Error) -> u8 {
+    let sim_code = |s: &SimError| match s {
+        SimError::Scene(_) | SimError::TooManyParticles { .. } | SimError::TimeStep(_) => {
+            EXIT_INPUT
+        }
+        SimError::Unstable(_) => EXIT_RUN,
+    };
     for cause in e.chain() {
         if cause.downcast_ref::<SceneError>().is_some() {
             return EXIT_INPUT;
         }
         if let Some(s) = cause.downcast_ref::<SimError>() {
-            return match s {
-                SimError::Scene(_) | SimError::TooManyParticles { .. } | SimError::TimeStep(_) => {
-                    EXIT_INPUT
-                }
-                SimError::Unstable(_) => EXIT_RUN,
-            };
+            return sim_code(s);
         }
         if let Some(RunError::Sim(s)) = cause.downcast_ref::<RunError>() {
-            return match s {
-                SimError::Scene(_) | SimError::TooManyParticles { .. } | SimError::TimeStep(_) => {
-                    EXIT_INPUT
-                }
-                SimError::Unstable(_) => EXIT_RUN,
-            };
+            return sim_code(s);
         }
         if cause.downcast_ref::<InputError>().is_some() {
             return EXIT_INPUT;

@@ -48,8 +48,9 @@ pub enum SimError {
     Scene(#[from] SceneError),
     /// The scene would need more particles than allowed.
     #[error(
-        "the scene voxelises to {count} particles, more than the limit of {limit}; \
-         a particle spacing of {suggested_spacing:.3e} m or larger would fit"
+        "the scene would voxelise to about {count} particles (estimated from the objects' \
+         sizes before allocating any), more than the limit of {limit} (--max-particles); \
+         a particle_spacing of {suggested_spacing:.3e} m or larger would fit"
     )]
     TooManyParticles {
         count: u64,

@@ -5,6 +5,9 @@ use crate::error::SceneError;
 use crate::materials::{MaterialProperties, MaterialTable, Phase, sturm_snow_conductivity};
 use std::path::Path;
 
+/// The most frames a scene may write (`duration * frame_rate`); each is a file.
+const MAX_FRAMES: f64 = 1e6;
+
 struct Checker<'a> {
     origin: &'a str,
 }
@@ -55,9 +58,14 @@ impl Checker<'_> {
         if v.is_finite() && (lo..=hi).contains(&v) {
             Ok(())
         } else {
+            let unit = if unit.is_empty() {
+                String::new()
+            } else {
+                format!(" {unit}")
+            };
             Err(self.err(
                 key,
-                format!("{v} is out of range; expected {lo} to {hi} {unit}"),
+                format!("{v} is out of range; expected {lo} to {hi}{unit}"),
             ))
         }
     }
@@ -65,13 +73,18 @@ impl Checker<'_> {
     fn min_below_max(&self, key: &str, min: [f64; 3], max: [f64; 3]) -> Result<(), SceneError> {
         self.finite3(&format!("{key}.min"), min)?;
         self.finite3(&format!("{key}.max"), max)?;
-        if (0..3).all(|k| min[k] < max[k]) {
-            Ok(())
-        } else {
-            Err(self.err(
+        match (0..3).find(|&k| min[k] >= max[k]) {
+            None => Ok(()),
+            Some(k) => Err(self.err(
                 format!("{key}.min"),
-                format!("min = {min:?} must be below max = {max:?} in every component"),
-            ))
+                format!(
+                    "min = {min:?} must be below max = {max:?} in every component, but \
+                     {axis}: {} is not below {}",
+                    min[k],
+                    max[k],
+                    axis = ["x", "y", "z"][k]
+                ),
+            )),
         }
     }
 }
@@ -107,6 +120,17 @@ pub(super) fn validate(
             format!(
                 "{} s exceeds max_time_step = {} s; it must not",
                 s.min_time_step, s.max_time_step
+            ),
+        ));
+    }
+    let frames = s.duration * s.frame_rate;
+    if frames > MAX_FRAMES {
+        return Err(c.err(
+            "simulation.frame_rate",
+            format!(
+                "duration = {} s at frame_rate = {} would write {frames:.3e} frames; at most \
+                 {MAX_FRAMES:.0} are allowed: lower frame_rate or duration",
+                s.duration, s.frame_rate
             ),
         ));
     }
@@ -247,12 +271,24 @@ fn validate_object(
             }
             if let Some(p) = &o.path {
                 let full = base_dir.join(p);
-                if !full.is_file() {
+                let problem = if full.is_dir() {
+                    Some("is a folder, not a mesh file")
+                } else if !full.is_file() {
+                    Some("file not found")
+                } else {
+                    None
+                };
+                if let Some(problem) = problem {
+                    let hint = if p.is_relative() {
+                        " (a relative path starts at the scene file's folder)"
+                    } else {
+                        ""
+                    };
                     return Err(SceneError::Mesh {
                         origin: c.origin.to_string(),
                         key: key("path"),
                         path: full,
-                        message: "file not found".into(),
+                        message: format!("{problem}{hint}"),
                     });
                 }
             }
