@@ -8,6 +8,7 @@
 //! stages of a step — [`neighbors`], densities ([`kernels`]), heat and phase change
 //! ([`thermal`], [`materials`]) — while [`run`] writes frames through [`output`] and
 //! [`render`] draws pictures of them. Physics modules do no I/O; I/O modules do no physics.
+//! [`surface`] wraps the water and the ice of each frame in triangle meshes.
 //!
 //! All quantities are SI: m, kg, s, K, J, W.
 
@@ -23,6 +24,7 @@ pub mod scene;
 pub mod simulation;
 pub mod stats;
 pub(crate) mod sum;
+pub mod surface;
 pub mod thermal;
 
 pub use error::{OutputError, SceneError, SimError};

@@ -3,4 +3,5 @@
 mod geometry;
 mod neighbors;
 mod output;
+mod surface;
 mod thermal;
