@@ -13,6 +13,8 @@ use thaw::scene::{self, BUILTIN_SCENES, DEFAULT_SCENE, Scene};
 use thaw::simulation::DEFAULT_MAX_PARTICLES;
 use thaw::{SceneError, SetupOptions, SimError, Simulation};
 
+mod surface_cmd;
+
 #[derive(Parser)]
 #[command(
     name = "thaw",
@@ -45,6 +47,20 @@ enum Command {
         /// Refuse scenes with more particles than this.
         #[arg(long, default_value_t = DEFAULT_MAX_PARTICLES)]
         max_particles: u64,
+        /// Also reconstruct water and ice surface meshes into DIR/surfaces/ (as `thaw surface`).
+        #[arg(long)]
+        surface: bool,
+    },
+    /// Reconstruct triangle meshes of each frame's water and ice: DIR/surfaces/*.ply.
+    Surface {
+        /// Output directory of `thaw run` (holding frames/ and scene.toml).
+        dir: PathBuf,
+        /// Frames to mesh: A..B (both included), A.., ..B or N (default: all).
+        #[arg(long)]
+        frames: Option<String>,
+        /// No progress bar or summary.
+        #[arg(short, long)]
+        quiet: bool,
     },
     /// Parse and voxelise a scene; print particle counts, memory and time-step estimates.
     Check {
@@ -146,7 +162,11 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             vtk,
             quiet,
             max_particles,
-        } => run(scene, output, threads, vtk, quiet, max_particles),
+            surface,
+        } => run(scene, output, threads, vtk, quiet, max_particles, surface),
+        Command::Surface { dir, frames, quiet } => {
+            surface_cmd::surface(&dir, frames.as_deref(), quiet)
+        }
         Command::Check {
             scene,
             max_particles,
@@ -175,6 +195,7 @@ fn run(
     vtk: bool,
     quiet: bool,
     max_particles: u64,
+    surface: bool,
 ) -> anyhow::Result<()> {
     if threads == Some(0) {
         return Err(InputError("--threads must be at least 1".into()).into());
@@ -265,6 +286,9 @@ fn run(
             dir.display(),
             dir.display()
         );
+    }
+    if surface {
+        surface_cmd::surface(&dir, None, quiet)?;
     }
     Ok(())
 }
