@@ -1,7 +1,7 @@
 //! Triangle meshes read from OBJ (tobj) and STL (stl_io) files.
 
 use super::Aabb;
-use glam::DVec3;
+use glam::{DAffine3, DVec3};
 use std::path::Path;
 
 /// An indexed triangle mesh, m.
@@ -21,6 +21,9 @@ impl TriMesh {
         let meta = std::fs::metadata(path).map_err(|e| format!("cannot open: {e}"))?;
         if !meta.is_file() {
             return Err("not a regular file".into());
+        }
+        if meta.len() == 0 {
+            return Err("the file is empty".into());
         }
         if meta.len() > MAX_MESH_BYTES {
             return Err(format!(
@@ -48,14 +51,29 @@ impl TriMesh {
     }
 
     fn load_obj(path: &Path) -> Result<TriMesh, String> {
+        let bytes = std::fs::read(path).map_err(|e| format!("cannot read: {e}"))?;
+        // Only positions, faces and object/group names matter here. Texture coordinates,
+        // normals and material libraries are dropped before parsing, so that neither their
+        // defects nor missing .mtl files can stop (or crash) reading the shape.
+        let text = String::from_utf8_lossy(&bytes);
+        let mut kept = String::with_capacity(text.len());
+        for line in text.lines() {
+            let keyword = line.split_whitespace().next().unwrap_or("");
+            if matches!(keyword, "v" | "f" | "o" | "g") {
+                kept.push_str(line);
+                kept.push('\n');
+            }
+        }
         let opts = tobj::LoadOptions {
             triangulate: true,
             single_index: false,
             ignore_points: true,
             ignore_lines: true,
         };
-        let (models, _materials) =
-            tobj::load_obj(path, &opts).map_err(|e| format!("not a readable OBJ file: {e}"))?;
+        let (models, _materials) = tobj::load_obj_buf(&mut kept.as_bytes(), &opts, |_| {
+            Err(tobj::LoadError::OpenFileFailed)
+        })
+        .map_err(|e| format!("not a readable OBJ file: {e}"))?;
         let mut mesh = TriMesh::default();
         for model in models {
             let m = model.mesh;
@@ -84,6 +102,13 @@ impl TriMesh {
                 mesh.triangles.push(tri);
             }
         }
+        if mesh.triangles.is_empty() {
+            return Err(if mesh.vertices.is_empty() {
+                "no vertices and no faces: empty, or not an OBJ file".to_string()
+            } else {
+                format!("{} vertices but no faces", mesh.vertices.len())
+            });
+        }
         Ok(mesh)
     }
 
@@ -111,10 +136,24 @@ impl TriMesh {
         })
     }
 
-    /// Reject meshes that cannot bound a solid: no triangles, non-finite coordinates.
+    /// Reject meshes that cannot bound a solid: no triangles, a triangle naming a vertex
+    /// that does not exist, non-finite coordinates, no extent.
     pub fn check(&self) -> Result<(), String> {
         if self.triangles.is_empty() {
             return Err("contains no triangles".into());
+        }
+        let nv = self.vertices.len();
+        if let Some((t, &i)) = self
+            .triangles
+            .iter()
+            .enumerate()
+            .find_map(|(t, tri)| tri.iter().find(|&&i| i as usize >= nv).map(|i| (t, i)))
+        {
+            return Err(format!(
+                "triangle {} refers to vertex {} but there are {nv} vertices",
+                t + 1,
+                i as u64 + 1
+            ));
         }
         if let Some(i) = self.vertices.iter().position(|v| !v.is_finite()) {
             return Err(format!(
@@ -197,6 +236,82 @@ impl TriMesh {
             vertices,
             triangles,
         }
+    }
+
+    /// The same surface facing the other way (every triangle's winding reversed).
+    pub fn inverted(mut self) -> TriMesh {
+        for t in &mut self.triangles {
+            t.swap(1, 2);
+        }
+        self
+    }
+
+    /// Add another mesh's triangles (as a separate shell) to this one.
+    pub fn append(&mut self, other: &TriMesh) {
+        let base = self.vertices.len() as u32;
+        self.vertices.extend_from_slice(&other.vertices);
+        self.triangles
+            .extend(other.triangles.iter().map(|t| t.map(|i| i + base)));
+    }
+
+    /// A closed UV sphere of the unit ball mapped by `transform` (an ellipsoid for a
+    /// general affine map; m), with `segments` vertices around each of its `rings - 1`
+    /// circles of latitude and a vertex at each pole, facing outwards. `segments >= 3` and
+    /// `rings >= 2` (smaller values are raised to these).
+    pub fn uv_ellipsoid(transform: DAffine3, segments: u32, rings: u32) -> TriMesh {
+        let (segments, rings) = (segments.max(3), rings.max(2));
+        let mut vertices = Vec::with_capacity((segments * (rings - 1) + 2) as usize);
+        vertices.push(DVec3::Y);
+        for r in 1..rings {
+            let phi = std::f64::consts::PI * r as f64 / rings as f64;
+            for s in 0..segments {
+                let theta = std::f64::consts::TAU * s as f64 / segments as f64;
+                vertices.push(DVec3::new(
+                    phi.sin() * theta.cos(),
+                    phi.cos(),
+                    phi.sin() * theta.sin(),
+                ));
+            }
+        }
+        vertices.push(-DVec3::Y);
+        let ring = |r: u32, s: u32| 1 + (r - 1) * segments + s % segments;
+        let south = segments * (rings - 1) + 1;
+        let mut triangles = Vec::with_capacity((2 * segments * (rings - 1)) as usize);
+        for s in 0..segments {
+            triangles.push([0, ring(1, s + 1), ring(1, s)]);
+            for r in 1..rings - 1 {
+                let (a, b) = (ring(r, s), ring(r, s + 1));
+                let (c, d) = (ring(r + 1, s), ring(r + 1, s + 1));
+                triangles.push([a, b, d]);
+                triangles.push([a, d, c]);
+            }
+            triangles.push([south, ring(rings - 1, s), ring(rings - 1, s + 1)]);
+        }
+        let mut mesh = TriMesh {
+            vertices: vertices
+                .into_iter()
+                .map(|p| transform.transform_point3(p))
+                .collect(),
+            triangles,
+        };
+        // A mirroring transform turns the surface inside out; turn it back.
+        if mesh.signed_volume() < 0.0 {
+            mesh = mesh.inverted();
+        }
+        mesh
+    }
+
+    /// A closed UV sphere of `radius` about `center`, m (see [`TriMesh::uv_ellipsoid`]).
+    pub fn uv_sphere(center: DVec3, radius: f64, segments: u32, rings: u32) -> TriMesh {
+        TriMesh::uv_ellipsoid(
+            DAffine3::from_scale_rotation_translation(
+                DVec3::splat(radius),
+                glam::DQuat::IDENTITY,
+                center,
+            ),
+            segments,
+            rings,
+        )
     }
 
     /// Write as ASCII OBJ text (for tests, examples and generated assets).

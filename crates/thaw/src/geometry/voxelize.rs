@@ -3,10 +3,23 @@
 //!
 //! Primitives use their exact inside test. Meshes are voxelised by ray voting: along each
 //! of the three axes, a ray through every column of voxel centres collects its crossings
-//! with the triangles; a column with an even number of crossings votes inside/outside by
-//! parity, a column with an odd number (it passed through a hole) abstains, and a voxel is
-//! inside when most of its non-abstaining columns say so. A small hole thus spoils at most
-//! the columns through it along one axis, which the other two axes outvote.
+//! with the triangles, each signed +1 where the ray enters the surface and -1 where it
+//! leaves (by the sign of the triangle's normal along the ray, i.e. of its projected
+//! area). A column decides each of its voxels by one of three rules:
+//!
+//! - **winding**: the signed crossings sum to zero along the whole column (the surface is
+//!   closed and consistently oriented where the column meets it); a voxel is inside where
+//!   the running sum before it is non-zero (the ray winding number). This fills the union
+//!   of several overlapping closed shells, where parity would cut out their overlap.
+//! - **parity**: the sum is not zero (the column passed a hole, or triangles are flipped)
+//!   but the number of crossings is even; a voxel is inside after an odd number of them.
+//! - **abstain**: otherwise (an odd number of crossings: the column went through a hole).
+//!
+//! A column without crossings says "outside" everywhere. A voxel is inside when most of
+//! the columns through it that did not abstain say so. A small hole thus spoils at most
+//! the columns through it along one axis, which the other two axes outvote. Meshes whose
+//! triangles all face inwards are read with their orientation reversed, so they voxelise
+//! like the outward-facing original.
 
 use super::{Aabb, Shape, TriMesh};
 use glam::DVec3;
@@ -76,15 +89,25 @@ fn voxelize_primitive(shape: &Shape, grid: VoxelGrid) -> Vec<[i64; 3]> {
         .collect()
 }
 
-/// One ray's crossing of the mesh: the column it belongs to and the depth of the hit.
-#[derive(Clone, Copy)]
+/// One ray's crossing of the mesh: the column it belongs to, the depth of the hit along
+/// the ray, m, and +1 where the ray enters the solid, -1 where it leaves.
+#[derive(Clone, Copy, Debug)]
 struct Crossing {
     column: usize,
     depth: f64,
+    sign: i8,
 }
+
+/// A column's verdict on one voxel.
+const VOTE_OUTSIDE: u8 = 0;
+const VOTE_INSIDE: u8 = 1;
+const VOTE_ABSTAIN: u8 = 2;
 
 fn voxelize_mesh(mesh: &TriMesh, grid: VoxelGrid) -> Vec<[i64; 3]> {
     let b = mesh.bounds();
+    if b.is_empty() {
+        return Vec::new();
+    }
     let ranges = [0, 1, 2].map(|k| grid.index_range(b.min[k], b.max[k]));
     let lo = ranges.clone().map(|r| *r.start());
     let n = ranges.map(|r| (*r.end() - *r.start() + 1).max(0) as usize);
@@ -92,82 +115,126 @@ fn voxelize_mesh(mesh: &TriMesh, grid: VoxelGrid) -> Vec<[i64; 3]> {
     if total == 0 {
         return Vec::new();
     }
-    // Per voxel: votes for inside, and votes cast (columns that did not abstain).
-    let mut inside = vec![0u8; total];
-    let mut cast = vec![0u8; total];
-    let flat = |i: usize, j: usize, k: usize| (i * n[1] + j) * n[2] + k;
-    for axis in 0..3 {
-        let (u, v) = ((axis + 1) % 3, (axis + 2) % 3);
-        let crossings = column_crossings(mesh, grid, axis, lo, n);
-        // Walk the crossings column by column.
-        let mut start = 0;
-        while start < crossings.len() {
-            let col = crossings[start].column;
-            let mut end = start;
-            while end < crossings.len() && crossings[end].column == col {
-                end += 1;
-            }
-            let hits = &crossings[start..end];
-            let (ju, jv) = (col / n[v], col % n[v]);
-            let even = hits.len() % 2 == 0;
-            for ia in 0..n[axis] {
-                let depth = (lo[axis] + ia as i64) as f64 * grid.spacing + 0.5 * grid.spacing;
-                let mut idx = [0usize; 3];
-                idx[axis] = ia;
-                idx[u] = ju;
-                idx[v] = jv;
-                let f = flat(idx[0], idx[1], idx[2]);
-                if even {
-                    let below = hits.partition_point(|h| h.depth < depth);
-                    cast[f] += 1;
-                    inside[f] += (below % 2) as u8;
-                }
-            }
-            start = end;
-        }
-        // Columns without any crossing vote "outside" everywhere.
-        let mut has_hits = vec![false; n[u] * n[v]];
-        for c in &crossings {
-            has_hits[c.column] = true;
-        }
-        for ju in 0..n[u] {
-            for jv in 0..n[v] {
-                if has_hits[ju * n[v] + jv] {
-                    continue;
-                }
-                for ia in 0..n[axis] {
-                    let mut idx = [0usize; 3];
-                    idx[axis] = ia;
-                    idx[u] = ju;
-                    idx[v] = jv;
-                    cast[flat(idx[0], idx[1], idx[2])] += 1;
-                }
-            }
-        }
+    // An inside-out mesh (negative enclosed volume) is read with its orientation reversed,
+    // so that +1 means "entering" for the surface-tie rule below.
+    let orientation = if mesh.signed_volume() < 0.0 { -1 } else { 1 };
+    // votes[axis][column * n[axis] + ia]: that axis's column through the voxel says...
+    let votes: Vec<Vec<u8>> = (0..3)
+        .map(|axis| axis_votes(mesh, grid, axis, lo, n, orientation))
+        .collect();
+    let (n0, n1, n2) = (n[0], n[1], n[2]);
+    (0..n0)
+        .into_par_iter()
+        .flat_map_iter(|i| {
+            let votes = &votes;
+            (0..n1).flat_map(move |j| {
+                (0..n2).filter_map(move |k| {
+                    // Axis x: columns (y, z); axis y: columns (z, x); axis z: (x, y).
+                    let v = [
+                        votes[0][(j * n2 + k) * n0 + i],
+                        votes[1][(k * n0 + i) * n1 + j],
+                        votes[2][(i * n1 + j) * n2 + k],
+                    ];
+                    let cast = v.iter().filter(|&&x| x != VOTE_ABSTAIN).count();
+                    let inside = v.iter().filter(|&&x| x == VOTE_INSIDE).count();
+                    (cast > 0 && 2 * inside > cast)
+                        .then(|| [lo[0] + i as i64, lo[1] + j as i64, lo[2] + k as i64])
+                })
+            })
+        })
+        .collect()
+}
+
+/// The votes of every column along `axis`, laid out column by column (`column = cu * n[v]
+/// + cv` with `(u, v)` the other two axes in cyclic order), `n[axis]` voxels each.
+fn axis_votes(
+    mesh: &TriMesh,
+    grid: VoxelGrid,
+    axis: usize,
+    lo: [i64; 3],
+    n: [usize; 3],
+    orientation: i8,
+) -> Vec<u8> {
+    let (u, v) = ((axis + 1) % 3, (axis + 2) % 3);
+    let columns = n[u] * n[v];
+    let crossings = column_crossings(mesh, grid, axis, lo, n, orientation);
+    // Start of each column's run of crossings (they are sorted by column).
+    let mut start = vec![0usize; columns + 1];
+    for c in &crossings {
+        start[c.column + 1] += 1;
     }
-    let mut cells = Vec::new();
-    for i in 0..n[0] {
-        for j in 0..n[1] {
-            for k in 0..n[2] {
-                let f = flat(i, j, k);
-                if cast[f] > 0 && 2 * inside[f] > cast[f] {
-                    cells.push([lo[0] + i as i64, lo[1] + j as i64, lo[2] + k as i64]);
-                }
-            }
-        }
+    for c in 0..columns {
+        start[c + 1] += start[c];
     }
-    cells
+    let d = grid.spacing;
+    // Centres on the surface count as inside, as for the primitives.
+    let tol = SURFACE_TOLERANCE * d;
+    let mut votes = vec![VOTE_OUTSIDE; columns * n[axis]];
+    votes
+        .par_chunks_mut(n[axis])
+        .enumerate()
+        .for_each(|(col, out)| {
+            let hits = &crossings[start[col]..start[col + 1]];
+            if hits.is_empty() {
+                return;
+            }
+            let sum: i64 = hits.iter().map(|h| i64::from(h.sign)).sum();
+            let winding = sum == 0;
+            if !winding && hits.len() % 2 == 1 {
+                out.fill(VOTE_ABSTAIN);
+                return;
+            }
+            // Crossings strictly before the current centre: count and signed sum.
+            let (mut passed, mut wind) = (0usize, 0i64);
+            for (ia, vote) in out.iter_mut().enumerate() {
+                let depth = ((lo[axis] + ia as i64) as f64 + 0.5) * d;
+                while passed < hits.len() && hits[passed].depth < depth - tol {
+                    wind += i64::from(hits[passed].sign);
+                    passed += 1;
+                }
+                let inside = if winding {
+                    // A crossing within the tolerance of the centre counts when it enters.
+                    let entering: i64 = hits[passed..]
+                        .iter()
+                        .take_while(|h| h.depth <= depth + tol)
+                        .filter(|h| h.sign > 0)
+                        .map(|h| i64::from(h.sign))
+                        .sum();
+                    wind + entering != 0
+                } else {
+                    passed % 2 == 1
+                };
+                *vote = if inside { VOTE_INSIDE } else { VOTE_OUTSIDE };
+            }
+        });
+    votes
+}
+
+/// The edge function of the directed 2-D edge `a -> b` at `p`: twice the signed area of
+/// the triangle `(a, b, p)`, positive when `p` lies to the left. It is evaluated from the
+/// lexicographically smaller endpoint, so that `edge(a, b, p) == -edge(b, a, p)` exactly
+/// and two triangles sharing an edge agree on which side of it a ray passes.
+#[inline]
+fn edge_function(a: [f64; 2], b: [f64; 2], p: [f64; 2]) -> f64 {
+    let f =
+        |a: [f64; 2], b: [f64; 2]| (b[0] - a[0]) * (p[1] - a[1]) - (b[1] - a[1]) * (p[0] - a[0]);
+    if (a[0], a[1]) <= (b[0], b[1]) {
+        f(a, b)
+    } else {
+        -f(b, a)
+    }
 }
 
 /// All crossings of rays along `axis` through the voxel-centre columns, sorted by column
 /// then depth. Edges and vertices shared by two triangles are counted once by a top-left
-/// fill rule on the projected triangles.
+/// fill rule on the projected triangles. `orientation` (+1 or -1) multiplies every sign.
 fn column_crossings(
     mesh: &TriMesh,
     grid: VoxelGrid,
     axis: usize,
     lo: [i64; 3],
     n: [usize; 3],
+    orientation: i8,
 ) -> Vec<Crossing> {
     let (u, v) = ((axis + 1) % 3, (axis + 2) % 3);
     let d = grid.spacing;
@@ -179,16 +246,22 @@ fn column_crossings(
             let p = t.map(|i| mesh.vertices[i as usize]);
             let mut q = p.map(|x| [x[u], x[v]]);
             let mut depth = p.map(|x| x[axis]);
+            // Twice the projected area = twice the normal's component along the axis.
             let area = (q[1][0] - q[0][0]) * (q[2][1] - q[0][1])
                 - (q[2][0] - q[0][0]) * (q[1][1] - q[0][1]);
             if area == 0.0 || !area.is_finite() {
                 return out;
             }
+            // A normal along +axis means the ray leaves an outward-facing surface here.
+            let sign = if area > 0.0 {
+                -orientation
+            } else {
+                orientation
+            };
             if area < 0.0 {
                 q.swap(1, 2);
                 depth.swap(1, 2);
             }
-            let area = area.abs();
             let umin = q.iter().map(|x| x[0]).fold(f64::INFINITY, f64::min);
             let umax = q.iter().map(|x| x[0]).fold(f64::NEG_INFINITY, f64::max);
             let vmin = q.iter().map(|x| x[1]).fold(f64::INFINITY, f64::min);
@@ -209,9 +282,8 @@ fn column_crossings(
                     for e in 0..3 {
                         let a = q[(e + 1) % 3];
                         let b = q[(e + 2) % 3];
-                        let ex = b[0] - a[0];
-                        let ey = b[1] - a[1];
-                        let f = ex * (pt[1] - a[1]) - ey * (pt[0] - a[0]);
+                        let f = edge_function(a, b, pt);
+                        let (ex, ey) = (b[0] - a[0], b[1] - a[1]);
                         // Top-left rule: a point exactly on an edge belongs to the
                         // triangle only if the edge is a left or top edge.
                         let owns = ey < 0.0 || (ey == 0.0 && ex > 0.0);
@@ -221,11 +293,13 @@ fn column_crossings(
                         }
                         w[e] = f;
                     }
-                    if ok {
-                        let hit = (w[0] * depth[0] + w[1] * depth[1] + w[2] * depth[2]) / area;
+                    let wsum = w[0] + w[1] + w[2];
+                    if ok && wsum > 0.0 {
+                        let hit = (w[0] * depth[0] + w[1] * depth[1] + w[2] * depth[2]) / wsum;
                         out.push(Crossing {
                             column: cu as usize * n[v] + cv as usize,
                             depth: hit,
+                            sign,
                         });
                     }
                 }
