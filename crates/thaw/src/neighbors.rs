@@ -80,6 +80,12 @@ impl CellGrid {
         grid
     }
 
+    /// True when the cells are kept in a hash table (sparse point sets) rather than a
+    /// dense array.
+    pub fn is_hashed(&self) -> bool {
+        self.hashed
+    }
+
     /// Integer cell coordinates of a point.
     pub fn cell_of(&self, p: DVec3) -> [i64; 3] {
         [0, 1, 2].map(|k| ((p[k] - self.origin[k]) / self.cell_size).floor() as i64)
@@ -229,7 +235,7 @@ pub fn brute_force_neighbors(points: &[DVec3], radius: f64) -> Vec<Vec<u32>> {
 /// Spread the low 21 bits of `x` to every third bit.
 fn spread_bits(mut x: u64) -> u64 {
     x &= 0x1f_ffff;
-    x = (x | x << 32) & 0x1f00_0000_00ff_ff;
+    x = (x | x << 32) & 0x001f_0000_0000_ffff;
     x = (x | x << 16) & 0x1f_0000_ff00_00ff;
     x = (x | x << 8) & 0x100f_00f0_0f00_f00f;
     x = (x | x << 4) & 0x10c3_0c30_c30c_30c3;

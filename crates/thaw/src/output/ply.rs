@@ -130,7 +130,13 @@ pub fn read_ply(path: &Path) -> Result<PlyTable, OutputError> {
                     "format '{other}' is not supported; expected binary_little_endian"
                 )));
             }
-            ["comment", ..] => table.comments.push(line[8.min(line.len())..].to_string()),
+            ["comment", ..] => {
+                // The text after the keyword and one separator (any Unicode whitespace).
+                let rest = line.trim_start().strip_prefix("comment").unwrap_or("");
+                let mut chars = rest.chars();
+                chars.next();
+                table.comments.push(chars.as_str().to_string());
+            }
             ["element", "vertex", n] => {
                 table.count = n.parse().map_err(|_| bad("vertex count is not a number"))?;
                 in_vertex = true;
