@@ -613,3 +613,31 @@ temperature = 268.15
     assert_eq!(v.overlaps, vec![(0, 1, both)]);
     assert_eq!(v.per_object[0] + both, 1000);
 }
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(24))]
+
+    /// Wherever a mesh sphere sits relative to the grid (including its poles and ring
+    /// vertices exactly on columns of voxel centres), it gives about the ball's count.
+    #[test]
+    fn mesh_sphere_anywhere_on_the_grid(
+        cx in -2i32..3, cy in -2i32..3, cz in -2i32..3,
+        fx in proptest::sample::select(vec![0.0, 0.5, 0.25, 0.123]),
+        fz in proptest::sample::select(vec![0.0, 0.5, 0.37]),
+        inverted in proptest::bool::ANY,
+    ) {
+        let d = 0.1;
+        let center = DVec3::new(
+            (f64::from(cx) + fx) * d,
+            f64::from(cy) * d + 0.5 * d,
+            (f64::from(cz) + fz) * d,
+        );
+        let mut mesh = TriMesh::uv_sphere(center, 1.0, 64, 32);
+        if inverted {
+            mesh = mesh.inverted();
+        }
+        let n = mesh_count(&mesh, d) as f64;
+        let ball = count(&Shape::Sphere { center, radius: 1.0 }, d) as f64;
+        proptest::prop_assert!(rel(n, ball) < 0.02, "{} vs {}", n, ball);
+    }
+}
