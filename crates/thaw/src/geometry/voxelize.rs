@@ -20,6 +20,12 @@
 //! the columns through it along one axis, which the other two axes outvote. Meshes whose
 //! triangles all face inwards are read with their orientation reversed, so they voxelise
 //! like the outward-facing original.
+//!
+//! Voxel centres exactly on a mesh's surface are decided like a rasteriser's pixels: a
+//! top-left rule on the projected triangles and "entering counts" along the ray make an
+//! axis-aligned box mesh half-open (its -x, -y, -z faces inside, its +x, +y, +z faces
+//! not), so that two meshes sharing a face never both claim its centres. Primitives count
+//! their whole surface as inside.
 
 use super::{Aabb, Shape, TriMesh};
 use glam::DVec3;
