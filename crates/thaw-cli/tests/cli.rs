@@ -446,3 +446,26 @@ fn run_without_arguments_writes_the_default_scene() {
     assert_eq!(info["complete"], serde_json::Value::Bool(true), "{json}");
     assert_eq!(info["frames"].as_u64(), Some(frames as u64), "{json}");
 }
+
+/// The example of `docs/scene-format.md` is a valid scene (with a mesh beside it).
+#[test]
+fn the_scene_format_example_checks() {
+    let doc_path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../docs/scene-format.md");
+    let doc = std::fs::read_to_string(&doc_path).expect("read docs/scene-format.md");
+    let example = doc
+        .split("```toml\n")
+        .nth(1)
+        .and_then(|rest| rest.split("```").next())
+        .expect("a ```toml block in docs/scene-format.md");
+    let dir = TempDir::new("doc");
+    std::fs::write(dir.path().join("example.toml"), example).expect("write the example");
+    std::fs::copy(
+        corpus_dir().join("meshes").join("tiny-cube.obj"),
+        dir.path().join("cube.obj"),
+    )
+    .expect("copy the mesh");
+    let args = ["check", "example.toml"];
+    let o = thaw_in(dir.path(), &args);
+    assert_eq!(o.status.code(), Some(0), "{}", show(&args, &o));
+    assert!(!stdout(&o).contains("warning"), "{}", show(&args, &o));
+}

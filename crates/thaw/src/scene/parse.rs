@@ -115,6 +115,14 @@ fn in_scene_words(message: &str) -> String {
     ] {
         m = m.replace(serde, scene);
     }
+    // Any other struct (a table added later): drop the Rust type name.
+    while let Some(at) = m.find("expected struct ") {
+        let name_start = at + "expected struct ".len();
+        let name_end = m[name_start..]
+            .find(|c: char| !c.is_alphanumeric() && c != '_')
+            .map_or(m.len(), |k| name_start + k);
+        m.replace_range(at..name_end, "expected a table");
+    }
     m
 }
 
@@ -167,6 +175,14 @@ mod tests {
         ));
         assert!(m.contains("expected a number"), "{m}");
         assert!(!m.contains("f64"), "{m}");
+    }
+
+    #[test]
+    fn unlisted_struct_names_become_tables() {
+        assert_eq!(
+            in_scene_words("invalid type: integer `3`, expected struct NewSpec"),
+            "invalid type: integer `3`, expected a table"
+        );
     }
 
     #[test]
