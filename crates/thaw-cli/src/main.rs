@@ -8,6 +8,7 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use thaw::materials::Phase;
 use thaw::output::{OutputOptions, RunWriter};
+use thaw::render::{self, RenderError};
 use thaw::run::{RunError, frame_count, run_to_end};
 use thaw::scene::{self, BUILTIN_SCENES, DEFAULT_SCENE, Scene};
 use thaw::simulation::DEFAULT_MAX_PARTICLES;
@@ -47,9 +48,35 @@ enum Command {
         /// Refuse scenes with more particles than this.
         #[arg(long, default_value_t = DEFAULT_MAX_PARTICLES)]
         max_particles: u64,
+        /// Do not write DIR/preview.gif and DIR/preview.png at the end.
+        #[arg(long)]
+        no_preview: bool,
         /// Also reconstruct water and ice surface meshes into DIR/surfaces/ (as `thaw surface`).
         #[arg(long)]
         surface: bool,
+    },
+    /// Draw the frames of a run as pictures: DIR/render/frame_NNNNN.png, and a GIF or MP4.
+    Render {
+        /// Output directory of `thaw run` (holding frames/ and scene.toml).
+        dir: PathBuf,
+        /// Colour particles by phase (ice, snow, water, rigid) or by temperature.
+        #[arg(long, value_enum, default_value_t = ColorArg::Phase)]
+        color: ColorArg,
+        /// Picture size in pixels, WIDTHxHEIGHT.
+        #[arg(long, default_value = "1280x720")]
+        size: String,
+        /// Frames to draw: A..B (both included), A.., ..B or N (default: all).
+        #[arg(long)]
+        frames: Option<String>,
+        /// Also write an animated GIF to this file.
+        #[arg(long)]
+        gif: Option<PathBuf>,
+        /// Also write an MP4 video to this file (needs ffmpeg on PATH).
+        #[arg(long)]
+        mp4: Option<PathBuf>,
+        /// No progress bar.
+        #[arg(short, long)]
+        quiet: bool,
     },
     /// Reconstruct triangle meshes of each frame's water and ice: DIR/surfaces/*.ply.
     Surface {
@@ -74,6 +101,15 @@ enum Command {
         /// Name of a built-in scene to print.
         name: Option<String>,
     },
+}
+
+/// How `thaw render` colours particles.
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+enum ColorArg {
+    /// By material state: ice, snow, water, rigid.
+    Phase,
+    /// By temperature, with a legend in °C.
+    Temperature,
 }
 
 /// Exit code for invalid input (scene, mesh, arguments).
@@ -137,6 +173,9 @@ fn exit_code(e: &anyhow::Error) -> u8 {
         if cause.downcast_ref::<InputError>().is_some() {
             return EXIT_INPUT;
         }
+        if let Some(r) = cause.downcast_ref::<RenderError>() {
+            return if r.is_input() { EXIT_INPUT } else { EXIT_RUN };
+        }
     }
     EXIT_RUN
 }
@@ -162,11 +201,30 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             vtk,
             quiet,
             max_particles,
+            no_preview,
             surface,
-        } => run(scene, output, threads, vtk, quiet, max_particles, surface),
+        } => run(
+            scene,
+            output,
+            threads,
+            vtk,
+            quiet,
+            max_particles,
+            !no_preview,
+            surface,
+        ),
         Command::Surface { dir, frames, quiet } => {
             surface_cmd::surface(&dir, frames.as_deref(), quiet)
         }
+        Command::Render {
+            dir,
+            color,
+            size,
+            frames,
+            gif,
+            mp4,
+            quiet,
+        } => render(&dir, color, &size, frames.as_deref(), gif, mp4, quiet),
         Command::Check {
             scene,
             max_particles,
@@ -188,6 +246,7 @@ fn load_scene(arg: &str) -> Result<(Scene, String), SceneError> {
     Ok((scene::builtin_scene(arg)?, arg.to_string()))
 }
 
+#[allow(clippy::too_many_arguments)]
 fn run(
     scene_arg: Option<String>,
     output: Option<PathBuf>,
@@ -195,6 +254,7 @@ fn run(
     vtk: bool,
     quiet: bool,
     max_particles: u64,
+    preview: bool,
     surface: bool,
 ) -> anyhow::Result<()> {
     if threads == Some(0) {
@@ -289,6 +349,97 @@ fn run(
     }
     if surface {
         surface_cmd::surface(&dir, None, quiet)?;
+    }
+    if preview {
+        let started = std::time::Instant::now();
+        match render::write_preview(&dir, &render::PreviewOptions::default()) {
+            Ok(p) => {
+                for w in &p.warnings {
+                    eprintln!("warning: {w}");
+                }
+                if !quiet {
+                    eprintln!(
+                        "pictures: {} (last frame), {} ({} frames) in {:.1} s",
+                        p.png.display(),
+                        p.gif.display(),
+                        p.frames,
+                        started.elapsed().as_secs_f64()
+                    );
+                }
+            }
+            // The run's data is complete; a missing picture is worth a warning, not a
+            // failed run.
+            Err(e) => eprintln!("warning: no preview pictures: {e}"),
+        }
+    }
+    Ok(())
+}
+
+fn render(
+    dir: &Path,
+    color: ColorArg,
+    size: &str,
+    frames: Option<&str>,
+    gif: Option<PathBuf>,
+    mp4: Option<PathBuf>,
+    quiet: bool,
+) -> anyhow::Result<()> {
+    let (width, height) = render::parse_size(size)?;
+    let frames = match frames {
+        Some(f) => f.parse::<render::FrameRange>()?,
+        None => render::FrameRange::default(),
+    };
+    let options = render::RenderOptions {
+        width,
+        height,
+        color: match color {
+            ColorArg::Phase => render::ColorMode::Phase,
+            ColorArg::Temperature => render::ColorMode::Temperature,
+        },
+        frames,
+        png: true,
+        gif,
+        mp4,
+        ..render::RenderOptions::default()
+    };
+    let started = std::time::Instant::now();
+    let bar = (!quiet && std::io::stderr().is_terminal()).then(|| {
+        let b = indicatif::ProgressBar::new(0);
+        b.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{bar:40} frame {pos}/{len}  [{elapsed} elapsed, ETA {eta}]",
+            )
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        );
+        b
+    });
+    let result = render::render_dir(dir, &options, |done, total| {
+        if let Some(b) = &bar {
+            b.set_length(total as u64);
+            b.set_position(done as u64);
+        }
+    });
+    if let Some(b) = &bar {
+        b.finish_and_clear();
+    }
+    let summary = result.with_context(|| format!("cannot render {}", dir.display()))?;
+    for w in &summary.warnings {
+        eprintln!("warning: {w}");
+    }
+    if !quiet {
+        let mut wrote = Vec::new();
+        if let Some(d) = &summary.png_dir {
+            wrote.push(format!("{}/frame_*.png", d.display()));
+        }
+        for p in [&summary.gif, &summary.mp4].into_iter().flatten() {
+            wrote.push(p.display().to_string());
+        }
+        eprintln!(
+            "rendered {} frames in {:.1} s: {}",
+            summary.frames,
+            started.elapsed().as_secs_f64(),
+            wrote.join(", ")
+        );
     }
     Ok(())
 }

@@ -19,6 +19,7 @@ pub mod materials;
 pub mod neighbors;
 pub mod output;
 pub mod particles;
+pub mod render;
 pub mod run;
 pub mod scene;
 pub mod simulation;

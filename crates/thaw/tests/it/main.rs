@@ -3,5 +3,6 @@
 mod geometry;
 mod neighbors;
 mod output;
+mod render;
 mod surface;
 mod thermal;
