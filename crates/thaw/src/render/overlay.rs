@@ -193,6 +193,22 @@ pub fn caption(frame: &ParticleFrame) -> Option<String> {
     Some(text)
 }
 
+/// A length for a label: mm, cm or m.
+fn length(metres: f32) -> String {
+    let (v, unit) = if metres < 0.00999 {
+        (metres * 1000.0, "mm")
+    } else if metres < 0.999 {
+        (metres * 100.0, "cm")
+    } else {
+        (metres, "m")
+    };
+    if (v - v.round()).abs() < 1e-3 {
+        format!("{v:.0} {unit}")
+    } else {
+        format!("{v:.1} {unit}")
+    }
+}
+
 /// Draw the overlays of `r` onto a picture of `frame`.
 pub(crate) fn draw(img: &mut RgbImage, r: &Renderer, frame: &ParticleFrame) {
     match &r.coloring {
@@ -203,6 +219,14 @@ pub(crate) fn draw(img: &mut RgbImage, r: &Renderer, frame: &ParticleFrame) {
         let s = font_scale(img.height());
         let m = 8 * s as i64;
         font::draw_text_shadowed(img, m, m, &text, s, LABEL);
+    }
+    if let Some(tile) = r.ground_tile() {
+        let s = font_scale(img.height());
+        let m = 8 * s as i64;
+        let text = format!("tiles {}", length(tile));
+        let x = img.width() as i64 - m - text_width(&text, s) as i64;
+        let y = img.height() as i64 - m - text_height(s) as i64;
+        font::draw_text_shadowed(img, x, y, &text, s, LABEL);
     }
 }
 
@@ -253,5 +277,11 @@ mod tests {
         assert_eq!(caption(&f).as_deref(), Some("t = 30.0 s"));
         assert_eq!(caption(&ParticleFrame::default()), None);
         assert_eq!(label(-0.0000001, 0.5), "0.0");
+        assert_eq!(length(0.01), "1 cm");
+        assert_eq!(length(0.005), "5 mm");
+        assert_eq!(length(0.02), "2 cm");
+        assert_eq!(length(0.25), "25 cm");
+        assert_eq!(length(2.0), "2 m");
+        assert_eq!(length(0.0025), "2.5 mm");
     }
 }

@@ -491,6 +491,14 @@ impl Renderer {
         }
     }
 
+    /// Edge of the ground's checker tiles, m (a round length, about a quarter of the
+    /// scene's width); `None` without ground.
+    pub fn ground_tile(&self) -> Option<f32> {
+        let (lo, hi) = self.bounds;
+        let extent = Vec2::new(hi.x - lo.x, hi.z - lo.z).max_element().max(1e-6);
+        self.ground.map(|_| nice_length(extent / 4.0))
+    }
+
     fn lights(&self, view: &View) -> Lights {
         let b = view.basis;
         let flat = Vec3::new(b.forward.x, 0.0, b.forward.z)
@@ -595,11 +603,10 @@ impl Renderer {
             ShadowMap::new(frame, self.bounds, g, light, self.particle_radius)
         });
         let (lo, hi) = self.bounds;
-        let extent = Vec2::new(hi.x - lo.x, hi.z - lo.z).max_element().max(1e-6);
         let reach = 0.5 * Vec2::new(hi.x - lo.x, hi.z - lo.z).length().max(1e-6);
         let ground = self.ground.map(|height| Ground {
             height,
-            tile: nice_length(extent / 4.0),
+            tile: self.ground_tile().unwrap_or(1.0),
             centre: Vec2::new(0.5 * (lo.x + hi.x), 0.5 * (lo.z + hi.z)),
             fade_start: 1.5 * reach,
             fade_end: 5.0 * reach,
