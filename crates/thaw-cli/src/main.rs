@@ -23,8 +23,9 @@ mod surface_cmd;
     about = "Simulate ice and snow melting into water"
 )]
 struct Cli {
+    /// Without a command, `thaw` runs the built-in default scene (`thaw run`).
     #[command(subcommand)]
-    command: Command,
+    command: Option<Command>,
 }
 
 #[derive(Subcommand)]
@@ -193,7 +194,19 @@ impl std::fmt::Display for InputError {
 impl std::error::Error for InputError {}
 
 fn dispatch(cli: Cli) -> anyhow::Result<()> {
-    match cli.command {
+    let Some(command) = cli.command else {
+        return run(
+            None,
+            None,
+            None,
+            false,
+            false,
+            DEFAULT_MAX_PARTICLES,
+            true,
+            false,
+        );
+    };
+    match command {
         Command::Run {
             scene,
             output,

@@ -166,12 +166,10 @@ pub fn estimate_particles(shapes: &[Shape], spacing: f64) -> u64 {
         .iter()
         .map(|s| match s {
             Shape::Mesh(m) => grid.count_in(&m.bounds()),
-            _ => {
-                (s.volume_estimate() / spacing.powi(3)).ceil() as u64
-                    + grid.count_in(&s.bounds()) / 8
-            }
+            _ => ((s.volume_estimate() / spacing.powi(3)).ceil() as u64)
+                .saturating_add(grid.count_in(&s.bounds()) / 8),
         })
-        .sum()
+        .fold(0u64, u64::saturating_add)
 }
 
 impl Simulation {

@@ -65,9 +65,10 @@ impl VoxelGrid {
         (0..3)
             .map(|k| {
                 let r = self.index_range(b.min[k], b.max[k]);
-                (*r.end() - *r.start() + 1).max(0) as u64
+                (i128::from(*r.end()) - i128::from(*r.start()) + 1).clamp(0, i128::from(u64::MAX))
+                    as u64
             })
-            .product()
+            .fold(1u64, u64::saturating_mul)
     }
 }
 

@@ -160,10 +160,10 @@ pub(super) fn validate(
         if let Some(f) = r.field_of_view {
             c.range("render.field_of_view", f, 1.0, 170.0, "degrees")?;
         }
-        if let (Some(p), Some(t)) = (r.position, r.target) {
-            if p == t {
-                return Err(c.err("render.target", "must differ from render.position"));
-            }
+        if let (Some(p), Some(t)) = (r.position, r.target)
+            && p == t
+        {
+            return Err(c.err("render.target", "must differ from render.position"));
         }
     }
 
