@@ -398,13 +398,18 @@ fn a_missing_scene_file_is_named_once() {
     assert_eq!(err.matches("os error").count(), 1, "{err}");
 }
 
-/// The README's first command: `thaw run` without arguments in a fresh folder.
+/// The README's first command: `thaw` without arguments in a fresh folder.
 #[test]
 fn run_without_arguments_writes_the_default_scene() {
     let dir = TempDir::new("default");
-    let o = thaw_in(dir.path(), &["run"]);
-    assert_eq!(o.status.code(), Some(0), "{}", show(&["run"], &o));
+    let no_args: [&str; 0] = [];
+    let o = thaw_in(dir.path(), &no_args);
+    assert_eq!(o.status.code(), Some(0), "{}", show(&no_args, &o));
     let out = dir.path().join("out").join("ice-cube");
+    let png = std::fs::read(out.join("preview.png")).expect("read preview.png");
+    assert!(png.starts_with(b"\x89PNG\r\n\x1a\n"), "preview.png is not a PNG");
+    let gif = std::fs::read(out.join("preview.gif")).expect("read preview.gif");
+    assert!(gif.starts_with(b"GIF89a"), "preview.gif is not a GIF");
     let frames = 101;
     for k in 0..frames {
         let f = out.join(format!("frames/particles_{k:05}.ply"));
