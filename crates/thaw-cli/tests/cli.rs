@@ -407,7 +407,10 @@ fn run_without_arguments_writes_the_default_scene() {
     assert_eq!(o.status.code(), Some(0), "{}", show(&no_args, &o));
     let out = dir.path().join("out").join("ice-cube");
     let png = std::fs::read(out.join("preview.png")).expect("read preview.png");
-    assert!(png.starts_with(b"\x89PNG\r\n\x1a\n"), "preview.png is not a PNG");
+    assert!(
+        png.starts_with(b"\x89PNG\r\n\x1a\n"),
+        "preview.png is not a PNG"
+    );
     let gif = std::fs::read(out.join("preview.gif")).expect("read preview.gif");
     assert!(gif.starts_with(b"GIF89a"), "preview.gif is not a GIF");
     let frames = 101;
