@@ -6,10 +6,13 @@ use clap::{Parser, Subcommand};
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+use std::sync::atomic::{AtomicBool, Ordering};
+use thaw::OutputError;
 use thaw::materials::Phase;
-use thaw::output::{OutputOptions, RunWriter};
+use thaw::output::checkpoint::{self, CheckpointError};
+use thaw::output::{self, OutputOptions, RunWriter};
 use thaw::render::{self, RenderError};
-use thaw::run::{RunError, frame_count, run_to_end};
+use thaw::run::{RunControl, RunEnd, RunError, frame_count, run_to_end};
 use thaw::scene::{self, BUILTIN_SCENES, DEFAULT_SCENE, Scene};
 use thaw::simulation::DEFAULT_MAX_PARTICLES;
 use thaw::{SceneError, SetupOptions, SimError, Simulation};
@@ -55,6 +58,16 @@ enum Command {
         /// Also reconstruct water and ice surface meshes into DIR/surfaces/ (as `thaw surface`).
         #[arg(long)]
         surface: bool,
+        /// Write DIR/checkpoint.bin every N frames (default: the scene's
+        /// simulation.checkpoint_every, 10).
+        #[arg(long, value_name = "N")]
+        checkpoint_every: Option<u64>,
+        /// Continue the run in DIR from its last checkpoint.
+        #[arg(long)]
+        resume: bool,
+        /// Write into DIR even if it holds the output of another scene's run.
+        #[arg(long)]
+        force: bool,
     },
     /// Draw the frames of a run as pictures: DIR/render/frame_NNNNN.png, and a GIF or MP4.
     Render {
@@ -117,6 +130,46 @@ enum ColorArg {
 const EXIT_INPUT: u8 = 2;
 /// Exit code for a failure during a run.
 const EXIT_RUN: u8 = 1;
+/// Exit code of a run stopped by Ctrl-C (128 + SIGINT).
+const EXIT_INTERRUPTED: u8 = 130;
+
+/// Set by the Ctrl-C handler; the run stops after the current step.
+static STOP: AtomicBool = AtomicBool::new(false);
+/// True while frames are being computed; Ctrl-C at other times stops at once.
+static STEPPING: AtomicBool = AtomicBool::new(false);
+
+/// Flags of `thaw run` about checkpoints and the output directory.
+#[derive(Clone, Copy, Debug, Default)]
+struct RunFlags {
+    /// Overrides the scene's `checkpoint_every`.
+    checkpoint_every: Option<u64>,
+    /// Continue from DIR/checkpoint.bin.
+    resume: bool,
+    /// Write into a directory holding another scene's run.
+    force: bool,
+}
+
+/// A run stopped by Ctrl-C after writing a checkpoint; the text says how to resume.
+#[derive(Debug)]
+struct Interrupted(String);
+
+impl std::fmt::Display for Interrupted {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for Interrupted {}
+
+/// `s` quoted for a POSIX shell when it holds anything but plain characters.
+fn shell_word(s: &str) -> String {
+    let plain = |c: char| c.is_ascii_alphanumeric() || "-_./:=+,@".contains(c);
+    if !s.is_empty() && s.chars().all(plain) {
+        s.to_string()
+    } else {
+        format!("'{}'", s.replace('\'', "'\\''"))
+    }
+}
 
 fn main() -> ExitCode {
     tracing_subscriber::fmt()
@@ -130,6 +183,10 @@ fn main() -> ExitCode {
     match dispatch(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
+            if let Some(i) = e.downcast_ref::<Interrupted>() {
+                eprintln!("{i}");
+                return ExitCode::from(EXIT_INTERRUPTED);
+            }
             eprintln!("error: {}", describe(&e));
             ExitCode::from(exit_code(&e))
         }
@@ -171,7 +228,9 @@ fn exit_code(e: &anyhow::Error) -> u8 {
         if let Some(RunError::Sim(s)) = cause.downcast_ref::<RunError>() {
             return sim_code(s);
         }
-        if cause.downcast_ref::<InputError>().is_some() {
+        if cause.downcast_ref::<InputError>().is_some()
+            || cause.downcast_ref::<CheckpointError>().is_some()
+        {
             return EXIT_INPUT;
         }
         if let Some(r) = cause.downcast_ref::<RenderError>() {
@@ -204,6 +263,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             DEFAULT_MAX_PARTICLES,
             true,
             false,
+            RunFlags::default(),
         );
     };
     match command {
@@ -216,6 +276,9 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             max_particles,
             no_preview,
             surface,
+            checkpoint_every,
+            resume,
+            force,
         } => run(
             scene,
             output,
@@ -225,6 +288,11 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             max_particles,
             !no_preview,
             surface,
+            RunFlags {
+                checkpoint_every,
+                resume,
+                force,
+            },
         ),
         Command::Surface { dir, frames, quiet } => {
             surface_cmd::surface(&dir, frames.as_deref(), quiet)
@@ -269,6 +337,7 @@ fn run(
     max_particles: u64,
     preview: bool,
     surface: bool,
+    flags: RunFlags,
 ) -> anyhow::Result<()> {
     if threads == Some(0) {
         return Err(InputError("--threads must be at least 1".into()).into());
@@ -294,6 +363,10 @@ fn run(
     sim.check_time_step()?;
     let s = &sim.scene.file.simulation;
     let frames = frame_count(s.duration, s.frame_rate);
+    let checkpoint_every = flags.checkpoint_every.unwrap_or(s.checkpoint_every);
+    if checkpoint_every == 0 {
+        return Err(InputError("--checkpoint-every must be at least 1".into()).into());
+    }
     if !quiet {
         eprintln!(
             "thaw {}: {} ({} particles, {} frames over {} s) -> {}",
@@ -305,7 +378,48 @@ fn run(
             dir.display()
         );
     }
-    let mut writer = RunWriter::create(&dir, &sim, OutputOptions { vtk })?;
+    let options = OutputOptions { vtk };
+    let mut writer = if flags.resume {
+        let state = checkpoint::read(&dir, &sim.scene)?;
+        let writer_state = sim.restore(state)?;
+        let writer = RunWriter::resume(&dir, options, writer_state);
+        if !quiet {
+            eprintln!(
+                "resuming from the checkpoint at t = {} s ({} frames written)",
+                sim.time,
+                writer.frames()
+            );
+        }
+        writer
+    } else {
+        if !flags.force {
+            output::check_output_dir(&dir, &sim.scene).map_err(|e| match e {
+                OutputError::Format { .. } => anyhow::Error::from(InputError(e.to_string())),
+                e => e.into(),
+            })?;
+        }
+        let stale = dir.join(checkpoint::CHECKPOINT_FILE);
+        match std::fs::remove_file(&stale) {
+            Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                return Err(anyhow::Error::from(e)
+                    .context(format!("cannot remove the old {}", stale.display())));
+            }
+            _ => {}
+        }
+        RunWriter::create(&dir, &sim, options)?
+    };
+    if let Err(e) = ctrlc::set_handler(|| {
+        // Outside the time loop, or a second Ctrl-C while the step finishes: stop at once.
+        if !STEPPING.load(Ordering::SeqCst) || STOP.swap(true, Ordering::SeqCst) {
+            std::process::exit(i32::from(EXIT_INTERRUPTED));
+        }
+    }) {
+        tracing::warn!("no Ctrl-C handler, Ctrl-C will not write a checkpoint: {e}");
+    }
+    let control = RunControl {
+        checkpoint_every,
+        stop: Some(&STOP),
+    };
     let bar = if !quiet && std::io::stderr().is_terminal() {
         let b = indicatif::ProgressBar::new(frames);
         b.set_style(
@@ -318,16 +432,29 @@ fn run(
     } else {
         None
     };
-    let result = run_to_end(&mut sim, &mut writer, |st, _| {
+    STEPPING.store(true, Ordering::SeqCst);
+    let result = run_to_end(&mut sim, &mut writer, &control, |st, _| {
         if let Some(b) = &bar {
             b.set_position(st.frame + 1);
             b.set_message(format!("{:.3} s, {} water", st.time, st.water));
         }
     });
+    STEPPING.store(false, Ordering::SeqCst);
     if let Some(b) = &bar {
         b.finish_and_clear();
     }
-    result.with_context(|| format!("run of {} stopped", sim.scene.origin))?;
+    let end = result.with_context(|| format!("run of {} stopped", sim.scene.origin))?;
+    if let RunEnd::Stopped { frames } = end {
+        return Err(Interrupted(format!(
+            "interrupted at t = {} s after {frames} frames; the state is saved in {}.\n\
+             Continue with: thaw run {} -o {} --resume",
+            sim.time,
+            dir.join(checkpoint::CHECKPOINT_FILE).display(),
+            shell_word(&arg),
+            shell_word(&dir.display().to_string()),
+        ))
+        .into());
+    }
     let wall = started.elapsed().as_secs_f64();
     let stages: serde_json::Map<String, serde_json::Value> = thaw::simulation::Stage::ALL
         .iter()

@@ -16,7 +16,7 @@ pub mod flags {
 ///
 /// Thermal state is the specific enthalpy `enthalpy` (J/kg); `temperature` and `beta` are
 /// derived from it after every thermal step and kept for output and neighbours.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Particles {
     /// Position, m.
     pub position: Vec<DVec3>,

@@ -5,6 +5,7 @@ use crate::error::{OutputError, SimError};
 use crate::output::RunWriter;
 use crate::simulation::Simulation;
 use crate::stats::FrameStats;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 /// Errors of a run: the simulation failed, or its output could not be written.
 #[derive(Debug, thiserror::Error)]
@@ -20,16 +21,46 @@ pub fn frame_count(duration: f64, frame_rate: f64) -> u64 {
     (duration * frame_rate + 1e-9).floor() as u64 + 1
 }
 
-/// Run `sim` to the end of its scene's duration, writing every frame. `on_frame` is called
-/// after each frame is written (for progress display).
+/// How a run is driven beyond its scene: checkpoints and an external stop request.
+#[derive(Clone, Copy, Debug)]
+pub struct RunControl<'a> {
+    /// Write a checkpoint after every this many frames (and after the last); 0 for none.
+    pub checkpoint_every: u64,
+    /// When set (by a Ctrl-C handler, say), the run stops after the current step, writes a
+    /// checkpoint and returns [`RunEnd::Stopped`].
+    pub stop: Option<&'a AtomicBool>,
+}
+
+/// How a run ended without error.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum RunEnd {
+    /// Every frame was written.
+    Complete,
+    /// Stopped on request; a checkpoint of the state after the last step was written.
+    /// `frames` frames had been written.
+    Stopped { frames: u64 },
+}
+
+/// Run `sim` to the end of its scene's duration, writing every frame and the checkpoints
+/// `control` asks for. `on_frame` is called after each frame is written (for progress
+/// display). A writer resumed from a checkpoint continues at its next frame.
 pub fn run_to_end(
     sim: &mut Simulation,
     writer: &mut RunWriter,
+    control: &RunControl<'_>,
     mut on_frame: impl FnMut(&FrameStats, u64),
-) -> Result<(), RunError> {
+) -> Result<RunEnd, RunError> {
     let s = &sim.scene.file.simulation;
     let rate = s.frame_rate;
     let frames = frame_count(s.duration, rate);
+    let every = control.checkpoint_every;
+    let stop_requested = || control.stop.is_some_and(|f| f.load(Ordering::SeqCst));
+    let stop = |sim: &Simulation, writer: &RunWriter| -> Result<RunEnd, RunError> {
+        writer.write_checkpoint(sim)?;
+        Ok(RunEnd::Stopped {
+            frames: writer.frames(),
+        })
+    };
     let first = writer.frames();
     if first == 0 {
         let st = sim.stats(0);
@@ -37,6 +68,9 @@ pub fn run_to_end(
         on_frame(&st, frames);
     }
     for k in first.max(1)..frames {
+        if stop_requested() {
+            return stop(sim, writer);
+        }
         let target = k as f64 / rate;
         loop {
             let remaining = target - sim.time;
@@ -45,10 +79,16 @@ pub fn run_to_end(
                 break;
             }
             sim.step(remaining)?;
+            if stop_requested() {
+                return stop(sim, writer);
+            }
         }
         let st = sim.stats(k);
         writer.write_frame(sim, &st)?;
         on_frame(&st, frames);
+        if every > 0 && (k % every == 0 || k + 1 == frames) {
+            writer.write_checkpoint(sim)?;
+        }
     }
-    Ok(())
+    Ok(RunEnd::Complete)
 }

@@ -15,6 +15,7 @@ use crate::geometry::{Shape, TriMesh, VoxelGrid, voxelize_scene};
 use crate::kernels::CubicSpline;
 use crate::materials::Phase;
 use crate::neighbors::{NeighborList, morton_order};
+use crate::output::checkpoint::{CheckpointError, CheckpointState, WriterState};
 use crate::particles::{Particles, flags};
 use crate::scene::{Scene, ShapeKind};
 use crate::stats::FrameStats;
@@ -363,6 +364,7 @@ impl Simulation {
         self.update_densities();
 
         let t0 = Instant::now();
+        self.heat.update_rates(&self.particles, &self.neighbors);
         let dt_th = self.check_time_step()?;
         let n_sub = (dt / dt_th).ceil().max(1.0) as usize;
         let sub = dt / n_sub as f64;
@@ -402,6 +404,62 @@ impl Simulation {
             )));
         }
         Ok(())
+    }
+
+    /// The state a checkpoint stores, with the writer's `writer` state.
+    pub fn checkpoint_state(&self, writer: WriterState) -> CheckpointState {
+        CheckpointState {
+            particles: self.particles.clone(),
+            time: self.time,
+            steps: self.steps,
+            thermal_substeps: self.thermal_substeps,
+            heat_totals: self.heat.totals,
+            writer,
+        }
+    }
+
+    /// Continue from a checkpoint of this scene: take its particles, clocks and heat totals,
+    /// and rebuild neighbour lists and caches from them. The particles are already in Morton
+    /// order, and the stable sort keeps that order, so the next step is the one the
+    /// interrupted run would have taken. Returns the writer's state.
+    pub fn restore(&mut self, state: CheckpointState) -> Result<WriterState, CheckpointError> {
+        let p = &state.particles;
+        let n = p.len();
+        let lengths = [
+            p.velocity.len(),
+            p.mass.len(),
+            p.volume.len(),
+            p.density.len(),
+            p.enthalpy.len(),
+            p.temperature.len(),
+            p.beta.len(),
+            p.phase.len(),
+            p.snow_content.len(),
+            p.body.len(),
+            p.object.len(),
+            p.flags.len(),
+            p.id.len(),
+        ];
+        let objects = self.scene.file.objects.len();
+        if n != self.particles.len()
+            || lengths.iter().any(|&l| l != n)
+            || p.object.iter().any(|&o| o as usize >= objects)
+        {
+            return Err(CheckpointError::Inconsistent(format!(
+                "it holds {n} particles (or arrays of other lengths), {} makes {}",
+                self.scene.origin,
+                self.particles.len()
+            )));
+        }
+        self.particles = state.particles;
+        self.time = state.time;
+        self.steps = state.steps;
+        self.thermal_substeps = state.thermal_substeps;
+        self.heat.totals = state.heat_totals;
+        self.positions_changed = true;
+        self.update_neighbors();
+        self.update_densities();
+        Ok(state.writer)
     }
 
     /// Statistics of the current state.

@@ -6,9 +6,11 @@
 //! - `DIR/particles.pvd` (with `--vtk`): the frame series with simulated times;
 //! - `DIR/stats.csv`: one row per frame ([`crate::stats::STATS_COLUMNS`]);
 //! - `DIR/scene.toml`: the scene as run, defaults written out;
-//! - `DIR/run.json`: thaw version, threads, wall time, counts.
+//! - `DIR/run.json`: thaw version, threads, wall time, counts;
+//! - `DIR/checkpoint.bin`: the state at the latest checkpoint ([`checkpoint`]).
 
 pub mod atomic;
+pub mod checkpoint;
 pub mod ply;
 pub mod vtk;
 
@@ -16,6 +18,7 @@ use crate::error::OutputError;
 use crate::simulation::Simulation;
 use crate::stats::{FrameStats, STATS_COLUMNS};
 use atomic::{create_dir, write_atomic};
+use checkpoint::{CHECKPOINT_FILE, WriterState};
 use std::path::{Path, PathBuf};
 
 /// Options of a run's output.
@@ -28,6 +31,42 @@ pub struct OutputOptions {
 /// File name of frame `n` with the given extension.
 pub fn frame_file_name(n: u64, ext: &str) -> String {
     format!("particles_{n:05}.{ext}")
+}
+
+/// Start of the `scene.toml` comment line naming the run ([`checkpoint::scene_hash`]).
+const RUN_ID_PREFIX: &str = "# run id ";
+
+/// Check that `dir` holds no run of a scene other than `scene`: its `scene.toml`, if any,
+/// must carry the same run id. `Ok` for a missing or empty directory.
+pub fn check_output_dir(dir: &Path, scene: &crate::scene::Scene) -> Result<(), OutputError> {
+    let path = dir.join("scene.toml");
+    let text = match std::fs::read_to_string(&path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
+        Err(source) => return Err(OutputError::Read { path, source }),
+    };
+    let want = format!("{:016x}", checkpoint::scene_hash(scene));
+    let found = text
+        .lines()
+        .take_while(|l| l.starts_with('#'))
+        .find_map(|l| l.strip_prefix(RUN_ID_PREFIX));
+    if found == Some(want.as_str()) {
+        return Ok(());
+    }
+    let from = text
+        .lines()
+        .next()
+        .and_then(|l| l.split(" from ").nth(1))
+        .and_then(|l| l.split(", every default").next())
+        .unwrap_or("an unknown scene");
+    Err(OutputError::Format {
+        path,
+        message: format!(
+            "the directory holds the output of another run ({from}, other scene values or \
+             another thaw version); choose another output directory with -o, or pass \
+             --force to overwrite it"
+        ),
+    })
 }
 
 /// Writes a run's output directory frame by frame.
@@ -49,9 +88,10 @@ impl RunWriter {
         create_dir(&dir.join("frames"))?;
         let mut scene = String::new();
         scene.push_str(&format!(
-            "# scene as run by thaw {} from {}, every default written out\n",
+            "# scene as run by thaw {} from {}, every default written out\n{RUN_ID_PREFIX}{:016x}\n",
             crate::VERSION,
-            sim.scene.origin
+            sim.scene.origin,
+            checkpoint::scene_hash(&sim.scene)
         ));
         scene.push_str(&sim.scene.to_toml());
         write_atomic(&dir.join("scene.toml"), scene.as_bytes())?;
@@ -64,6 +104,39 @@ impl RunWriter {
             pvd: Vec::new(),
             frames: 0,
         })
+    }
+
+    /// Continue a run in `dir` from a checkpoint's writer state (the files of frames
+    /// before `state.frames` are kept; later ones are rewritten).
+    pub fn resume(dir: &Path, options: OutputOptions, state: WriterState) -> RunWriter {
+        RunWriter {
+            dir: dir.to_path_buf(),
+            options,
+            csv: state.csv,
+            pvd: state.pvd,
+            frames: state.frames,
+        }
+    }
+
+    /// What the writer has accumulated, for a checkpoint.
+    pub fn state(&self) -> WriterState {
+        WriterState {
+            frames: self.frames,
+            csv: self.csv.clone(),
+            pvd: self.pvd.clone(),
+        }
+    }
+
+    /// Write `DIR/checkpoint.bin` atomically: the simulation's state and this writer's.
+    pub fn write_checkpoint(&self, sim: &Simulation) -> Result<(), OutputError> {
+        let path = self.dir.join(CHECKPOINT_FILE);
+        let state = sim.checkpoint_state(self.state());
+        let bytes =
+            checkpoint::encode(&sim.scene, &state).map_err(|message| OutputError::Format {
+                path: path.clone(),
+                message,
+            })?;
+        write_atomic(&path, &bytes)
     }
 
     /// Output directory.

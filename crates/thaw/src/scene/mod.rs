@@ -83,6 +83,9 @@ pub struct SimulationSpec {
     /// Smallest acceptable time step, s: parameters that need a smaller one are rejected
     /// with the parameter that causes it. Default 1e-6; > 0.
     pub min_time_step: f64,
+    /// `thaw run` writes a checkpoint (`DIR/checkpoint.bin`) every this many frames, to
+    /// resume from with `--resume`. Does not change results. Default 10; >= 1.
+    pub checkpoint_every: u64,
 }
 
 impl Default for SimulationSpec {
@@ -99,6 +102,7 @@ impl Default for SimulationSpec {
             heat_support: 3.0,
             max_time_step: 0.005,
             min_time_step: 1e-6,
+            checkpoint_every: 10,
         }
     }
 }

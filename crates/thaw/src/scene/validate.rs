@@ -123,6 +123,12 @@ pub(super) fn validate(
             ),
         ));
     }
+    if s.checkpoint_every < 1 {
+        return Err(c.err(
+            "simulation.checkpoint_every",
+            "must be at least 1 (frames between checkpoints)",
+        ));
+    }
     let frames = s.duration * s.frame_rate;
     if frames > MAX_FRAMES {
         return Err(c.err(

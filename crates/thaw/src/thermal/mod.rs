@@ -31,7 +31,7 @@ pub const CONDUCTION_SAFETY: f64 = 0.4;
 pub const NEWTON_SAFETY: f64 = 0.25;
 
 /// Cumulative heat, J, since t = 0 (thermal clock).
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct HeatTotals {
     /// From the air into the particles.
     pub air: f64,
@@ -106,6 +106,9 @@ pub struct HeatModel {
     work: Vec<Powers>,
     /// Stability rates from the latest pass: max conduction rate, its particle; Newton.
     max_rates: (f64, usize, f64, usize),
+    /// True when a phase changed after `max_rates` were computed, so they no longer
+    /// describe the current materials.
+    rates_stale: bool,
 }
 
 /// Powers into one particle and its stability rates.
@@ -141,6 +144,7 @@ impl HeatModel {
             areas: ExposedAreas::default(),
             work: Vec::new(),
             max_rates: (0.0, 0, 0.0, 0),
+            rates_stale: true,
         }
     }
 
@@ -183,6 +187,16 @@ impl HeatModel {
         );
         self.work.resize(p.len(), Powers::default());
         self.compute_powers(p, nl, 0.0);
+    }
+
+    /// Recompute the stability rates behind [`HeatModel::time_step_limit`] if a phase
+    /// changed since they were computed. The rates depend only on the particles' materials,
+    /// masses, volumes and positions, so afterwards they are exactly those of the current
+    /// state, however it was reached (a resumed run picks the same thermal step).
+    pub fn update_rates(&mut self, p: &Particles, nl: &NeighborList) {
+        if self.rates_stale {
+            self.compute_powers(p, nl, 0.0);
+        }
     }
 
     fn ground_htc(&self, pr: &MaterialProperties) -> f64 {
@@ -299,6 +313,7 @@ impl HeatModel {
             }
         }
         self.max_rates = m;
+        self.rates_stale = false;
         self.work = work;
     }
 
@@ -347,6 +362,7 @@ impl HeatModel {
             })
             .collect();
         let mut report = PhaseChanges::default();
+        self.rates_stale |= !changes.is_empty();
         for (i, next) in changes {
             if next == Phase::Water {
                 report.melted += 1;

@@ -1,5 +1,6 @@
 //! The library's integration tests, one binary with a module per subsystem.
 
+mod checkpoint;
 mod geometry;
 mod neighbors;
 mod output;
