@@ -3,6 +3,7 @@
 
 use crate::error::{OutputError, SimError};
 use crate::output::RunWriter;
+use crate::output::checkpoint::CHECKPOINT_FILE;
 use crate::simulation::Simulation;
 use crate::stats::FrameStats;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -55,7 +56,7 @@ pub fn run_to_end(
     let frames = frame_count(s.duration, rate);
     let every = control.checkpoint_every;
     let stop_requested = || control.stop.is_some_and(|f| f.load(Ordering::SeqCst));
-    let stop = |sim: &Simulation, writer: &RunWriter| -> Result<RunEnd, RunError> {
+    let stop = |sim: &Simulation, writer: &mut RunWriter| -> Result<RunEnd, RunError> {
         writer.write_checkpoint(sim)?;
         Ok(RunEnd::Stopped {
             frames: writer.frames(),
@@ -78,7 +79,26 @@ pub fn run_to_end(
                 sim.time = target;
                 break;
             }
-            sim.step(remaining)?;
+            sim.step(remaining).map_err(|e| match e {
+                SimError::Unstable(m) => SimError::Unstable(format!(
+                    "unstable while computing frame {k}: {m}. Frames 0 to {} in {} are \
+                     complete; {}",
+                    k - 1,
+                    writer.dir().join("frames").display(),
+                    match writer.checkpoint_time() {
+                        Some(t) => format!(
+                            "{} (t = {t} s) is kept",
+                            writer.dir().join(CHECKPOINT_FILE).display()
+                        ),
+                        None if first > 0 => format!(
+                            "{} (the one this run resumed from) is kept",
+                            writer.dir().join(CHECKPOINT_FILE).display()
+                        ),
+                        None => "no checkpoint was written yet".to_string(),
+                    }
+                )),
+                e => e,
+            })?;
             if stop_requested() {
                 return stop(sim, writer);
             }

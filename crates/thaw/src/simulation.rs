@@ -375,7 +375,7 @@ impl Simulation {
             changes.frozen += c.frozen;
         }
         self.stage_times.add(Stage::Heat, t0);
-        self.check_finite()?;
+        self.check_thermal_state(sub, dt_th)?;
 
         self.time += dt;
         self.steps += 1;
@@ -387,23 +387,79 @@ impl Simulation {
         })
     }
 
-    /// Stop on non-finite thermal state, naming the particle.
-    fn check_finite(&self) -> Result<(), SimError> {
+    /// The temperatures a sound run stays within, K: those of the scene (air, ground,
+    /// objects) widened on each side by ten times their spread, and by at least 100 K, and
+    /// never below 0 K. Conduction and exchange move temperatures between the scene's (up to
+    /// small overshoots of the explicit update), so a particle outside has blown up.
+    pub fn temperature_bounds(&self) -> (f64, f64) {
+        let f = &self.scene.file;
+        let temps = f
+            .objects
+            .iter()
+            .map(|o| o.temperature)
+            .chain([f.air.temperature])
+            .chain(f.ground.as_ref().map(|g| g.temperature));
+        let (lo, hi) = temps.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), t| {
+            (lo.min(t), hi.max(t))
+        });
+        let margin = (10.0 * (hi - lo)).max(100.0);
+        ((lo - margin).max(0.0), hi + margin)
+    }
+
+    /// Stop on a non-finite enthalpy or temperature, or a temperature outside
+    /// [`Simulation::temperature_bounds`], naming the quantity, the particle and the likely
+    /// cause. `sub` is the thermal sub-step just taken and `limit` its stability limit, s.
+    fn check_thermal_state(&self, sub: f64, limit: f64) -> Result<(), SimError> {
         let p = &self.particles;
-        if let Some(i) = (0..p.len())
-            .into_par_iter()
-            .find_first(|&i| !p.enthalpy[i].is_finite() || !p.temperature[i].is_finite())
-        {
-            return Err(SimError::Unstable(format!(
-                "at t = {:.6} s particle {} ({} of {}) has a non-finite temperature; \
-                 the thermal step is likely too large for the material parameters",
-                self.time,
-                p.id[i],
-                p.phase[i].name(),
-                self.scene.object_name(p.object[i] as usize)
-            )));
-        }
-        Ok(())
+        let (lo, hi) = self.temperature_bounds();
+        let bad = |i: usize| {
+            let t = p.temperature[i];
+            !p.enthalpy[i].is_finite() || !t.is_finite() || t < lo || t > hi
+        };
+        let Some(i) = (0..p.len()).into_par_iter().find_first(|&i| bad(i)) else {
+            return Ok(());
+        };
+        let (quantity, value) = if !p.enthalpy[i].is_finite() {
+            ("specific enthalpy", format!("{} J/kg", p.enthalpy[i]))
+        } else if !p.temperature[i].is_finite() {
+            ("temperature", format!("{} K", p.temperature[i]))
+        } else {
+            (
+                "temperature",
+                format!(
+                    "{} K, outside the {lo:.2} to {hi:.2} K that heat exchange between the \
+                     scene's temperatures can plausibly reach",
+                    p.temperature[i]
+                ),
+            )
+        };
+        let x = p.position[i];
+        let s = &self.scene.file.simulation;
+        let cause = if sub > limit {
+            format!(
+                "the thermal step {sub:.3e} s exceeds the stable {limit:.3e} s; lower \
+                 max_time_step or thermal_time_scale"
+            )
+        } else {
+            format!(
+                "the thermal step {sub:.3e} s was within its stability limit {limit:.3e} s, so \
+                 an extreme parameter: thermal_time_scale = {}, air temperature {} K, ground \
+                 temperature, or a [materials] override (conductivity, specific_heat, \
+                 heat_transfer_coefficient)",
+                s.thermal_time_scale, self.scene.file.air.temperature
+            )
+        };
+        Err(SimError::Unstable(format!(
+            "at t = {:.6} s the {quantity} of particle {} ({} of {}, at ({:.4}, {:.4}, {:.4}) m) \
+             is {value}; likely cause: {cause}",
+            self.time,
+            p.id[i],
+            p.phase[i].name(),
+            self.scene.object_name(p.object[i] as usize),
+            x.x,
+            x.y,
+            x.z
+        )))
     }
 
     /// The state a checkpoint stores, with the writer's `writer` state.

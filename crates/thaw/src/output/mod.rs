@@ -76,6 +76,8 @@ pub struct RunWriter {
     csv: String,
     pvd: Vec<(f64, String)>,
     frames: u64,
+    /// Simulated time of the checkpoint this writer wrote last, s.
+    checkpoint_time: Option<f64>,
 }
 
 impl RunWriter {
@@ -103,6 +105,7 @@ impl RunWriter {
             csv,
             pvd: Vec::new(),
             frames: 0,
+            checkpoint_time: None,
         })
     }
 
@@ -115,6 +118,7 @@ impl RunWriter {
             csv: state.csv,
             pvd: state.pvd,
             frames: state.frames,
+            checkpoint_time: None,
         }
     }
 
@@ -127,8 +131,13 @@ impl RunWriter {
         }
     }
 
+    /// Simulated time of the last checkpoint this writer wrote, s (`None` before the first).
+    pub fn checkpoint_time(&self) -> Option<f64> {
+        self.checkpoint_time
+    }
+
     /// Write `DIR/checkpoint.bin` atomically: the simulation's state and this writer's.
-    pub fn write_checkpoint(&self, sim: &Simulation) -> Result<(), OutputError> {
+    pub fn write_checkpoint(&mut self, sim: &Simulation) -> Result<(), OutputError> {
         let path = self.dir.join(CHECKPOINT_FILE);
         let state = sim.checkpoint_state(self.state());
         let bytes =
@@ -136,7 +145,9 @@ impl RunWriter {
                 path: path.clone(),
                 message,
             })?;
-        write_atomic(&path, &bytes)
+        write_atomic(&path, &bytes)?;
+        self.checkpoint_time = Some(sim.time);
+        Ok(())
     }
 
     /// Output directory.

@@ -2,6 +2,7 @@
 
 mod checkpoint;
 mod geometry;
+mod instability;
 mod neighbors;
 mod output;
 mod render;
