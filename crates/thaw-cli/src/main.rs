@@ -382,7 +382,17 @@ fn run(
     let mut writer = if flags.resume {
         let state = checkpoint::read(&dir, &sim.scene)?;
         let writer_state = sim.restore(state)?;
-        let writer = RunWriter::resume(&dir, options, writer_state);
+        // Frame 0 always enters particles.pvd when VTK output is on: keep the run's choice.
+        let vtk_before = !writer_state.pvd.is_empty();
+        if vtk_before != vtk {
+            eprintln!(
+                "warning: the run in {} was started {} --vtk; resuming it the same way",
+                dir.display(),
+                if vtk_before { "with" } else { "without" }
+            );
+        }
+        let options = OutputOptions { vtk: vtk_before };
+        let writer = RunWriter::resume(&dir, options, writer_state)?;
         if !quiet {
             eprintln!(
                 "resuming from the checkpoint at t = {} s ({} frames written)",

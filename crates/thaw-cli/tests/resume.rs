@@ -201,6 +201,9 @@ fn killed_or_interrupted_runs_resume_to_identical_output() {
             !out.join("run.json").exists(),
             "killed at frame {frame}: the run was already complete"
         );
+        // What a kill in the middle of an atomic write leaves: resuming removes it.
+        std::fs::write(out.join("frames/.particles_00030.ply.tmp99999"), b"partial")
+            .expect("write a stale temporary file");
         run_ok(&scene, &out, &["--resume"]);
         assert_same_output(&reference, &out, &format!("killed after frame {frame}"));
     }

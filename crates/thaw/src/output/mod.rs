@@ -17,7 +17,7 @@ pub mod vtk;
 use crate::error::OutputError;
 use crate::simulation::Simulation;
 use crate::stats::{FrameStats, STATS_COLUMNS};
-use atomic::{create_dir, write_atomic};
+use atomic::{create_dir, remove_stale_temps, write_atomic};
 use checkpoint::{CHECKPOINT_FILE, WriterState};
 use std::path::{Path, PathBuf};
 
@@ -88,6 +88,8 @@ impl RunWriter {
         options: OutputOptions,
     ) -> Result<RunWriter, OutputError> {
         create_dir(&dir.join("frames"))?;
+        remove_stale_temps(dir)?;
+        remove_stale_temps(&dir.join("frames"))?;
         let mut scene = String::new();
         scene.push_str(&format!(
             "# scene as run by thaw {} from {}, every default written out\n{RUN_ID_PREFIX}{:016x}\n",
@@ -110,16 +112,24 @@ impl RunWriter {
     }
 
     /// Continue a run in `dir` from a checkpoint's writer state (the files of frames
-    /// before `state.frames` are kept; later ones are rewritten).
-    pub fn resume(dir: &Path, options: OutputOptions, state: WriterState) -> RunWriter {
-        RunWriter {
+    /// before `state.frames` are kept; later ones are rewritten), removing the temporary
+    /// files of writes the interruption cut short.
+    pub fn resume(
+        dir: &Path,
+        options: OutputOptions,
+        state: WriterState,
+    ) -> Result<RunWriter, OutputError> {
+        create_dir(&dir.join("frames"))?;
+        remove_stale_temps(dir)?;
+        remove_stale_temps(&dir.join("frames"))?;
+        Ok(RunWriter {
             dir: dir.to_path_buf(),
             options,
             csv: state.csv,
             pvd: state.pvd,
             frames: state.frames,
             checkpoint_time: None,
-        }
+        })
     }
 
     /// What the writer has accumulated, for a checkpoint.
