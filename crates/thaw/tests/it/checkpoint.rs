@@ -132,3 +132,29 @@ fn another_scenes_checkpoint_is_refused_naming_the_scene() {
         other => panic!("expected OtherScene, got {other:?}"),
     }
 }
+
+#[test]
+fn a_checkpoint_of_another_thaw_version_or_format_is_refused_naming_it() {
+    let scene = melt_scene(330.0);
+    let sim = Simulation::new(scene.clone(), &SetupOptions::default()).unwrap();
+    let good = state_bytes(&sim);
+    // Header: 16 bytes of magic, the format (u32), the scene hash (u64), the length of the
+    // version text (u32), then "thaw X.Y.Z".
+    let mut other_version = good.clone();
+    other_version[32 + "thaw ".len()] = b'9';
+    let mut other_format = good.clone();
+    other_format[16] = other_format[16].wrapping_add(1);
+    for (bytes, want) in [
+        (other_version, "thaw 9"),
+        (other_format, "checkpoint format"),
+    ] {
+        match checkpoint::decode(Path::new("c.bin"), &scene, &bytes) {
+            Err(e @ CheckpointError::Version { .. }) => {
+                let text = e.to_string();
+                assert!(text.contains(want), "{text}");
+                assert!(text.contains(thaw::VERSION), "{text}");
+            }
+            other => panic!("expected Version, got {other:?}"),
+        }
+    }
+}
