@@ -96,8 +96,9 @@ fn decode(ty: &str, b: &[u8]) -> f64 {
     }
 }
 
-/// Read the `vertex` element of a binary little-endian PLY file with scalar properties.
-pub fn read_ply(path: &Path) -> Result<PlyTable, OutputError> {
+/// Read a PLY file: its bytes, the length of its header (up to and including
+/// `end_header`), and the header text, checked to start with `ply`.
+pub(crate) fn read_header(path: &Path) -> Result<(Vec<u8>, usize, String), OutputError> {
     let bytes = std::fs::read(path).map_err(|source| OutputError::Read {
         path: path.to_path_buf(),
         source,
@@ -112,11 +113,23 @@ pub fn read_ply(path: &Path) -> Result<PlyTable, OutputError> {
         .position(|w| w == end)
         .ok_or_else(|| bad("no end_header line: not a PLY file"))?
         + end.len();
-    let header = std::str::from_utf8(&bytes[..hdr_end]).map_err(|_| bad("header is not text"))?;
-    let mut lines = header.lines();
-    if lines.next() != Some("ply") {
+    let header = std::str::from_utf8(&bytes[..hdr_end])
+        .map_err(|_| bad("header is not text"))?
+        .to_string();
+    if header.lines().next() != Some("ply") {
         return Err(bad("does not start with 'ply'"));
     }
+    Ok((bytes, hdr_end, header))
+}
+
+/// Read the `vertex` element of a binary little-endian PLY file with scalar properties.
+pub fn read_ply(path: &Path) -> Result<PlyTable, OutputError> {
+    let (bytes, hdr_end, header) = read_header(path)?;
+    let bad = |m: &str| OutputError::Format {
+        path: path.to_path_buf(),
+        message: m.to_string(),
+    };
+    let lines = header.lines().skip(1);
     let mut table = PlyTable::default();
     let mut props: Vec<(String, String)> = Vec::new();
     let mut in_vertex = false;

@@ -21,6 +21,7 @@
 
 use super::SurfaceMesh;
 use crate::error::OutputError;
+use crate::output::ply::read_header;
 use std::path::Path;
 
 /// Vertex property names, in file order; all `float`.
@@ -60,25 +61,12 @@ pub fn encode_surface(mesh: &SurfaceMesh, comment: &str) -> Vec<u8> {
 /// Read a surface mesh written by [`encode_surface`] (the vertex properties of
 /// [`VERTEX_PROPERTIES`], all `float`, and triangles as `list uchar int`).
 pub fn read_surface(path: &Path) -> Result<SurfaceMesh, OutputError> {
-    let bytes = std::fs::read(path).map_err(|source| OutputError::Read {
-        path: path.to_path_buf(),
-        source,
-    })?;
+    let (bytes, hdr_end, header) = read_header(path)?;
     let bad = |m: &str| OutputError::Format {
         path: path.to_path_buf(),
         message: m.to_string(),
     };
-    let end = b"end_header\n";
-    let hdr_end = bytes
-        .windows(end.len())
-        .position(|w| w == end)
-        .ok_or_else(|| bad("no end_header line: not a PLY file"))?
-        + end.len();
-    let header = std::str::from_utf8(&bytes[..hdr_end]).map_err(|_| bad("header is not text"))?;
-    let mut lines = header.lines();
-    if lines.next() != Some("ply") {
-        return Err(bad("does not start with 'ply'"));
-    }
+    let lines = header.lines().skip(1);
     let (mut nv, mut nf) = (None, None);
     let mut props = Vec::new();
     let mut face_list = None;
