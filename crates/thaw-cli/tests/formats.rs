@@ -10,6 +10,9 @@ use std::process::{Command, Output};
 use thaw::output::ply::read_ply;
 use thaw::surface::mesh_io::read_surface;
 
+mod common;
+use common::TempDir;
+
 const THAW: &str = env!("CARGO_BIN_EXE_thaw");
 
 /// A 6x6x6 ice box beside a 4x4x4 water box, 0.2 s at 10 frames/s: frames 0, 1, 2.
@@ -40,28 +43,6 @@ max = [0.07, 0.02, 0.02]
 material = "water"
 temperature = 283.15
 "#;
-
-/// A fresh directory under the system's temporary folder, removed when dropped.
-struct TempDir(PathBuf);
-
-impl TempDir {
-    fn new(tag: &str) -> TempDir {
-        let nanos = std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map(|d| d.subsec_nanos())
-            .unwrap_or(0);
-        let dir =
-            std::env::temp_dir().join(format!("thaw-formats-{tag}-{}-{nanos}", std::process::id()));
-        std::fs::create_dir_all(&dir).expect("create a temporary directory");
-        TempDir(dir)
-    }
-}
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
 
 fn thaw(args: &[&str]) -> Output {
     Command::new(THAW)
@@ -151,7 +132,7 @@ fn vtk_reads_the_frames_the_collection_and_the_surfaces_as_written() {
         );
     }
     let tmp = TempDir::new("vtk");
-    let out = run_tiny(&tmp.0, &["--vtk", "--surface"]);
+    let out = run_tiny(tmp.path(), &["--vtk", "--surface"]);
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/vtk_check.py");
     let check = Command::new("python3")
         .arg(&script)
@@ -256,7 +237,7 @@ fn vtk_reads_the_frames_the_collection_and_the_surfaces_as_written() {
 #[test]
 fn surface_command_meshes_the_chosen_frames_and_rejects_bad_input_with_code_2() {
     let tmp = TempDir::new("surface");
-    let out = run_tiny(&tmp.0, &[]);
+    let out = run_tiny(tmp.path(), &[]);
     let o = out.to_string_lossy();
     assert!(
         !out.join("surfaces").exists(),
@@ -280,8 +261,8 @@ fn surface_command_meshes_the_chosen_frames_and_rejects_bad_input_with_code_2() 
     .into();
     assert_eq!(names, want);
 
-    let missing = tmp.0.join("no-such-run");
-    let empty = tmp.0.join("empty");
+    let missing = tmp.path().join("no-such-run");
+    let empty = tmp.path().join("empty");
     std::fs::create_dir_all(empty.join("frames")).expect("empty run dir");
     let cases: [(Vec<String>, &str); 4] = [
         (
