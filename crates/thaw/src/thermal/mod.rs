@@ -323,15 +323,14 @@ impl HeatModel {
         let sdt = self.params.thermal_time_scale * dt;
         // Heat totals, summed in a fixed order so results do not depend on threads.
         let work = &self.work;
-        let fixed: Vec<bool> = (0..p.len())
-            .map(|i| p.has(i, flags::FIXED_TEMPERATURE))
-            .collect();
-        let air = deterministic_sum(work.len(), |i| if fixed[i] { 0.0 } else { work[i].air });
-        let ground = deterministic_sum(work.len(), |i| if fixed[i] { 0.0 } else { work[i].ground });
+        let held = &p.flags;
+        let fixed = |i: usize| held[i] & flags::FIXED_TEMPERATURE != 0;
+        let air = deterministic_sum(work.len(), |i| if fixed(i) { 0.0 } else { work[i].air });
+        let ground = deterministic_sum(work.len(), |i| if fixed(i) { 0.0 } else { work[i].ground });
         let sources =
             deterministic_sum(
                 work.len(),
-                |i| if fixed[i] { -work[i].conduction } else { 0.0 },
+                |i| if fixed(i) { -work[i].conduction } else { 0.0 },
             );
         self.totals.air += sdt * air;
         self.totals.ground += sdt * ground;
@@ -345,7 +344,7 @@ impl HeatModel {
             .zip(p.beta.par_iter_mut())
             .enumerate()
             .filter_map(|(i, ((e, t), b))| {
-                if fixed[i] {
+                if fixed(i) {
                     return None;
                 }
                 let w = &work[i];
