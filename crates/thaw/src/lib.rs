@@ -13,6 +13,7 @@
 //! All quantities are SI: m, kg, s, K, J, W.
 
 pub mod error;
+pub mod fluid;
 pub mod geometry;
 pub mod kernels;
 pub mod materials;

@@ -46,6 +46,11 @@ pub struct Particles {
     pub flags: Vec<u8>,
     /// Stable identity: the particle's index at creation (survives reordering).
     pub id: Vec<u32>,
+    /// Warm start of the water's density solve: the last step's accumulated DFSPH
+    /// coefficient (Bender & Koschier 2017), 1/s. Zero for solids.
+    pub warm_density: Vec<f64>,
+    /// Warm start of the water's divergence solve, 1/s. Zero for solids.
+    pub warm_divergence: Vec<f64>,
 }
 
 impl Particles {
@@ -85,8 +90,10 @@ impl Particles {
         apply(&mut self.object, order);
         apply(&mut self.flags, order);
         apply(&mut self.id, order);
+        apply(&mut self.warm_density, order);
+        apply(&mut self.warm_divergence, order);
     }
 
     /// Bytes used per particle by the arrays above.
-    pub const BYTES_PER_PARTICLE: usize = 2 * 24 + 6 * 8 + 1 + 4 + 4 + 4 + 1 + 4;
+    pub const BYTES_PER_PARTICLE: usize = 2 * 24 + 8 * 8 + 1 + 4 + 4 + 4 + 1 + 4;
 }

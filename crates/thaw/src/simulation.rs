@@ -6,11 +6,13 @@
 //! of the limits the stages report, the `max_time_step` and the time to the next frame.
 //! The heat stage sub-steps itself when its stability limit is smaller than the step.
 //!
-//! Stages present today: neighbours, densities, heat and phase change. The mechanical
-//! stages (forces, pressure, integration, bodies) are not part of this version: particles
-//! keep their voxel positions, and meltwater stays where it melted.
+//! Stages present today: neighbours, densities, heat and phase change, and the water's
+//! forces, pressure solve and integration ([`crate::fluid`]). Solid particles do not move
+//! in this version: ice, snow and rigid objects stay where they were voxelised and are
+//! boundaries of the water.
 
 use crate::error::{SceneError, SimError};
+use crate::fluid::{Fluid, FluidReport, FluidTimes};
 use crate::geometry::{Shape, TriMesh, VoxelGrid, voxelize_scene};
 use crate::kernels::CubicSpline;
 use crate::materials::Phase;
@@ -98,6 +100,8 @@ pub struct StepReport {
     /// Thermal sub-steps taken.
     pub thermal_substeps: usize,
     pub phase_changes: PhaseChanges,
+    /// The water's solve.
+    pub fluid: FluidReport,
 }
 
 /// A running simulation.
@@ -106,6 +110,10 @@ pub struct Simulation {
     pub particles: Particles,
     pub neighbors: NeighborList,
     pub heat: HeatModel,
+    /// The water solver.
+    pub fluid: Fluid,
+    /// Speed no particle of a sound run reaches, m/s ([`Simulation::speed_bound`]).
+    speed_bound: f64,
     /// Simulated (mechanical) time, s.
     pub time: f64,
     /// Steps taken.
@@ -119,6 +127,28 @@ pub struct Simulation {
     pub per_object: Vec<u64>,
     density_kernel: CubicSpline,
     positions_changed: bool,
+}
+
+/// A mean density error of the water above this after the solve means it has blown up.
+const DENSITY_ERROR_BLOWUP: f64 = 0.05;
+
+/// See [`Simulation::speed_bound`].
+fn speed_bound(scene: &Scene, p: &Particles, mut extent: crate::geometry::Aabb) -> f64 {
+    let f = &scene.file;
+    if let Some(c) = &f.container {
+        extent.include(DVec3::from_array(c.min));
+        extent.include(DVec3::from_array(c.max));
+    }
+    if let Some(g) = &f.ground {
+        extent.include(DVec3::new(extent.min.x, g.height, extent.min.z));
+    }
+    let g = DVec3::from_array(f.simulation.gravity).length();
+    let height = extent
+        .size()
+        .max_element()
+        .max(f.simulation.particle_spacing);
+    let v0 = p.velocity.iter().map(|v| v.length()).fold(0.0, f64::max);
+    5.0 * ((2.0 * g * height).sqrt() + v0) + 1.0
 }
 
 /// Build the shapes of a scene's objects (reading meshes).
@@ -262,13 +292,23 @@ impl Simulation {
             }
             p.flags.push(f);
             p.id.push(k as u32);
+            p.warm_density.push(0.0);
+            p.warm_divergence.push(0.0);
         }
         debug_assert_eq!(p.len(), n);
 
         let params = HeatParams::from_scene(&scene);
         let heat = HeatModel::new(params, scene.materials.clone());
         heat.init_enthalpy(&mut p);
+        let mut extent = crate::geometry::Aabb::empty();
+        for x in &p.position {
+            extent.include(*x);
+        }
+        let fluid = Fluid::new(&scene, extent);
+        let speed_bound = speed_bound(&scene, &p, extent);
         let mut sim = Simulation {
+            fluid,
+            speed_bound,
             density_kernel: CubicSpline::new(2.0 * d),
             per_object: vox.per_object.clone(),
             scene,
@@ -339,7 +379,24 @@ impl Simulation {
 
     /// The largest step the stages allow now, s, before clipping to frame times.
     pub fn max_step(&self) -> f64 {
-        self.scene.file.simulation.max_time_step
+        let s = self.scene.file.simulation.max_time_step;
+        if self.has_water() {
+            s.min(self.fluid.time_step_limit(&self.particles))
+        } else {
+            s
+        }
+    }
+
+    /// True while any particle is water.
+    pub fn has_water(&self) -> bool {
+        self.particles.phase.contains(&Phase::Water)
+    }
+
+    /// The largest speed a sound run reaches, m/s: five times the free-fall speed over the
+    /// scene's height (objects, container) plus its fastest initial velocity, and at least
+    /// 1 m/s more. Faster particles mean the pressure solve has blown up.
+    pub fn speed_bound(&self) -> f64 {
+        self.speed_bound
     }
 
     /// Check that the thermal limit is not absurd; returns the thermal step, s.
@@ -359,7 +416,27 @@ impl Simulation {
 
     /// Advance by one step of at most `max_dt` seconds.
     pub fn step(&mut self, max_dt: f64) -> Result<StepReport, SimError> {
-        let dt = max_dt.min(self.max_step());
+        // Equal steps up to the next frame time rather than a short last one: the water's
+        // warm start scales with `dt / dt_prev` and must not see a sliver of a step.
+        let limit = self.max_step();
+        let dt = if max_dt <= limit {
+            max_dt
+        } else {
+            max_dt / (max_dt / limit).ceil()
+        };
+        let mech_min = self.scene.file.simulation.min_time_step;
+        if self.has_water() && dt < mech_min && dt < max_dt {
+            return Err(SimError::TimeStep(format!(
+                "{}: at t = {:.6} s the water's stable time step is {dt:.3e} s, below \
+                 min_time_step = {mech_min:.1e} s (CFL with cfl_factor = {}, fastest water \
+                 {:.3} m/s). The water is moving implausibly fast: check object velocities \
+                 and gravity, or lower min_time_step.",
+                self.scene.origin,
+                self.time,
+                self.scene.file.fluid.cfl_factor,
+                self.fluid.last.max_speed
+            )));
+        }
         self.update_neighbors();
         self.update_densities();
 
@@ -377,6 +454,17 @@ impl Simulation {
         self.stage_times.add(Stage::Heat, t0);
         self.check_thermal_state(sub, dt_th)?;
 
+        let fluid = if self.has_water() {
+            let before = self.fluid.times;
+            let r = self.fluid.step(&mut self.particles, &self.neighbors, dt);
+            self.add_fluid_times(before);
+            self.positions_changed = true;
+            self.check_mechanics(&r, dt)?;
+            r
+        } else {
+            FluidReport::default()
+        };
+
         self.time += dt;
         self.steps += 1;
         self.thermal_substeps += n_sub as u64;
@@ -384,7 +472,73 @@ impl Simulation {
             dt,
             thermal_substeps: n_sub,
             phase_changes: changes,
+            fluid,
         })
+    }
+
+    /// Book the fluid's time since `before` under the stages it belongs to.
+    fn add_fluid_times(&mut self, before: FluidTimes) {
+        let now = self.fluid.times;
+        let t = &mut self.stage_times.0;
+        t[Stage::Neighbors as usize] += now.neighbors - before.neighbors;
+        t[Stage::Densities as usize] += now.densities - before.densities;
+        t[Stage::Forces as usize] += now.forces - before.forces;
+        t[Stage::Pressure as usize] += now.pressure - before.pressure;
+        t[Stage::Integration as usize] += now.integration - before.integration;
+    }
+
+    /// Stop on a non-finite position or velocity, a speed beyond
+    /// [`Simulation::speed_bound`], or a density error that exploded, naming the quantity,
+    /// the particle and the likely cause.
+    fn check_mechanics(&self, r: &FluidReport, dt: f64) -> Result<(), SimError> {
+        let p = &self.particles;
+        let bound = self.speed_bound;
+        let bad = |i: usize| {
+            let (x, v) = (p.position[i], p.velocity[i]);
+            !x.is_finite() || !v.is_finite() || v.length() > bound
+        };
+        let spec = &self.scene.file.fluid;
+        let advice = format!(
+            "the pressure solve is not keeping up: lower max_time_step (now {} s) or \
+             fluid.cfl_factor (now {}), or raise fluid.max_iterations (now {})",
+            self.scene.file.simulation.max_time_step, spec.cfl_factor, spec.max_iterations
+        );
+        let t = self.time + dt;
+        if let Some(i) = (0..p.len()).into_par_iter().find_first(|&i| bad(i)) {
+            let (x, v) = (p.position[i], p.velocity[i]);
+            let (quantity, value) = if !x.is_finite() {
+                ("position", format!("{x:?} m"))
+            } else if !v.is_finite() {
+                ("velocity", format!("{v:?} m/s"))
+            } else {
+                (
+                    "speed",
+                    format!(
+                        "{:.3} m/s, beyond the {bound:.3} m/s this scene can plausibly reach",
+                        v.length()
+                    ),
+                )
+            };
+            return Err(SimError::Unstable(format!(
+                "at t = {t:.6} s (step {}, dt = {dt:.3e} s) the {quantity} of particle {} ({} of \
+                 {}) is {value}; likely cause: {advice}",
+                self.steps + 1,
+                p.id[i],
+                p.phase[i].name(),
+                self.scene.object_name(p.object[i] as usize),
+            )));
+        }
+        if r.density_error > DENSITY_ERROR_BLOWUP {
+            return Err(SimError::Unstable(format!(
+                "at t = {t:.6} s (step {}, dt = {dt:.3e} s) the mean density error of the water \
+                 is {:.2} % after {} iterations (tolerance {:.3} %); likely cause: {advice}",
+                self.steps + 1,
+                100.0 * r.density_error,
+                r.density_iterations,
+                100.0 * spec.max_density_error
+            )));
+        }
+        Ok(())
     }
 
     /// The temperatures a sound run stays within, K: those of the scene (air, ground,
@@ -470,6 +624,7 @@ impl Simulation {
             steps: self.steps,
             thermal_substeps: self.thermal_substeps,
             heat_totals: self.heat.totals,
+            fluid_dt_prev: self.fluid.dt_prev,
             writer,
         }
     }
@@ -495,6 +650,8 @@ impl Simulation {
             p.object.len(),
             p.flags.len(),
             p.id.len(),
+            p.warm_density.len(),
+            p.warm_divergence.len(),
         ];
         let objects = self.scene.file.objects.len();
         if n != self.particles.len()
@@ -512,6 +669,7 @@ impl Simulation {
         self.steps = state.steps;
         self.thermal_substeps = state.thermal_substeps;
         self.heat.totals = state.heat_totals;
+        self.fluid.dt_prev = state.fluid_dt_prev;
         self.positions_changed = true;
         self.update_neighbors();
         self.update_densities();

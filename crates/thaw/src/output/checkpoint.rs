@@ -26,7 +26,7 @@ use std::path::{Path, PathBuf};
 /// File name of the checkpoint inside a run's output directory.
 pub const CHECKPOINT_FILE: &str = "checkpoint.bin";
 /// Version of the checkpoint layout; a different one is refused.
-pub const FORMAT_VERSION: u32 = 1;
+pub const FORMAT_VERSION: u32 = 2;
 const MAGIC: &[u8; 16] = b"THAW-CHECKPOINT\n";
 
 /// Everything a run needs to continue from a frame.
@@ -42,6 +42,8 @@ pub struct CheckpointState {
     pub thermal_substeps: u64,
     /// Cumulative heat from air, ground and sources, J.
     pub heat_totals: HeatTotals,
+    /// Length of the water's previous step, s (its warm starts scale by `dt / dt_prev`).
+    pub fluid_dt_prev: f64,
     /// The writer's state after the last frame.
     pub writer: WriterState,
 }

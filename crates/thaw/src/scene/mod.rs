@@ -41,6 +41,9 @@ pub struct SceneFile {
     /// Camera of the pictures `thaw run` and `thaw render` draw.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub render: Option<RenderSpec>,
+    /// The water: pressure solver, viscosity, surface tension, adhesion, time step.
+    #[serde(default)]
+    pub fluid: FluidSpec,
 }
 
 /// How heat diffuses between particles (SPEC §3.1).
@@ -103,6 +106,74 @@ impl Default for SimulationSpec {
             max_time_step: 0.005,
             min_time_step: 1e-6,
             checkpoint_every: 10,
+        }
+    }
+}
+
+/// `[fluid]`: the water, an incompressible SPH fluid solved with DFSPH (Bender & Koschier
+/// 2017); see `docs/model.md` for the equations and `docs/scene-format.md` for each key.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct FluidSpec {
+    /// Largest mean relative density error after the density solve, dimensionless.
+    /// Default 0.0005 (0.05 %); 1e-6..=0.1.
+    pub max_density_error: f64,
+    /// Largest mean relative density change per step left by the divergence solve,
+    /// dimensionless. Default 0.001 (0.1 %); 1e-6..=0.1.
+    pub max_divergence_error: f64,
+    /// Iteration cap of each of the two solves. Default 100; 1..=10000.
+    pub max_iterations: u32,
+    /// Kinematic viscosity of the water, m^2/s. Default 1.0e-6 (water at 20 °C); 0..=1.
+    pub viscosity: f64,
+    /// Kinematic viscosity between water and solids, ground and walls (wall friction),
+    /// m^2/s. Default 1.0e-6; 0..=1.
+    pub boundary_viscosity: f64,
+    /// Skin-friction coefficient `c_f` of the walls, ground and solids: the wall shear
+    /// stress `rho c_f |v_t| v_t / 2` of the boundary layer the particles do not resolve
+    /// (Dressler 1952's bed resistance of a dam-break wave), dimensionless. Default 0.005
+    /// (turbulent flow over smooth walls); 0..=0.1.
+    pub wall_friction: f64,
+    /// XSPH velocity smoothing (Monaghan 1989), dimensionless, an artificial viscosity for
+    /// stability. Default 0.1; 0..=1.
+    pub xsph: f64,
+    /// Surface tension coefficient `gamma` of Akinci et al. (2013): cohesion and curvature
+    /// between water particles, N m^3/kg^2. Default 0.05; 0..=10.
+    pub surface_tension: f64,
+    /// Adhesion coefficient `beta` of Akinci et al. (2013) between water and the solid
+    /// objects (ice, snow, rigid), N m^3/kg^2: meltwater clings to ice and runs down it.
+    /// Default 5; 0..=100.
+    pub adhesion: f64,
+    /// Adhesion coefficient `beta` between water and the ground and container walls,
+    /// N m^3/kg^2. Default 0 (water neither climbs the walls nor sticks to the floor);
+    /// 0..=100.
+    pub wall_adhesion: f64,
+    /// Interfacial tension between water particles, `k_w` of Iwasaki et al. (2010), N m.
+    /// Default 0 (off; Akinci's surface tension is the default model); 0..=1.
+    pub interfacial_tension_water: f64,
+    /// Interfacial tension between water and ice or snow, `k_ice` of Iwasaki et al.
+    /// (2010), N m: meltwater clings to the ice when it exceeds `k_w`. Default 0 (off);
+    /// 0..=1.
+    pub interfacial_tension_ice: f64,
+    /// CFL number: the step keeps `dt max|v| <= cfl_factor d`. Default 0.4; 0.01..=1.
+    pub cfl_factor: f64,
+}
+
+impl Default for FluidSpec {
+    fn default() -> Self {
+        FluidSpec {
+            max_density_error: 0.0005,
+            max_divergence_error: 0.001,
+            max_iterations: 100,
+            viscosity: 1.0e-6,
+            boundary_viscosity: 1.0e-6,
+            wall_friction: 0.005,
+            xsph: 0.1,
+            surface_tension: 0.05,
+            adhesion: 5.0,
+            wall_adhesion: 0.0,
+            interfacial_tension_water: 0.0,
+            interfacial_tension_ice: 0.0,
+            cfl_factor: 0.4,
         }
     }
 }

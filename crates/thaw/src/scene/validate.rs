@@ -89,6 +89,72 @@ impl Checker<'_> {
     }
 }
 
+/// `[fluid]`: every key within its documented range.
+fn validate_fluid(c: &Checker<'_>, f: &super::FluidSpec) -> Result<(), SceneError> {
+    c.range(
+        "fluid.max_density_error",
+        f.max_density_error,
+        1e-6,
+        0.1,
+        "",
+    )?;
+    c.range(
+        "fluid.max_divergence_error",
+        f.max_divergence_error,
+        1e-6,
+        0.1,
+        "",
+    )?;
+    c.range(
+        "fluid.max_iterations",
+        f64::from(f.max_iterations),
+        1.0,
+        10000.0,
+        "iterations",
+    )?;
+    c.range("fluid.viscosity", f.viscosity, 0.0, 1.0, "m^2/s")?;
+    c.range(
+        "fluid.boundary_viscosity",
+        f.boundary_viscosity,
+        0.0,
+        1.0,
+        "m^2/s",
+    )?;
+    c.range("fluid.wall_friction", f.wall_friction, 0.0, 0.1, "")?;
+    c.range("fluid.xsph", f.xsph, 0.0, 1.0, "")?;
+    c.range(
+        "fluid.surface_tension",
+        f.surface_tension,
+        0.0,
+        10.0,
+        "N m^3/kg^2",
+    )?;
+    c.range("fluid.adhesion", f.adhesion, 0.0, 100.0, "N m^3/kg^2")?;
+    c.range(
+        "fluid.wall_adhesion",
+        f.wall_adhesion,
+        0.0,
+        100.0,
+        "N m^3/kg^2",
+    )?;
+    c.range(
+        "fluid.interfacial_tension_water",
+        f.interfacial_tension_water,
+        0.0,
+        1.0,
+        "N m",
+    )?;
+    c.range(
+        "fluid.interfacial_tension_ice",
+        f.interfacial_tension_ice,
+        0.0,
+        1.0,
+        "N m",
+    )?;
+    c.range("fluid.cfl_factor", f.cfl_factor, 0.01, 1.0, "")?;
+    Ok(())
+}
+
 pub(super) fn validate(
     file: SceneFile,
     origin: &str,
@@ -129,6 +195,7 @@ pub(super) fn validate(
             "must be at least 1 (frames between checkpoints)",
         ));
     }
+    validate_fluid(&c, &file.fluid)?;
     let frames = s.duration * s.frame_rate;
     if frames > MAX_FRAMES {
         return Err(c.err(

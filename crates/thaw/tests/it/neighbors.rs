@@ -184,6 +184,8 @@ fn permute_keeps_each_particles_attributes_together() {
         p.object.push(k as u32 * 3);
         p.flags.push((k % 4) as u8);
         p.id.push(k as u32);
+        p.warm_density.push(0.0);
+        p.warm_divergence.push(0.0);
     }
     let original = p.clone();
     let order = morton_order(&p.position, 0.01);

@@ -38,6 +38,8 @@ fn sample(n: usize) -> Particles {
         p.object.push((k % 5) as u32);
         p.flags.push(0);
         p.id.push(1000 + k as u32);
+        p.warm_density.push(0.0);
+        p.warm_divergence.push(0.0);
     }
     p
 }

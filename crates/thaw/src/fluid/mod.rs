@@ -1,0 +1,875 @@
+//! The water: an incompressible SPH fluid solved with Divergence-Free SPH (Bender &
+//! Koschier 2015, 2017), bounded by boundary particles (Akinci et al. 2012) of the ground,
+//! the container and every solid particle, with Akinci et al. (2013) surface tension and
+//! adhesion and the Iwasaki et al. (2010) interfacial tension between water and ice.
+//!
+//! # Volume form
+//! Densities are normalised by the rest density of water `rho_0`, `rho^_i = rho_i / rho_0`,
+//! and a water particle has the volume `V_i = m_i / rho_0`. Water melted from snow (a
+//! smaller mass per voxel) simply has a smaller volume, so particles of different masses
+//! form one consistent fluid and no mass ratio enters the solver's stiffness; a particle
+//! that melts inside ice sees the ice as boundary of volume `d^3` on the same lattice and
+//! starts at `rho^ <= 1`, so it joins the water without a pressure shock. Boundaries have
+//! `V_b = d^3` ([`boundary::boundary_volume`], which explains why not Akinci's eq. 4).
+//!
+//! - `rho^_i = V_i W(0) + sum_j V_j W_ij + sum_b V_b W_ib` (water `j`, boundary `b`);
+//! - DFSPH factor (Bender & Koschier 2017, eq. 8, in volume form):
+//!   `alpha_i = 1 / (|sum_j V_j grad W_ij + sum_b V_b grad W_ib|^2 + V_i sum_j V_j |grad W_ij|^2)`;
+//! - coefficients `c` change velocities by `dv_i = -sum_j V_j (c_i + c_j) grad W_ij -
+//!   sum_b V_b c_i grad W_ib` (Bender & Koschier 2017, eqs. 9 and 12), which conserves
+//!   momentum between water particles (`m_i V_j = m_j V_i`); the boundary's share is the
+//!   force on the solids (their reaction, Akinci et al. 2012, eq. 11);
+//! - divergence solve: `c_i = alpha_i max(D rho^_i/Dt, 0)` until the mean divergence times
+//!   `dt` is below `max_divergence_error`;
+//! - density solve: `c_i = alpha_i max(rho^*_i - 1, 0) / dt` with the predicted density
+//!   `rho^*_i = rho^_i + dt D rho^_i/Dt`, until the mean error is below `max_density_error`.
+//!   Both are warm-started with the previous step's coefficients scaled by `dt / dt_prev`,
+//!   kept per particle in [`Particles::warm_divergence`] and [`Particles::warm_density`].
+//!
+//! # Non-pressure forces
+//! - viscosity, Monaghan (1992, eq. 4.8) in the form of Akinci et al. (2012, eq. 13):
+//!   `a_i = 10 nu sum_j V_j (v_ij . x_ij) / (|x_ij|^2 + 0.01 h^2) grad W_ij` with the
+//!   physical kinematic viscosity `nu`, and the same with the boundary (`boundary_viscosity`,
+//!   wall friction); optional XSPH smoothing (Monaghan 1989, eq. 2.4) for stability;
+//! - surface tension, Akinci et al. (2013, eqs. 1–5): cohesion
+//!   `-gamma m_i m_j C(r) x^_ij` and curvature `-gamma m_i (n_i - n_j)` with
+//!   `n_i = h sum_j V_j grad W_ij`, both scaled by `K_ij = 2 / (rho^_i + rho^_j)`;
+//! - adhesion, Akinci et al. (2013, eq. 6): `-beta m_i rho_0 V_b A(r) x^_ib`, with one
+//!   `beta` for the solids (`adhesion`) and one for the ground and container (`wall_adhesion`);
+//! - interfacial tension, Iwasaki et al. (2010), regularised ([`forces::InterfacialWeight`]):
+//!   `f_i = sum_j k_w (x_j - x_i) w_ij + sum_b k_ice (x_b - x_i) w_ib` (ice and snow `b`).
+//!
+//! Every force between water and a solid particle is applied to the solid with the opposite
+//! sign ([`Fluid::solid_force`]), so the bodies feel buoyancy, drag, adhesion and the pull
+//! of the meltwater.
+
+pub mod boundary;
+pub mod forces;
+
+use crate::geometry::Aabb;
+use crate::kernels::CubicSpline;
+use crate::materials::Phase;
+use crate::neighbors::{CellGrid, NeighborList};
+use crate::particles::Particles;
+use crate::scene::{FluidSpec, Scene};
+use crate::sum::deterministic_sum;
+use boundary::{Walls, boundary_volume};
+use forces::{AdhesionKernel, CohesionKernel, InterfacialWeight};
+use glam::DVec3;
+use rayon::prelude::*;
+use std::time::Instant;
+
+/// Fewer neighbours than this (water and boundary) mark a particle at a free surface or in
+/// spray; it takes no part in the divergence solve (Bender & Koschier 2017, section 4.2).
+const MIN_NEIGHBORS_FOR_DIVERGENCE: usize = 20;
+
+/// Largest compression per step from gravity alone (see [`Fluid::time_step_limit`]).
+pub const GRAVITY_COMPRESSION: f64 = 0.01;
+
+/// Weight of the boundary term of the pressure force: 1 is Akinci et al. (2012, eq. 10),
+/// `-m_i V_b rho_0 p_i / rho_i^2 grad W_ib`, i.e. `p_b = 0` in the symmetric SPH pressure
+/// force. Pressure mirroring (`p_b = p_i`, weight 2) gives a smoother first-layer pressure
+/// but, measured in a resting column, three times the velocity noise at the walls; with
+/// weight 1 the first water layer carries about 20 % more pressure than hydrostatics and
+/// the second 10 % less, while the pressure gradient above is hydrostatic.
+const BOUNDARY_PRESSURE: f64 = 1.0;
+
+/// Distance from the ground and container planes, in spacings, inside which a water
+/// particle is put back (a safety net only: the walls' particles hold the water about half a
+/// spacing away).
+const CONFINE: f64 = 0.5;
+
+/// Relaxation of the Jacobi updates of both solves. Measured in a resting column: with 1
+/// (Bender & Koschier's choice) the over-shooting updates, which the positive-only pressure
+/// cannot take back, leave 1.5 cm/s of velocity noise after 3 s; with 0.5, 0.75 cm/s, at
+/// about twice the iterations.
+const RELAX: f64 = 0.5;
+
+/// Share of the previous step's solver coefficients a step starts from.
+const WARM_START: f64 = 0.5;
+
+/// Fewest iterations of the density solve (Bender & Koschier 2017, algorithm 2).
+const MIN_DENSITY_ITERATIONS: u32 = 2;
+
+/// What the last fluid step did.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct FluidReport {
+    /// Water particles.
+    pub particles: usize,
+    /// Iterations of the density solve.
+    pub density_iterations: u32,
+    /// Iterations of the divergence solve.
+    pub divergence_iterations: u32,
+    /// Mean relative density error of the water after the density solve.
+    pub density_error: f64,
+    /// Largest water speed after the step, m/s.
+    pub max_speed: f64,
+}
+
+/// Wall-clock seconds of the fluid's parts, since the start.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct FluidTimes {
+    /// Gathering neighbours and caching kernel gradients.
+    pub neighbors: f64,
+    /// Densities and DFSPH factors.
+    pub densities: f64,
+    /// Non-pressure forces.
+    pub forces: f64,
+    /// Both pressure solves.
+    pub pressure: f64,
+    /// Integration and the solid reactions.
+    pub integration: f64,
+}
+
+/// Compressed neighbour lists with one cached value per pair.
+#[derive(Clone, Debug, Default)]
+struct PairList<T> {
+    offset: Vec<u32>,
+    index: Vec<u32>,
+    value: Vec<T>,
+}
+
+impl<T: Copy + Send + Sync> PairList<T> {
+    fn fill(&mut self, rows: Vec<Vec<(u32, T)>>) {
+        self.offset.clear();
+        self.index.clear();
+        self.value.clear();
+        self.offset.push(0);
+        for row in rows {
+            for (j, v) in row {
+                self.index.push(j);
+                self.value.push(v);
+            }
+            self.offset.push(self.index.len() as u32);
+        }
+    }
+
+    #[inline]
+    fn range(&self, k: usize) -> std::ops::Range<usize> {
+        self.offset[k] as usize..self.offset[k + 1] as usize
+    }
+
+    #[inline]
+    fn count(&self, k: usize) -> usize {
+        (self.offset[k + 1] - self.offset[k]) as usize
+    }
+}
+
+/// The water solver and its per-step data.
+#[derive(Clone, Debug)]
+pub struct Fluid {
+    /// The `[fluid]` parameters.
+    pub spec: FluidSpec,
+    kernel: CubicSpline,
+    cohesion: CohesionKernel,
+    adhesion: AdhesionKernel,
+    interfacial: InterfacialWeight,
+    spacing: f64,
+    rest_density: f64,
+    gravity: DVec3,
+    ground: Option<f64>,
+    container: Option<Aabb>,
+    walls: Walls,
+    wall_grid: Option<CellGrid>,
+    /// Water particles this step (local index `k` -> particle index).
+    water: Vec<u32>,
+    /// Particle index -> local water index, `u32::MAX` for solids.
+    local: Vec<u32>,
+    /// Water neighbours (local indices) with `V_j grad W_kj`.
+    pairs: PairList<DVec3>,
+    /// Solid neighbours (particle indices) with `grad W_kb` (times nothing: `V_b = d^3`).
+    solid_pairs: PairList<DVec3>,
+    /// Wall neighbours (wall indices) with `grad W_kb`.
+    wall_pairs: PairList<DVec3>,
+    x: Vec<DVec3>,
+    v: Vec<DVec3>,
+    vol: Vec<f64>,
+    mass: Vec<f64>,
+    rho: Vec<f64>,
+    alpha: Vec<f64>,
+    /// `sum_b V_b grad W_kb` over all boundary neighbours.
+    bgrad: Vec<DVec3>,
+    /// `sum_b V_b v_b . grad W_kb`.
+    bdiv: Vec<f64>,
+    /// Step length of the previous fluid step, s (warm starts scale by `dt / dt_prev`).
+    pub dt_prev: f64,
+    /// Force of the water on each particle (non-zero on solids only), N, from the last step.
+    pub solid_force: Vec<DVec3>,
+    /// Force of the water on the ground and container walls in the last step (their
+    /// particles' share of the pressure solve plus the contact of the confinement), N: the
+    /// load a scale under the container would show, less the container's weight.
+    pub wall_force: DVec3,
+    /// The last step's report.
+    pub last: FluidReport,
+    /// Time spent, s.
+    pub times: FluidTimes,
+}
+
+impl Fluid {
+    /// The fluid of a scene. `extent` bounds the initial particles; the ground is sampled
+    /// over it widened by one and a half times its size on each side.
+    pub fn new(scene: &Scene, extent: Aabb) -> Fluid {
+        let s = &scene.file.simulation;
+        let d = s.particle_spacing;
+        let ground = scene.file.ground.as_ref().map(|g| g.height);
+        let container = scene.file.container.as_ref().map(|c| Aabb {
+            min: DVec3::from_array(c.min),
+            max: DVec3::from_array(c.max),
+        });
+        let mut ext = extent;
+        if let Some(c) = container {
+            ext.include(c.min);
+            ext.include(c.max);
+        }
+        let size = ext.size().max_element().max(20.0 * d);
+        let margin = DVec3::new(1.5 * size, 0.0, 1.5 * size);
+        let ext = Aabb {
+            min: ext.min - margin,
+            max: ext.max + margin,
+        };
+        let walls = Walls::sample(ground, container, ext, d);
+        let h = 2.0 * d;
+        let wall_grid = (!walls.position.is_empty()).then(|| CellGrid::build(&walls.position, h));
+        Fluid {
+            spec: scene.file.fluid.clone(),
+            kernel: CubicSpline::new(h),
+            cohesion: CohesionKernel::new(h),
+            adhesion: AdhesionKernel::new(h),
+            interfacial: InterfacialWeight::new(h, d),
+            spacing: d,
+            rest_density: scene.materials.water.density,
+            gravity: DVec3::from_array(s.gravity),
+            ground,
+            container,
+            walls,
+            wall_grid,
+            water: Vec::new(),
+            local: Vec::new(),
+            pairs: PairList::default(),
+            solid_pairs: PairList::default(),
+            wall_pairs: PairList::default(),
+            x: Vec::new(),
+            v: Vec::new(),
+            vol: Vec::new(),
+            mass: Vec::new(),
+            rho: Vec::new(),
+            alpha: Vec::new(),
+            bgrad: Vec::new(),
+            bdiv: Vec::new(),
+            dt_prev: 0.0,
+            solid_force: Vec::new(),
+            wall_force: DVec3::ZERO,
+            last: FluidReport::default(),
+            times: FluidTimes::default(),
+        }
+    }
+
+    /// Pressure of water particle `i` from the last density solve, Pa: the solve's
+    /// coefficient is `c_i = dt p_i / rho_0` (its velocity change `-dt sum_j V_j (p_i +
+    /// p_j) / rho_0 grad W_ij` is the SPH pressure acceleration). Zero for solids.
+    pub fn pressure(&self, p: &Particles, i: usize) -> f64 {
+        if self.dt_prev > 0.0 {
+            self.rest_density * p.warm_density[i] / self.dt_prev
+        } else {
+            0.0
+        }
+    }
+
+    /// Wall particles (ground and container).
+    pub fn wall_positions(&self) -> &[DVec3] {
+        &self.walls.position
+    }
+
+    /// Kernel support of the water, m (`2 d`).
+    pub fn support(&self) -> f64 {
+        self.kernel.support()
+    }
+
+    /// The largest step the water allows, s: the CFL condition `dt max|v| <= cfl_factor d`
+    /// (over water particles) joined with the gravity-compression limit.
+    pub fn time_step_limit(&self, p: &Particles) -> f64 {
+        let vmax = (0..p.len())
+            .into_par_iter()
+            .filter(|&i| p.phase[i] == Phase::Water)
+            .map(|i| p.velocity[i].length())
+            .reduce(|| 0.0, f64::max);
+        let cfl = if vmax > 0.0 {
+            self.spec.cfl_factor * self.spacing / vmax
+        } else {
+            f64::INFINITY
+        };
+        cfl.min(self.gravity_limit())
+    }
+
+    /// Gravity compresses the water by about `|g| dt^2 / d` per step before the pressure
+    /// solve corrects it; keeping that below [`GRAVITY_COMPRESSION`] keeps the Jacobi
+    /// iterations of the density solve in their convergent range: `dt <= sqrt(c d / |g|)`.
+    pub fn gravity_limit(&self) -> f64 {
+        let g = self.gravity.length();
+        if g > 0.0 {
+            (GRAVITY_COMPRESSION * self.spacing / g).sqrt()
+        } else {
+            f64::INFINITY
+        }
+    }
+
+    /// Gather this step's water, solid and wall neighbours and cache the kernel gradients.
+    /// `nl` must hold every pair within at least the kernel support.
+    fn gather(&mut self, p: &Particles, nl: &NeighborList) {
+        let h = self.kernel.support();
+        let h2 = h * h;
+        let w = self.kernel;
+        self.water.clear();
+        self.water
+            .extend((0..p.len() as u32).filter(|&i| p.phase[i as usize] == Phase::Water));
+        self.local.clear();
+        self.local.resize(p.len(), u32::MAX);
+        for (k, &i) in self.water.iter().enumerate() {
+            self.local[i as usize] = k as u32;
+        }
+        let rho0 = self.rest_density;
+        self.vol.clear();
+        self.vol
+            .extend(self.water.iter().map(|&i| p.mass[i as usize] / rho0));
+        self.mass.clear();
+        self.mass
+            .extend(self.water.iter().map(|&i| p.mass[i as usize]));
+        self.x.clear();
+        self.x
+            .extend(self.water.iter().map(|&i| p.position[i as usize]));
+        self.v.clear();
+        self.v
+            .extend(self.water.iter().map(|&i| p.velocity[i as usize]));
+
+        let (water, local, vol) = (&self.water, &self.local, &self.vol);
+        type Rows = (Vec<(u32, DVec3)>, Vec<(u32, DVec3)>, Vec<(u32, DVec3)>);
+        let rows: Vec<Rows> = water
+            .par_iter()
+            .map(|&i| {
+                let xi = p.position[i as usize];
+                let mut f = Vec::new();
+                let mut s = Vec::new();
+                for &j in nl.of(i as usize) {
+                    let r = xi - p.position[j as usize];
+                    if r.length_squared() >= h2 {
+                        continue;
+                    }
+                    let l = local[j as usize];
+                    if l != u32::MAX {
+                        f.push((l, w.grad(r) * vol[l as usize]));
+                    } else {
+                        s.push((j, w.grad(r)));
+                    }
+                }
+                let mut b = Vec::new();
+                if let Some(g) = &self.wall_grid {
+                    g.for_each_candidate(xi, |k| {
+                        let r = xi - self.walls.position[k as usize];
+                        if r.length_squared() < h2 {
+                            b.push((k, w.grad(r)));
+                        }
+                    });
+                    b.sort_unstable_by_key(|e| e.0);
+                }
+                (f, s, b)
+            })
+            .collect();
+        let mut fr = Vec::with_capacity(rows.len());
+        let mut sr = Vec::with_capacity(rows.len());
+        let mut br = Vec::with_capacity(rows.len());
+        for (f, s, b) in rows {
+            fr.push(f);
+            sr.push(s);
+            br.push(b);
+        }
+        self.pairs.fill(fr);
+        self.solid_pairs.fill(sr);
+        self.wall_pairs.fill(br);
+    }
+
+    /// Densities `rho^`, DFSPH factors `alpha` and the boundary sums of each water particle.
+    fn densities(&mut self, p: &Particles) {
+        let w = self.kernel;
+        let vb = boundary_volume(self.spacing);
+        let n = self.water.len();
+        let eps = 1e-9 / (self.spacing * self.spacing);
+        let rows: Vec<(f64, f64, DVec3, f64)> = (0..n)
+            .into_par_iter()
+            .map(|k| {
+                let xk = self.x[k];
+                let mut rho = self.vol[k] * w.w(0.0);
+                let mut g = DVec3::ZERO;
+                let mut s2 = 0.0;
+                for e in self.pairs.range(k) {
+                    let j = self.pairs.index[e] as usize;
+                    rho += self.vol[j] * w.w(xk.distance(self.x[j]));
+                    let gv = self.pairs.value[e];
+                    g += gv;
+                    s2 += gv.length_squared() / self.vol[j];
+                }
+                let mut bg = DVec3::ZERO;
+                let mut bd = 0.0;
+                for e in self.solid_pairs.range(k) {
+                    let b = self.solid_pairs.index[e] as usize;
+                    rho += vb * w.w(xk.distance(p.position[b]));
+                    let gv = self.solid_pairs.value[e] * vb;
+                    bg += gv;
+                    bd += p.velocity[b].dot(gv);
+                }
+                for e in self.wall_pairs.range(k) {
+                    let b = self.wall_pairs.index[e] as usize;
+                    rho += vb * w.w(xk.distance(self.walls.position[b]));
+                    bg += self.wall_pairs.value[e] * vb;
+                }
+                // The diagonal of the solve is `(g + bg) . (g + w bg) + V_k s2` for boundary
+                // weight `w`; its cross term can be negative next to a wall, which would
+                // make `alpha` overshoot, so only its positive part is kept.
+                let gt = g + bg;
+                let cross = (BOUNDARY_PRESSURE - 1.0) * gt.dot(bg);
+                let denom = gt.length_squared() + cross.max(0.0) + self.vol[k] * s2;
+                let alpha = if denom > eps { 1.0 / denom } else { 0.0 };
+                (rho, alpha, bg, bd)
+            })
+            .collect();
+        self.rho.clear();
+        self.alpha.clear();
+        self.bgrad.clear();
+        self.bdiv.clear();
+        for (r, a, g, d) in rows {
+            self.rho.push(r);
+            self.alpha.push(a);
+            self.bgrad.push(g);
+            self.bdiv.push(d);
+        }
+    }
+
+    /// `D rho^_k / Dt = sum_j V_j (v_k - v_j) . grad W_kj + sum_b V_b (v_k - v_b) . grad W_kb`.
+    #[inline]
+    fn divergence(&self, k: usize, v: &[DVec3]) -> f64 {
+        let mut div = v[k].dot(self.bgrad[k]) - self.bdiv[k];
+        for e in self.pairs.range(k) {
+            let j = self.pairs.index[e] as usize;
+            div += (v[k] - v[j]).dot(self.pairs.value[e]);
+        }
+        div
+    }
+
+    /// Apply coefficients `c`: `dv_k = -sum_j V_j (c_k + c_j) grad W_kj - c_k sum_b V_b grad W_kb`.
+    fn apply(&self, v: &mut [DVec3], c: &[f64], scratch: &mut Vec<DVec3>) {
+        (0..v.len())
+            .into_par_iter()
+            .map(|k| {
+                let mut d = -self.bgrad[k] * (BOUNDARY_PRESSURE * c[k]);
+                for e in self.pairs.range(k) {
+                    let j = self.pairs.index[e] as usize;
+                    d -= self.pairs.value[e] * (c[k] + c[j]);
+                }
+                d
+            })
+            .collect_into_vec(scratch);
+        for (vk, d) in v.iter_mut().zip(scratch.iter()) {
+            *vk += *d;
+        }
+    }
+
+    /// The Jacobi iteration shared by both solves. `coef(k, div_k)` returns particle `k`'s
+    /// coefficient increment and error. `total` holds the warm start on entry and the
+    /// accumulated coefficients on return. Returns the iterations and the final mean error.
+    fn solve(
+        &self,
+        v: &mut [DVec3],
+        total: &mut [f64],
+        coef: impl Fn(usize, f64) -> (f64, f64) + Sync,
+        tolerance: f64,
+        min_iterations: u32,
+    ) -> (u32, f64) {
+        let n = v.len();
+        let mut scratch = Vec::with_capacity(n);
+        if total.iter().any(|&c| c != 0.0) {
+            self.apply(v, total, &mut scratch);
+        }
+        let mut step: Vec<(f64, f64)> = Vec::with_capacity(n);
+        let mut c: Vec<f64> = vec![0.0; n];
+        let mut iters = 0;
+        loop {
+            (0..n)
+                .into_par_iter()
+                .map(|k| coef(k, self.divergence(k, v)))
+                .collect_into_vec(&mut step);
+            let err = deterministic_sum(n, |k| step[k].1) / n as f64;
+            if (err <= tolerance && iters >= min_iterations) || iters >= self.spec.max_iterations {
+                return (iters, err);
+            }
+            for (ck, s) in c.iter_mut().zip(&step) {
+                *ck = s.0;
+            }
+            self.apply(v, &c, &mut scratch);
+            for (t, ci) in total.iter_mut().zip(&c) {
+                *t += ci;
+            }
+            iters += 1;
+        }
+    }
+
+    /// Non-pressure accelerations of the water: gravity, viscosity, wall friction, surface
+    /// tension, adhesion and interfacial tension, m/s^2.
+    /// Also returns, per water particle, its skin-friction force (N) and boundary share
+    /// `sum_b V_b W_kb`, for the reaction on the solids.
+    fn accelerations(&self, p: &Particles, dt: f64) -> (Vec<DVec3>, Vec<(DVec3, f64)>) {
+        let w = self.kernel;
+        let cf = self.spec.wall_friction;
+        let d = self.spacing;
+        let h = w.support();
+        let reg = 0.01 * h * h;
+        let nu = self.spec.viscosity;
+        let nub = self.spec.boundary_viscosity;
+        let gamma = self.spec.surface_tension;
+        let beta = self.spec.adhesion;
+        let beta_wall = self.spec.wall_adhesion;
+        let (kw, kice) = (
+            self.spec.interfacial_tension_water,
+            self.spec.interfacial_tension_ice,
+        );
+        let vb = boundary_volume(self.spacing);
+        let rho0 = self.rest_density;
+        let n = self.water.len();
+        // Akinci et al. (2013, eq. 3) surface normals, only needed with surface tension,
+        // pointing out of the water (`grad W_kj` points from `k` towards `j`).
+        let normals: Vec<DVec3> = if gamma != 0.0 {
+            (0..n)
+                .into_par_iter()
+                .map(|k| {
+                    let mut s = DVec3::ZERO;
+                    for e in self.pairs.range(k) {
+                        s += self.pairs.value[e];
+                    }
+                    -h * s
+                })
+                .collect()
+        } else {
+            Vec::new()
+        };
+        (0..n)
+            .into_par_iter()
+            .map(|k| {
+                let (xk, vk, mk) = (self.x[k], self.v[k], self.mass[k]);
+                let mut visc = DVec3::ZERO;
+                let mut f = DVec3::ZERO;
+                for e in self.pairs.range(k) {
+                    let j = self.pairs.index[e] as usize;
+                    let r = xk - self.x[j];
+                    let r2 = r.length_squared();
+                    visc += self.pairs.value[e] * ((vk - self.v[j]).dot(r) / (r2 + reg));
+                    if gamma != 0.0 && r2 > 0.0 {
+                        let rl = r2.sqrt();
+                        let kij = 2.0 / (self.rho[k] + self.rho[j]);
+                        let coh = r * (-gamma * mk * self.mass[j] * self.cohesion.c(rl) / rl);
+                        let curv = (normals[k] - normals[j]) * (-gamma * mk);
+                        f += (coh + curv) * kij;
+                    }
+                    if kw != 0.0 {
+                        f -= r * (kw * self.interfacial.w(r2));
+                    }
+                }
+                let mut fric = DVec3::ZERO;
+                let (mut wsum, mut wvel) = (0.0, DVec3::ZERO);
+                for e in self.solid_pairs.range(k) {
+                    let b = self.solid_pairs.index[e] as usize;
+                    let r = xk - p.position[b];
+                    let r2 = r.length_squared();
+                    let wb = vb * w.w(r2.sqrt());
+                    wsum += wb;
+                    wvel += p.velocity[b] * wb;
+                    fric +=
+                        self.solid_pairs.value[e] * (vb * (vk - p.velocity[b]).dot(r) / (r2 + reg));
+                    f += self.boundary_pull(r, r2, mk, beta, vb, rho0);
+                    if kice != 0.0 && p.phase[b].melts() {
+                        f -= r * (kice * self.interfacial.w(r2));
+                    }
+                }
+                for e in self.wall_pairs.range(k) {
+                    let b = self.wall_pairs.index[e] as usize;
+                    let r = xk - self.walls.position[b];
+                    let r2 = r.length_squared();
+                    wsum += vb * w.w(r2.sqrt());
+                    fric += self.wall_pairs.value[e] * (vb * vk.dot(r) / (r2 + reg));
+                    f += self.boundary_pull(r, r2, mk, beta_wall, vb, rho0);
+                }
+                // Skin friction of the unresolved (turbulent) boundary layer: the wall shear
+                // stress tau = rho c_f |v_t| v_t / 2 (Dressler 1952's bed resistance) acts on
+                // the wall area ~ d^2 of a first-layer particle, whose boundary share is
+                // about 1/2: a = -c_f |v_t| v_t (sum_b V_b W_kb) / d. Limited so that it
+                // never reverses the tangential velocity within a step.
+                let mut shear = DVec3::ZERO;
+                if cf > 0.0 && wsum > 0.0 {
+                    let n = -self.bgrad[k].normalize_or_zero();
+                    let vr = vk - wvel / wsum;
+                    let vt = vr - n * vr.dot(n);
+                    let f_t = (dt * cf * vt.length() * wsum / d).min(1.0);
+                    shear = -vt * (f_t / dt);
+                }
+                let a = self.gravity + 10.0 * nu * visc + 10.0 * nub * fric + shear + f / mk;
+                (a, (shear * mk, wsum))
+            })
+            .unzip()
+    }
+
+    /// Akinci et al. (2013, eq. 6) adhesion of water particle `k` (mass `mk`) to a boundary
+    /// particle at offset `r = x_k - x_b`, N.
+    #[inline]
+    fn boundary_pull(&self, r: DVec3, r2: f64, mk: f64, beta: f64, vb: f64, rho0: f64) -> DVec3 {
+        if beta == 0.0 || r2 <= 0.0 {
+            return DVec3::ZERO;
+        }
+        let rl = r2.sqrt();
+        r * (-beta * mk * rho0 * vb * self.adhesion.a(rl) / rl)
+    }
+
+    /// One fluid step of `dt` seconds: divergence solve, non-pressure forces, density
+    /// solve, integration. Moves the water particles, leaves the solids where they are and
+    /// fills [`Fluid::solid_force`] with the water's force on each solid particle.
+    pub fn step(&mut self, p: &mut Particles, nl: &NeighborList, dt: f64) -> FluidReport {
+        let t0 = Instant::now();
+        self.gather(p, nl);
+        self.times.neighbors += t0.elapsed().as_secs_f64();
+        let n = self.water.len();
+        self.solid_force.clear();
+        self.solid_force.resize(p.len(), DVec3::ZERO);
+        if n == 0 {
+            self.last = FluidReport::default();
+            return self.last;
+        }
+        let t0 = Instant::now();
+        self.densities(p);
+        self.times.densities += t0.elapsed().as_secs_f64();
+
+        // Warm starts: half the previous step's coefficients (as Bender & Koschier's
+        // reference implementation does), scaled to this step's length, never enlarged.
+        let ratio = if self.dt_prev > 0.0 {
+            WARM_START * (dt / self.dt_prev).min(1.0)
+        } else {
+            0.0
+        };
+        self.dt_prev = dt;
+        let mut v = self.v.clone();
+
+        // Divergence-free solve on the current velocities, warm-started.
+        let t0 = Instant::now();
+        let ok: Vec<bool> = (0..n)
+            .map(|k| {
+                self.pairs.count(k) + self.solid_pairs.count(k) + self.wall_pairs.count(k)
+                    >= MIN_NEIGHBORS_FOR_DIVERGENCE
+            })
+            .collect();
+        let mut div_c: Vec<f64> = self
+            .water
+            .iter()
+            .zip(&ok)
+            .map(|(&i, &ok)| {
+                if ok {
+                    ratio * p.warm_divergence[i as usize]
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        let (div_iters, _) = self.solve(
+            &mut v,
+            &mut div_c,
+            |k, div| {
+                if !ok[k] {
+                    return (0.0, 0.0);
+                }
+                let d = div.max(0.0);
+                (RELAX * self.alpha[k] * d, d * dt)
+            },
+            self.spec.max_divergence_error,
+            0,
+        );
+        self.times.pressure += t0.elapsed().as_secs_f64();
+
+        // Non-pressure forces.
+        let t0 = Instant::now();
+        // `self.v` keeps the velocities the forces saw, for the solids' friction reaction.
+        self.v.clone_from(&v);
+        let (acc, shear) = self.accelerations(p, dt);
+        for (vk, a) in v.iter_mut().zip(&acc) {
+            *vk += dt * *a;
+        }
+        if self.spec.xsph > 0.0 {
+            let eps = self.spec.xsph;
+            let w = self.kernel;
+            let smoothed: Vec<DVec3> = (0..n)
+                .into_par_iter()
+                .map(|k| {
+                    let mut dv = DVec3::ZERO;
+                    for e in self.pairs.range(k) {
+                        let j = self.pairs.index[e] as usize;
+                        let wkj = w.w(self.x[k].distance(self.x[j]));
+                        dv +=
+                            (v[j] - v[k]) * (2.0 * self.vol[j] * wkj / (self.rho[k] + self.rho[j]));
+                    }
+                    v[k] + eps * dv
+                })
+                .collect();
+            v = smoothed;
+        }
+        self.times.forces += t0.elapsed().as_secs_f64();
+
+        // Density solve on the predicted velocities, warm-started.
+        let t0 = Instant::now();
+        let mut den_c: Vec<f64> = self
+            .water
+            .iter()
+            .zip(&ok)
+            .map(|(&i, &ok)| {
+                if ok {
+                    ratio * p.warm_density[i as usize]
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        let rho = &self.rho;
+        let (den_iters, den_err) = self.solve(
+            &mut v,
+            &mut den_c,
+            |k, div| {
+                let err = (rho[k] + dt * div - 1.0).max(0.0);
+                (RELAX * self.alpha[k] * err / dt, err)
+            },
+            self.spec.max_density_error,
+            MIN_DENSITY_ITERATIONS,
+        );
+        self.times.pressure += t0.elapsed().as_secs_f64();
+
+        // Reactions on the solids, integration, confinement.
+        let t0 = Instant::now();
+        self.solid_reactions(p, nl, &div_c, &den_c, &shear, dt);
+        let vb = boundary_volume(self.spacing);
+        let wall: Vec<DVec3> = (0..n)
+            .into_par_iter()
+            .map(|k| {
+                let g: DVec3 = self
+                    .wall_pairs
+                    .range(k)
+                    .map(|e| self.wall_pairs.value[e])
+                    .sum();
+                g * (BOUNDARY_PRESSURE * self.mass[k] * vb * (div_c[k] + den_c[k]) / dt)
+            })
+            .collect();
+        self.wall_force = wall.iter().copied().sum();
+        let mut vmax: f64 = 0.0;
+        for k in 0..n {
+            let i = self.water[k] as usize;
+            let mut xn = self.x[k] + dt * v[k];
+            let mut vn = v[k];
+            self.confine(&mut xn, &mut vn);
+            // The momentum the confinement took is the walls' contact force.
+            self.wall_force += (v[k] - vn) * (self.mass[k] / dt);
+            p.position[i] = xn;
+            p.velocity[i] = vn;
+            p.warm_divergence[i] = div_c[k];
+            p.warm_density[i] = den_c[k];
+            vmax = vmax.max(vn.length());
+        }
+        self.times.integration += t0.elapsed().as_secs_f64();
+        self.last = FluidReport {
+            particles: n,
+            density_iterations: den_iters,
+            divergence_iterations: div_iters,
+            density_error: den_err,
+            max_speed: vmax,
+        };
+        self.last
+    }
+
+    /// The water's force on each solid particle, N: the boundary share of both pressure
+    /// solves, wall friction, adhesion and interfacial tension, each with the sign opposite
+    /// to its action on the water. Gathered per solid (in parallel, deterministic).
+    fn solid_reactions(
+        &mut self,
+        p: &Particles,
+        nl: &NeighborList,
+        div_c: &[f64],
+        den_c: &[f64],
+        shear: &[(DVec3, f64)],
+        dt: f64,
+    ) {
+        let w = self.kernel;
+        let h = w.support();
+        let h2 = h * h;
+        let reg = 0.01 * h2;
+        let vb = boundary_volume(self.spacing);
+        let rho0 = self.rest_density;
+        let nub = self.spec.boundary_viscosity;
+        let beta = self.spec.adhesion;
+        let kice = self.spec.interfacial_tension_ice;
+        let local = &self.local;
+        let me = &*self;
+        let mut out = Vec::with_capacity(p.len());
+        (0..p.len())
+            .into_par_iter()
+            .map(|b| {
+                if local[b] != u32::MAX {
+                    return DVec3::ZERO;
+                }
+                let xb = p.position[b];
+                let mut f = DVec3::ZERO;
+                for &i in nl.of(b) {
+                    let k = local[i as usize];
+                    if k == u32::MAX {
+                        continue;
+                    }
+                    let k = k as usize;
+                    let r = me.x[k] - xb;
+                    let r2 = r.length_squared();
+                    if r2 >= h2 {
+                        continue;
+                    }
+                    let mk = me.mass[k];
+                    let g = w.grad(r);
+                    // Pressure: the water lost m_k V_b c_k grad W_kb / dt of momentum to b.
+                    f += g * (BOUNDARY_PRESSURE * mk * vb * (div_c[k] + den_c[k]) / dt);
+                    // Friction (the viscous term's boundary share, Akinci et al. 2012, eq. 14).
+                    let vkb = me.v[k] - p.velocity[b];
+                    f -= g * (mk * 10.0 * nub * vb * vkb.dot(r) / (r2 + reg));
+                    f -= me.boundary_pull(r, r2, mk, beta, vb, rho0);
+                    let (fs, ws) = shear[k];
+                    if ws > 0.0 {
+                        f -= fs * (vb * w.w(r2.sqrt()) / ws);
+                    }
+                    if kice != 0.0 && p.phase[b].melts() {
+                        f += r * (kice * me.interfacial.w(r2));
+                    }
+                }
+                f
+            })
+            .collect_into_vec(&mut out);
+        self.solid_force = out;
+    }
+
+    /// Project a position back inside the ground and container (a safety net: their
+    /// particles keep the water half a spacing away), removing the velocity into the wall.
+    fn confine(&self, x: &mut DVec3, v: &mut DVec3) {
+        let r = CONFINE * self.spacing;
+        if let Some(g) = self.ground
+            && x.y < g + r
+        {
+            x.y = g + r;
+            v.y = v.y.max(0.0);
+        }
+        if let Some(c) = self.container {
+            for a in 0..3 {
+                if x[a] < c.min[a] + r {
+                    x[a] = c.min[a] + r;
+                    v[a] = v[a].max(0.0);
+                }
+                if a != 1 && x[a] > c.max[a] - r {
+                    x[a] = c.max[a] - r;
+                    v[a] = v[a].min(0.0);
+                }
+            }
+        }
+    }
+}
