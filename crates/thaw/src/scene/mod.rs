@@ -13,6 +13,10 @@ use crate::materials::{MaterialTable, Phase, Preset};
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 
+/// Largest absolute value of any coordinate of a scene, m: object geometry, meshes after
+/// `scale` and `translation`, the container, the ground height and the camera.
+pub const MAX_COORDINATE: f64 = validate::COORDINATE;
+
 /// The scene format version this build reads and writes.
 pub const FORMAT_VERSION: u32 = 1;
 
@@ -59,16 +63,17 @@ pub enum HeatFormulation {
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct SimulationSpec {
-    /// Voxel edge `d`, m. Default 0.005; > 0.
+    /// Voxel edge `d`, m. Default 0.005; 1e-6 to 10.
     pub particle_spacing: f64,
-    /// Simulated time, s. Default 2.0; > 0.
+    /// Simulated time, s. Default 2.0; > 0 and at most 1e7.
     pub duration: f64,
-    /// Frames written per simulated second, 1/s. Default 30; > 0.
+    /// Frames written per simulated second, 1/s. Default 30; 1e-6 to 1e6, and
+    /// `duration * frame_rate` at most 1e6 frames.
     pub frame_rate: f64,
-    /// Gravitational acceleration, m/s^2. Default [0, -9.81, 0].
+    /// Gravitational acceleration, m/s^2. Default [0, -9.81, 0]; magnitude at most 1e4.
     pub gravity: [f64; 3],
     /// `S_f`: the thermal clock runs this many times faster than the mechanical one.
-    /// Default 1; > 0.
+    /// Default 1; 1e-6 to 1e12.
     pub thermal_time_scale: f64,
     /// Diffusion formulation. Default `conservative`.
     pub heat_formulation: HeatFormulation,
@@ -78,10 +83,10 @@ pub struct SimulationSpec {
     pub freezing: bool,
     /// Heat kernel support radius `H_h` in particle spacings. Default 3; 1.5..=6.
     pub heat_support: f64,
-    /// Largest time step, s. Default 0.005; > 0.
+    /// Largest time step, s. Default 0.005; 1e-9 to 1.
     pub max_time_step: f64,
     /// Smallest acceptable time step, s: parameters that need a smaller one are rejected
-    /// with the parameter that causes it. Default 1e-6; > 0.
+    /// with the parameter that causes it. Default 1e-6; 1e-9 to 1, at most `max_time_step`.
     pub min_time_step: f64,
     /// `thaw run` writes a checkpoint (`DIR/checkpoint.bin`) every this many frames, to
     /// resume from with `--resume`. Does not change results. Default 10; >= 1.
@@ -111,10 +116,10 @@ impl Default for SimulationSpec {
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct AirSpec {
-    /// Air temperature, K. Default 293.15; > 0.
+    /// Air temperature, K. Default 293.15; 1 to 10000.
     pub temperature: f64,
     /// Heat transfer coefficient to air for every material, W/(m^2 K); overrides the
-    /// materials' own. Default: each material's (preset). >= 0.
+    /// materials' own. Default: each material's (preset). 0 to 1e6.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub heat_transfer_coefficient: Option<f64>,
 }
@@ -132,12 +137,13 @@ impl Default for AirSpec {
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct GroundSpec {
-    /// Height of the plane, m. Default 0.
+    /// Height of the plane, m. Default 0; within -1e6 to 1e6.
     pub height: f64,
-    /// Ground temperature, K. Default 283.15; > 0.
+    /// Ground temperature, K. Default 283.15; 1 to 10000.
     pub temperature: f64,
     /// Heat transfer coefficient between a particle and the ground, W/(m^2 K).
     /// Default: 100 in the `physical` preset, the particle's material value in `seed`.
+    /// 0 to 1e6.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub heat_transfer_coefficient: Option<f64>,
 }
@@ -156,9 +162,9 @@ impl Default for GroundSpec {
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct ContainerSpec {
-    /// Lower corner, m.
+    /// Lower corner, m; every coordinate within -1e6 to 1e6.
     pub min: [f64; 3],
-    /// Upper corner, m; each component > `min`'s.
+    /// Upper corner, m; each component > `min`'s, within -1e6 to 1e6.
     pub max: [f64; 3],
 }
 
@@ -173,7 +179,8 @@ pub enum ShapeKind {
 }
 
 /// One `[[object]]`. Which geometric keys apply depends on `shape`; validation rejects
-/// keys that do not belong to the shape.
+/// keys that do not belong to the shape. Every coordinate (corners, centres, mesh vertices
+/// after scale and translation) lies within -1e6 to 1e6 m.
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct ObjectSpec {
@@ -191,7 +198,7 @@ pub struct ObjectSpec {
     /// Sphere: centre, m.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub center: Option<[f64; 3]>,
-    /// Sphere, cylinder: radius, m; > 0.
+    /// Sphere, cylinder: radius, m; > 0 and at most 1e6.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub radius: Option<f64>,
     /// Cylinder: centre of the bottom disc, m.
@@ -203,7 +210,7 @@ pub struct ObjectSpec {
     /// Mesh: path of an `.obj` or `.stl` file, relative to the scene file.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub path: Option<PathBuf>,
-    /// Mesh: uniform scale applied before translation. Default 1; > 0.
+    /// Mesh: uniform scale applied before translation. Default 1; 1e-9 to 1e9.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub scale: Option<f64>,
     /// Mesh: translation applied after scaling, m. Default [0, 0, 0].
@@ -211,7 +218,7 @@ pub struct ObjectSpec {
     pub translation: Option<[f64; 3]>,
     /// `ice`, `snow`, `water` or `rigid`.
     pub material: Phase,
-    /// Initial temperature, K; > 0. Ice and snow: at most the melting point; water: at
+    /// Initial temperature, K; 1 to 10000. Ice and snow: at most the melting point; water: at
     /// least it (unless freezing is off, which allows supercooled water).
     pub temperature: f64,
     /// Snow only: snow content `eta`, 0 = pure ice, 1 = pure snow. Default 1.
@@ -224,7 +231,7 @@ pub struct ObjectSpec {
     /// Default false.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub fixed_temperature: bool,
-    /// Initial velocity, m/s. Default [0, 0, 0].
+    /// Initial velocity, m/s. Default [0, 0, 0]; magnitude at most 1000.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub velocity: Option<[f64; 3]>,
 }
@@ -233,25 +240,25 @@ pub struct ObjectSpec {
 #[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct MaterialOverride {
-    /// Rest density, kg/m^3; > 0.
+    /// Rest density, kg/m^3; 1 to 1e5.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub density: Option<f64>,
-    /// Specific heat capacity, J/(kg K); > 0.
+    /// Specific heat capacity, J/(kg K); 1 to 1e5.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub specific_heat: Option<f64>,
-    /// Thermal conductivity, W/(m K); >= 0.
+    /// Thermal conductivity, W/(m K); 0 to 1e4.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub conductivity: Option<f64>,
-    /// Heat transfer coefficient to air, W/(m^2 K); >= 0.
+    /// Heat transfer coefficient to air, W/(m^2 K); 0 to 1e6.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub heat_transfer_coefficient: Option<f64>,
-    /// Ice only (applies to all water substance): latent heat of fusion, J/kg; > 0.
+    /// Ice only (applies to all water substance): latent heat of fusion, J/kg; 1 to 1e7.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub latent_heat: Option<f64>,
-    /// Ice only (applies to all water substance): melting point, K; > 0.
+    /// Ice only (applies to all water substance): melting point, K; 1 to 10000.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub melting_point: Option<f64>,
-    /// Thermal diffusivity for the `seed` formulation, m^2/s; > 0.
+    /// Thermal diffusivity for the `seed` formulation, m^2/s; 1e-12 to 10.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub thermal_diffusivity: Option<f64>,
 }
@@ -280,10 +287,10 @@ impl MaterialOverrides {
 #[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct RenderSpec {
-    /// Camera position, m.
+    /// Camera position, m; every coordinate within -1e6 to 1e6.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub position: Option<[f64; 3]>,
-    /// Point the camera looks at, m.
+    /// Point the camera looks at, m; every coordinate within -1e6 to 1e6.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub target: Option<[f64; 3]>,
     /// Vertical field of view, degrees; 1..=170. Default 35.

@@ -8,6 +8,57 @@ use std::path::Path;
 /// The most frames a scene may write (`duration * frame_rate`); each is a file.
 const MAX_FRAMES: f64 = 1e6;
 
+// The ranges of absurd-but-finite values (docs/scene-format.md, "Ranges"). Values outside
+// them are typing mistakes or unit errors (a temperature in °C, a size in mm), and some
+// would overflow or stall the numerics (a specific heat of 1e300 makes the enthalpy
+// infinite). Every range is wide enough for any physical scene.
+
+/// Temperatures (objects, air, ground, melting point), K.
+const TEMPERATURE: (f64, f64) = (1.0, 10_000.0);
+/// `particle_spacing`, m.
+const SPACING: (f64, f64) = (1e-6, 10.0);
+/// Largest absolute value of any coordinate (object geometry, meshes after scale and
+/// translation, container, ground height, camera), m.
+pub(crate) const COORDINATE: f64 = 1e6;
+/// Largest radius, m.
+const RADIUS: f64 = 1e6;
+/// `duration`, s.
+const DURATION: f64 = 1e7;
+/// `frame_rate`, 1/s.
+const FRAME_RATE: (f64, f64) = (1e-6, 1e6);
+/// Largest magnitude of `gravity`, m/s^2 (about 1000 g).
+const GRAVITY: f64 = 1e4;
+/// Largest magnitude of an object's initial `velocity`, m/s.
+const SPEED: f64 = 1e3;
+/// `thermal_time_scale`, dimensionless.
+const THERMAL_TIME_SCALE: (f64, f64) = (1e-6, 1e12);
+/// `max_time_step` and `min_time_step`, s.
+const TIME_STEP: (f64, f64) = (1e-9, 1.0);
+/// Rest density, kg/m^3.
+const DENSITY: (f64, f64) = (1.0, 1e5);
+/// Specific heat capacity, J/(kg K).
+const SPECIFIC_HEAT: (f64, f64) = (1.0, 1e5);
+/// Thermal conductivity, W/(m K).
+const CONDUCTIVITY: f64 = 1e4;
+/// Heat transfer coefficient (air, ground, materials), W/(m^2 K).
+const HEAT_TRANSFER: f64 = 1e6;
+/// Thermal diffusivity of the `seed` formulation, m^2/s.
+const DIFFUSIVITY: (f64, f64) = (1e-12, 10.0);
+/// Latent heat of fusion, J/kg.
+const LATENT_HEAT: (f64, f64) = (1.0, 1e7);
+/// Mesh `scale`, dimensionless.
+const MESH_SCALE: (f64, f64) = (1e-9, 1e9);
+
+/// A number as messages write it: plain for ordinary magnitudes, `1e-6` style otherwise.
+fn num(x: f64) -> String {
+    let a = x.abs();
+    if a != 0.0 && a.is_finite() && !(1e-3..1e5).contains(&a) {
+        format!("{x:e}")
+    } else {
+        format!("{x}")
+    }
+}
+
 struct Checker<'a> {
     origin: &'a str,
 }
@@ -28,17 +79,6 @@ impl Checker<'_> {
             Err(self.err(
                 key,
                 format!("{v} is not valid; expected a finite value > 0 {unit}"),
-            ))
-        }
-    }
-
-    fn non_negative(&self, key: &str, v: f64, unit: &str) -> Result<(), SceneError> {
-        if v.is_finite() && v >= 0.0 {
-            Ok(())
-        } else {
-            Err(self.err(
-                key,
-                format!("{v} is not valid; expected a finite value >= 0 {unit}"),
             ))
         }
     }
@@ -65,14 +105,98 @@ impl Checker<'_> {
             };
             Err(self.err(
                 key,
-                format!("{v} is out of range; expected {lo} to {hi}{unit}"),
+                format!(
+                    "{} is out of range; expected {} to {}{unit}",
+                    num(v),
+                    num(lo),
+                    num(hi)
+                ),
+            ))
+        }
+    }
+
+    /// `0 < v <= hi`.
+    fn positive_max(&self, key: &str, v: f64, hi: f64, unit: &str) -> Result<(), SceneError> {
+        if v.is_finite() && v > 0.0 && v <= hi {
+            Ok(())
+        } else {
+            Err(self.err(
+                key,
+                format!(
+                    "{} is not valid; expected a finite value > 0 and at most {} {unit}",
+                    num(v),
+                    num(hi)
+                ),
+            ))
+        }
+    }
+
+    /// `0 <= v <= hi`.
+    fn non_negative_max(&self, key: &str, v: f64, hi: f64, unit: &str) -> Result<(), SceneError> {
+        if v.is_finite() && (0.0..=hi).contains(&v) {
+            Ok(())
+        } else {
+            Err(self.err(
+                key,
+                format!(
+                    "{} is not valid; expected a finite value >= 0 and at most {} {unit}",
+                    num(v),
+                    num(hi)
+                ),
+            ))
+        }
+    }
+
+    /// A temperature within [`TEMPERATURE`].
+    fn temperature(&self, key: &str, v: f64) -> Result<(), SceneError> {
+        self.range(key, v, TEMPERATURE.0, TEMPERATURE.1, "K")
+    }
+
+    /// Three finite coordinates within +-[`COORDINATE`] m.
+    fn point(&self, key: &str, v: [f64; 3]) -> Result<(), SceneError> {
+        self.finite3(key, v)?;
+        match v.iter().position(|x| x.abs() > COORDINATE) {
+            None => Ok(()),
+            Some(k) => Err(self.err(
+                key,
+                format!(
+                    "{v:?} is out of range: {axis} = {} m; every coordinate must be within \
+                     -{c} to {c} m",
+                    num(v[k]),
+                    axis = ["x", "y", "z"][k],
+                    c = num(COORDINATE)
+                ),
+            )),
+        }
+    }
+
+    /// Three finite components whose vector length is at most `max`.
+    fn magnitude(&self, key: &str, v: [f64; 3], max: f64, unit: &str) -> Result<(), SceneError> {
+        self.finite3(key, v)?;
+        // Scaled by the largest component, so that 1e300 does not overflow to inf.
+        let big = v.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+        let len = if big > 0.0 {
+            big * v.iter().map(|x| (x / big).powi(2)).sum::<f64>().sqrt()
+        } else {
+            0.0
+        };
+        if len <= max {
+            Ok(())
+        } else {
+            Err(self.err(
+                key,
+                format!(
+                    "{v:?} has magnitude {} {unit}; at most {} {unit} is allowed",
+                    num(len),
+                    num(max)
+                ),
             ))
         }
     }
 
     fn min_below_max(&self, key: &str, min: [f64; 3], max: [f64; 3]) -> Result<(), SceneError> {
-        self.finite3(&format!("{key}.min"), min)?;
-        self.finite3(&format!("{key}.max"), max)?;
+        self.point(&format!("{key}.min"), min)?;
+        self.point(&format!("{key}.max"), max)?;
         match (0..3).find(|&k| min[k] >= max[k]) {
             None => Ok(()),
             Some(k) => Err(self.err(
@@ -96,13 +220,27 @@ pub(super) fn validate(
 ) -> Result<Scene, SceneError> {
     let c = Checker { origin };
     let s = &file.simulation;
-    c.positive("simulation.particle_spacing", s.particle_spacing, "m")?;
-    c.positive("simulation.duration", s.duration, "s")?;
-    c.positive("simulation.frame_rate", s.frame_rate, "frames per second")?;
-    c.finite3("simulation.gravity", s.gravity)?;
-    c.positive(
+    c.range(
+        "simulation.particle_spacing",
+        s.particle_spacing,
+        SPACING.0,
+        SPACING.1,
+        "m",
+    )?;
+    c.positive_max("simulation.duration", s.duration, DURATION, "s")?;
+    c.range(
+        "simulation.frame_rate",
+        s.frame_rate,
+        FRAME_RATE.0,
+        FRAME_RATE.1,
+        "frames per second",
+    )?;
+    c.magnitude("simulation.gravity", s.gravity, GRAVITY, "m/s^2")?;
+    c.range(
         "simulation.thermal_time_scale",
         s.thermal_time_scale,
+        THERMAL_TIME_SCALE.0,
+        THERMAL_TIME_SCALE.1,
         "(dimensionless)",
     )?;
     c.range(
@@ -112,8 +250,20 @@ pub(super) fn validate(
         6.0,
         "particle spacings",
     )?;
-    c.positive("simulation.max_time_step", s.max_time_step, "s")?;
-    c.positive("simulation.min_time_step", s.min_time_step, "s")?;
+    c.range(
+        "simulation.max_time_step",
+        s.max_time_step,
+        TIME_STEP.0,
+        TIME_STEP.1,
+        "s",
+    )?;
+    c.range(
+        "simulation.min_time_step",
+        s.min_time_step,
+        TIME_STEP.0,
+        TIME_STEP.1,
+        "s",
+    )?;
     if s.min_time_step > s.max_time_step {
         return Err(c.err(
             "simulation.min_time_step",
@@ -140,17 +290,34 @@ pub(super) fn validate(
             ),
         ));
     }
-    c.positive("air.temperature", file.air.temperature, "K")?;
+    c.temperature("air.temperature", file.air.temperature)?;
     if let Some(h) = file.air.heat_transfer_coefficient {
-        c.non_negative("air.heat_transfer_coefficient", h, "W/(m^2 K)")?;
+        c.non_negative_max(
+            "air.heat_transfer_coefficient",
+            h,
+            HEAT_TRANSFER,
+            "W/(m^2 K)",
+        )?;
     }
     if let Some(g) = &file.ground {
-        if !g.height.is_finite() {
-            return Err(c.err("ground.height", "expected a finite height in m"));
+        if !g.height.is_finite() || g.height.abs() > COORDINATE {
+            return Err(c.err(
+                "ground.height",
+                format!(
+                    "{} is not valid; expected a finite height within -{m} to {m} m",
+                    num(g.height),
+                    m = num(COORDINATE)
+                ),
+            ));
         }
-        c.positive("ground.temperature", g.temperature, "K")?;
+        c.temperature("ground.temperature", g.temperature)?;
         if let Some(h) = g.heat_transfer_coefficient {
-            c.non_negative("ground.heat_transfer_coefficient", h, "W/(m^2 K)")?;
+            c.non_negative_max(
+                "ground.heat_transfer_coefficient",
+                h,
+                HEAT_TRANSFER,
+                "W/(m^2 K)",
+            )?;
         }
     }
     if let Some(ct) = &file.container {
@@ -158,10 +325,10 @@ pub(super) fn validate(
     }
     if let Some(r) = &file.render {
         if let Some(p) = r.position {
-            c.finite3("render.position", p)?;
+            c.point("render.position", p)?;
         }
         if let Some(t) = r.target {
-            c.finite3("render.target", t)?;
+            c.point("render.target", t)?;
         }
         if let Some(f) = r.field_of_view {
             c.range("render.field_of_view", f, 1.0, 170.0, "degrees")?;
@@ -253,13 +420,13 @@ fn validate_object(
         }
         ShapeKind::Sphere => {
             if let Some(ctr) = o.center {
-                c.finite3(&key("center"), ctr)?;
+                c.point(&key("center"), ctr)?;
             }
         }
         ShapeKind::Cylinder => {
             if let (Some(b), Some(t)) = (o.base, o.top) {
-                c.finite3(&key("base"), b)?;
-                c.finite3(&key("top"), t)?;
+                c.point(&key("base"), b)?;
+                c.point(&key("top"), t)?;
                 if b == t {
                     return Err(c.err(
                         key("top"),
@@ -270,10 +437,19 @@ fn validate_object(
         }
         ShapeKind::Mesh => {
             if let Some(s) = o.scale {
-                c.positive(&key("scale"), s, "(dimensionless)")?;
+                if !(s.is_finite() && s > 0.0) {
+                    c.positive(&key("scale"), s, "(dimensionless)")?;
+                }
+                c.range(
+                    &key("scale"),
+                    s,
+                    MESH_SCALE.0,
+                    MESH_SCALE.1,
+                    "(dimensionless)",
+                )?;
             }
             if let Some(t) = o.translation {
-                c.finite3(&key("translation"), t)?;
+                c.point(&key("translation"), t)?;
             }
             if let Some(p) = &o.path {
                 let full = base_dir.join(p);
@@ -301,9 +477,9 @@ fn validate_object(
         }
     }
     if let Some(r) = o.radius {
-        c.positive(&key("radius"), r, "m")?;
+        c.positive_max(&key("radius"), r, RADIUS, "m")?;
     }
-    c.positive(&key("temperature"), o.temperature, "K")?;
+    c.temperature(&key("temperature"), o.temperature)?;
     let tm = materials.melting_point;
     match o.material {
         Phase::Ice | Phase::Snow if o.temperature > tm => {
@@ -353,7 +529,7 @@ fn validate_object(
         ));
     }
     if let Some(v) = o.velocity {
-        c.finite3(&key("velocity"), v)?;
+        c.magnitude(&key("velocity"), v, SPEED, "m/s")?;
     }
     Ok(())
 }
@@ -371,19 +547,36 @@ fn resolve_materials(c: &Checker, file: &SceneFile) -> Result<MaterialTable, Sce
         let Some(over) = over else { continue };
         let key = |k: &str| format!("materials.{name}.{k}");
         if let Some(v) = over.density {
-            c.positive(&key("density"), v, "kg/m^3")?;
+            c.range(&key("density"), v, DENSITY.0, DENSITY.1, "kg/m^3")?;
         }
         if let Some(v) = over.specific_heat {
-            c.positive(&key("specific_heat"), v, "J/(kg K)")?;
+            c.range(
+                &key("specific_heat"),
+                v,
+                SPECIFIC_HEAT.0,
+                SPECIFIC_HEAT.1,
+                "J/(kg K)",
+            )?;
         }
         if let Some(v) = over.conductivity {
-            c.non_negative(&key("conductivity"), v, "W/(m K)")?;
+            c.non_negative_max(&key("conductivity"), v, CONDUCTIVITY, "W/(m K)")?;
         }
         if let Some(v) = over.heat_transfer_coefficient {
-            c.non_negative(&key("heat_transfer_coefficient"), v, "W/(m^2 K)")?;
+            c.non_negative_max(
+                &key("heat_transfer_coefficient"),
+                v,
+                HEAT_TRANSFER,
+                "W/(m^2 K)",
+            )?;
         }
         if let Some(v) = over.thermal_diffusivity {
-            c.positive(&key("thermal_diffusivity"), v, "m^2/s")?;
+            c.range(
+                &key("thermal_diffusivity"),
+                v,
+                DIFFUSIVITY.0,
+                DIFFUSIVITY.1,
+                "m^2/s",
+            )?;
         }
         for (k, v) in [
             ("latent_heat", over.latent_heat),
@@ -396,7 +589,11 @@ fn resolve_materials(c: &Checker, file: &SceneFile) -> Result<MaterialTable, Sce
                         "set it under [materials.ice]; it applies to ice, snow and water alike",
                     ));
                 }
-                c.positive(&key(k), v, if k == "latent_heat" { "J/kg" } else { "K" })?;
+                if k == "latent_heat" {
+                    c.range(&key(k), v, LATENT_HEAT.0, LATENT_HEAT.1, "J/kg")?;
+                } else {
+                    c.temperature(&key(k), v)?;
+                }
             }
         }
         let target: &mut MaterialProperties = match name {
