@@ -153,7 +153,31 @@ pub fn scene_shapes(scene: &Scene) -> Result<Vec<Shape>, SceneError> {
                         path: path.clone(),
                         message,
                     })?;
-                    Shape::Mesh(mesh.transformed(o.scale.unwrap_or(1.0), v3(o.translation)))
+                    let scale = o.scale.unwrap_or(1.0);
+                    let mesh = mesh.transformed(scale, v3(o.translation));
+                    let limit = crate::scene::MAX_COORDINATE;
+                    if let Some((k, v)) = mesh
+                        .vertices
+                        .iter()
+                        .enumerate()
+                        .find(|(_, v)| v.abs().max_element() > limit)
+                    {
+                        return Err(SceneError::Mesh {
+                            origin: scene.origin.clone(),
+                            key: format!("{}.path", scene.object_name(i)),
+                            path,
+                            message: format!(
+                                "vertex {} is at ({:e}, {:e}, {:e}) m after scale = {scale} and \
+                                 translation, outside the -{limit:e} to {limit:e} m every \
+                                 coordinate must lie in; check the mesh's units and `scale`",
+                                k + 1,
+                                v.x,
+                                v.y,
+                                v.z
+                            ),
+                        });
+                    }
+                    Shape::Mesh(mesh)
                 }
             })
         })
@@ -375,7 +399,7 @@ impl Simulation {
             changes.frozen += c.frozen;
         }
         self.stage_times.add(Stage::Heat, t0);
-        self.check_thermal_state(sub, dt_th)?;
+        self.check_thermal_state(sub, dt_th, changes)?;
 
         self.time += dt;
         self.steps += 1;
@@ -408,8 +432,14 @@ impl Simulation {
 
     /// Stop on a non-finite enthalpy or temperature, or a temperature outside
     /// [`Simulation::temperature_bounds`], naming the quantity, the particle and the likely
-    /// cause. `sub` is the thermal sub-step just taken and `limit` its stability limit, s.
-    fn check_thermal_state(&self, sub: f64, limit: f64) -> Result<(), SimError> {
+    /// cause. `sub` is the thermal sub-step just taken, `limit` its stability limit at the
+    /// start of the step, s, and `changes` the phase changes during the step.
+    fn check_thermal_state(
+        &self,
+        sub: f64,
+        limit: f64,
+        changes: PhaseChanges,
+    ) -> Result<(), SimError> {
         let p = &self.particles;
         let (lo, hi) = self.temperature_bounds();
         let bad = |i: usize| {
@@ -440,6 +470,16 @@ impl Simulation {
                 "the thermal step {sub:.3e} s exceeds the stable {limit:.3e} s; lower \
                  max_time_step or thermal_time_scale"
             )
+        } else if changes.melted + changes.frozen > 0 {
+            // The limit was computed for the phases at the start of the step; a particle
+            // that froze (water to ice) conducts several times faster than before.
+            format!(
+                "{} particles froze and {} melted during this step, which changes their \
+                 conduction rates, and the thermal sub-step {sub:.3e} s was sized for the \
+                 phases before (stable limit then {limit:.3e} s); lower max_time_step or \
+                 thermal_time_scale",
+                changes.frozen, changes.melted
+            )
         } else {
             format!(
                 "the thermal step {sub:.3e} s was within its stability limit {limit:.3e} s, so \
@@ -450,8 +490,8 @@ impl Simulation {
             )
         };
         Err(SimError::Unstable(format!(
-            "at t = {:.6} s the {quantity} of particle {} ({} of {}, at ({:.4}, {:.4}, {:.4}) m) \
-             is {value}; likely cause: {cause}",
+            "at the end of the step from t = {:.6} s the {quantity} of particle {} ({} of {}, \
+             at ({:.4}, {:.4}, {:.4}) m) is {value}; likely cause: {cause}",
             self.time,
             p.id[i],
             p.phase[i].name(),

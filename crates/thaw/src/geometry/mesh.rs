@@ -113,22 +113,71 @@ impl TriMesh {
     }
 
     fn load_stl(path: &Path) -> Result<TriMesh, String> {
-        let mut file = std::fs::File::open(path).map_err(|e| format!("cannot open: {e}"))?;
-        let stl =
-            stl_io::read_stl(&mut file).map_err(|e| format!("not a readable STL file: {e}"))?;
-        let vertices = stl
-            .vertices
-            .iter()
-            .map(|v| DVec3::new(v[0] as f64, v[1] as f64, v[2] as f64))
-            .collect::<Vec<_>>();
-        let nv = vertices.len();
-        let mut triangles = Vec::with_capacity(stl.faces.len());
-        for f in &stl.faces {
-            let tri = f.vertices;
-            if tri.iter().any(|&i| i >= nv) {
-                return Err("a facet refers to a vertex that does not exist".into());
+        let bytes = std::fs::read(path).map_err(|e| format!("cannot read: {e}"))?;
+        // A binary STL is an 80-byte header, a triangle count and 50 bytes per triangle.
+        // Decide by the size first: binary files may start with "solid" too.
+        let declared = bytes
+            .get(80..84)
+            .and_then(|c| <[u8; 4]>::try_from(c).ok())
+            .map(u32::from_le_bytes);
+        let binary_size = declared.map(|n| 84 + 50 * u64::from(n));
+        let exact_binary = binary_size == Some(bytes.len() as u64);
+        if !exact_binary && bytes.starts_with(b"solid") {
+            let stl = stl_io::read_stl(&mut std::io::Cursor::new(&bytes))
+                .map_err(|e| format!("not a readable ASCII STL file: {e}"))?;
+            let vertices = stl
+                .vertices
+                .iter()
+                .map(|v| DVec3::new(v[0] as f64, v[1] as f64, v[2] as f64))
+                .collect::<Vec<_>>();
+            let nv = vertices.len();
+            let mut triangles = Vec::with_capacity(stl.faces.len());
+            for f in &stl.faces {
+                let tri = f.vertices;
+                if tri.iter().any(|&i| i >= nv) {
+                    return Err("a facet refers to a vertex that does not exist".into());
+                }
+                triangles.push([tri[0] as u32, tri[1] as u32, tri[2] as u32]);
             }
-            triangles.push([tri[0] as u32, tri[1] as u32, tri[2] as u32]);
+            return Ok(TriMesh {
+                vertices,
+                triangles,
+            });
+        }
+        let (Some(n), Some(need)) = (declared, binary_size) else {
+            return Err(format!(
+                "not a readable STL file: {} bytes is too short for a binary STL (an 84-byte \
+                 header) and it does not start with `solid` (ASCII STL)",
+                bytes.len()
+            ));
+        };
+        if !exact_binary {
+            return Err(format!(
+                "not a readable STL file: its binary header declares {n} triangles, which take \
+                 {need} bytes, but the file has {} bytes (truncated, or not an STL file)",
+                bytes.len()
+            ));
+        }
+        // Shared corners are merged by their exact bit patterns (as stl_io does).
+        let mut index = std::collections::HashMap::new();
+        let mut vertices = Vec::new();
+        let mut triangles = Vec::with_capacity(n as usize);
+        for record in bytes[84..].chunks_exact(50) {
+            let f = |k: usize| {
+                let at = 12 + 4 * k;
+                f32::from_le_bytes([record[at], record[at + 1], record[at + 2], record[at + 3]])
+            };
+            let mut tri = [0u32; 3];
+            for (c, slot) in tri.iter_mut().enumerate() {
+                let v = [f(3 * c), f(3 * c + 1), f(3 * c + 2)];
+                let next = u32::try_from(vertices.len())
+                    .map_err(|_| "more than 4 billion vertices".to_string())?;
+                *slot = *index.entry(v.map(f32::to_bits)).or_insert_with(|| {
+                    vertices.push(DVec3::new(v[0] as f64, v[1] as f64, v[2] as f64));
+                    next
+                });
+            }
+            triangles.push(tri);
         }
         Ok(TriMesh {
             vertices,
