@@ -378,7 +378,10 @@ fn run(
             dir.display()
         );
     }
-    let options = OutputOptions { vtk };
+    let options = OutputOptions {
+        vtk,
+        ..OutputOptions::default()
+    };
     let mut writer = if flags.resume {
         let state = checkpoint::read(&dir, &sim.scene)?;
         let writer_state = sim.restore(state)?;
@@ -391,7 +394,10 @@ fn run(
                 if vtk_before { "with" } else { "without" }
             );
         }
-        let options = OutputOptions { vtk: vtk_before };
+        let options = OutputOptions {
+            vtk: vtk_before,
+            ..OutputOptions::default()
+        };
         let writer = RunWriter::resume(&dir, options, writer_state)?;
         if !quiet {
             eprintln!(
@@ -410,7 +416,13 @@ fn run(
         }
         let stale = dir.join(checkpoint::CHECKPOINT_FILE);
         match std::fs::remove_file(&stale) {
-            Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+            // NotADirectory: a file is in the way of DIR, which creating DIR reports.
+            Err(e)
+                if !matches!(
+                    e.kind(),
+                    std::io::ErrorKind::NotFound | std::io::ErrorKind::NotADirectory
+                ) =>
+            {
                 return Err(anyhow::Error::from(e)
                     .context(format!("cannot remove the old {}", stale.display())));
             }
@@ -453,7 +465,25 @@ fn run(
     if let Some(b) = &bar {
         b.finish_and_clear();
     }
-    let end = result.with_context(|| format!("run of {} stopped", sim.scene.origin))?;
+    let end = match result {
+        Ok(end) => end,
+        Err(e) => {
+            let mut m = format!("run of {} stopped", sim.scene.origin);
+            // An output file could not be written (a full disk, say): the frames before
+            // and the last checkpoint are intact, so the run can go on once that is fixed.
+            if let (RunError::Output(_), Some(t)) = (&e, writer.checkpoint_time()) {
+                m.push_str(&format!(
+                    " ({} frames are complete and {} holds the state at t = {t} s; once the \
+                     files can be written, continue with: thaw run {} -o {} --resume)",
+                    writer.frames(),
+                    dir.join(checkpoint::CHECKPOINT_FILE).display(),
+                    shell_word(&arg),
+                    shell_word(&dir.display().to_string()),
+                ));
+            }
+            return Err(anyhow::Error::from(e).context(m));
+        }
+    };
     if let RunEnd::Stopped { frames } = end {
         return Err(Interrupted(format!(
             "interrupted at t = {} s after {frames} frames; the state is saved in {}.\n\

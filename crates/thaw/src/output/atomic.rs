@@ -5,6 +5,8 @@
 use crate::error::OutputError;
 use std::io::Write;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
 
 fn temp_path(path: &Path) -> PathBuf {
     let name = path
@@ -14,12 +16,91 @@ fn temp_path(path: &Path) -> PathBuf {
     path.with_file_name(format!(".{name}.tmp{}", std::process::id()))
 }
 
+/// The space that atomic writes may take. [`DiskSpace::unlimited`] (the default) is the
+/// file system as it is. [`DiskSpace::bytes`] is a budget shared by every write made with
+/// it (and its clones): a write that would go past it writes what fits and then fails with
+/// [`std::io::ErrorKind::StorageFull`], as on a full disk, so that tests can check what a
+/// run does when the disk fills up at any byte.
+#[derive(Clone, Debug, Default)]
+pub struct DiskSpace(Option<Arc<AtomicU64>>);
+
+impl DiskSpace {
+    /// No limit but the file system's.
+    pub fn unlimited() -> DiskSpace {
+        DiskSpace(None)
+    }
+
+    /// A disk that is full after `n` more bytes.
+    pub fn bytes(n: u64) -> DiskSpace {
+        DiskSpace(Some(Arc::new(AtomicU64::new(n))))
+    }
+
+    /// Bytes left before writes fail (`None`: unlimited).
+    pub fn remaining(&self) -> Option<u64> {
+        self.0.as_ref().map(|r| r.load(Ordering::SeqCst))
+    }
+
+    /// Take up to `want` bytes from the budget; returns how many may be written.
+    fn take(&self, want: usize) -> usize {
+        let Some(r) = &self.0 else { return want };
+        let mut granted = 0;
+        let _ = r.fetch_update(Ordering::SeqCst, Ordering::SeqCst, |left| {
+            granted = left.min(want as u64);
+            Some(left - granted)
+        });
+        granted as usize
+    }
+}
+
+/// A writer that stops where its [`DiskSpace`] runs out.
+struct Limited<'a, W: Write> {
+    inner: W,
+    space: &'a DiskSpace,
+}
+
+impl<W: Write> Write for Limited<'_, W> {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        if buf.is_empty() {
+            return Ok(0);
+        }
+        let n = self.space.take(buf.len());
+        if n == 0 {
+            return Err(std::io::Error::new(
+                std::io::ErrorKind::StorageFull,
+                "no space left on device",
+            ));
+        }
+        let written = self.inner.write(&buf[..n])?;
+        // Give back what the inner writer did not take.
+        if written < n
+            && let Some(r) = &self.space.0
+        {
+            r.fetch_add((n - written) as u64, Ordering::SeqCst);
+        }
+        Ok(written)
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.inner.flush()
+    }
+}
+
 /// Write `bytes` to `path` atomically.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), OutputError> {
+    write_atomic_in(path, bytes, &DiskSpace::unlimited())
+}
+
+/// Write `bytes` to `path` atomically, taking the space from `space`. On any failure the
+/// temporary file is removed and nothing is left under `path` but what was there before.
+pub fn write_atomic_in(path: &Path, bytes: &[u8], space: &DiskSpace) -> Result<(), OutputError> {
     let tmp = temp_path(path);
     let result = (|| {
         let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
+        Limited {
+            inner: &mut f,
+            space,
+        }
+        .write_all(bytes)?;
         f.sync_all()?;
         drop(f);
         std::fs::rename(&tmp, path)
@@ -66,11 +147,28 @@ pub fn remove_stale_temps(dir: &Path) -> Result<usize, OutputError> {
     Ok(removed)
 }
 
-/// Create a directory and its parents, with a clear error.
+/// Create a directory and its parents, with a clear error: one naming the file (or device)
+/// that is in the way when `path` or one of its parents is not a directory.
 pub fn create_dir(path: &Path) -> Result<(), OutputError> {
-    std::fs::create_dir_all(path).map_err(|source| OutputError::Write {
-        path: path.to_path_buf(),
-        source,
+    std::fs::create_dir_all(path).map_err(|source| {
+        let blocker = path
+            .ancestors()
+            .find(|a| a.exists() && !a.is_dir())
+            .map(Path::to_path_buf);
+        match blocker {
+            Some(file) => OutputError::Format {
+                path: path.to_path_buf(),
+                message: format!(
+                    "cannot create this directory: {} exists and is not a directory; choose \
+                     another output directory ({source})",
+                    file.display()
+                ),
+            },
+            None => OutputError::Write {
+                path: path.to_path_buf(),
+                source,
+            },
+        }
     })
 }
 
@@ -106,6 +204,47 @@ mod tests {
         names.sort();
         assert_eq!(names, [".c.tmp", ".hidden", "a.ply", "b.tmp1"]);
         assert_eq!(remove_stale_temps(&dir.join("missing")).unwrap(), 0);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_full_disk_leaves_neither_the_final_name_nor_a_temporary_file() {
+        let dir = std::env::temp_dir().join(format!("thaw-atomic-full-{}", std::process::id()));
+        create_dir(&dir).unwrap();
+        let f = dir.join("frame.ply");
+        for budget in [0, 1, 5, 9] {
+            let space = DiskSpace::bytes(budget);
+            let e = write_atomic_in(&f, b"0123456789", &space).unwrap_err();
+            let text = e.to_string();
+            assert!(text.contains("frame.ply"), "{text}");
+            assert!(text.contains("no space left"), "{text}");
+            assert_eq!(space.remaining(), Some(0));
+            assert_eq!(
+                std::fs::read_dir(&dir).unwrap().count(),
+                0,
+                "budget {budget}"
+            );
+        }
+        // A write that fits succeeds and uses its bytes; the old file survives a failed one.
+        let space = DiskSpace::bytes(15);
+        write_atomic_in(&f, b"0123456789", &space).unwrap();
+        assert_eq!(space.remaining(), Some(5));
+        assert!(write_atomic_in(&f, b"abcdefghij", &space).is_err());
+        assert_eq!(std::fs::read(&f).unwrap(), b"0123456789");
+        assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 1);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_file_in_the_way_of_a_directory_is_named() {
+        let dir = std::env::temp_dir().join(format!("thaw-atomic-file-{}", std::process::id()));
+        create_dir(&dir).unwrap();
+        let file = dir.join("plain");
+        std::fs::write(&file, b"x").unwrap();
+        let e = create_dir(&file.join("out/frames"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("plain exists and is not a directory"), "{e}");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 

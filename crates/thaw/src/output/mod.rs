@@ -17,7 +17,7 @@ pub mod vtk;
 use crate::error::OutputError;
 use crate::simulation::Simulation;
 use crate::stats::{FrameStats, STATS_COLUMNS};
-use atomic::{create_dir, remove_stale_temps, write_atomic};
+use atomic::{DiskSpace, create_dir, remove_stale_temps, write_atomic_in};
 use checkpoint::{CHECKPOINT_FILE, WriterState};
 use std::path::{Path, PathBuf};
 
@@ -26,6 +26,9 @@ use std::path::{Path, PathBuf};
 pub struct OutputOptions {
     /// Also write VTK XML frames and `particles.pvd`.
     pub vtk: bool,
+    /// The space the writer may use: unlimited (the default), or a budget that makes
+    /// writes fail as on a full disk, for testing ([`DiskSpace`]).
+    pub space: DiskSpace,
 }
 
 /// File name of frame `n` with the given extension.
@@ -42,7 +45,15 @@ pub fn check_output_dir(dir: &Path, scene: &crate::scene::Scene) -> Result<(), O
     let path = dir.join("scene.toml");
     let text = match std::fs::read_to_string(&path) {
         Ok(t) => t,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
+        // A missing directory, or a file in the way of one (which creating it reports).
+        Err(e)
+            if matches!(
+                e.kind(),
+                std::io::ErrorKind::NotFound | std::io::ErrorKind::NotADirectory
+            ) =>
+        {
+            return Ok(());
+        }
         Err(source) => return Err(OutputError::Read { path, source }),
     };
     let want = format!("{:016x}", checkpoint::scene_hash(scene));
@@ -98,7 +109,7 @@ impl RunWriter {
             checkpoint::scene_hash(&sim.scene)
         ));
         scene.push_str(&sim.scene.to_toml());
-        write_atomic(&dir.join("scene.toml"), scene.as_bytes())?;
+        write_atomic_in(&dir.join("scene.toml"), scene.as_bytes(), &options.space)?;
         let mut csv = STATS_COLUMNS.join(",");
         csv.push('\n');
         Ok(RunWriter {
@@ -155,7 +166,7 @@ impl RunWriter {
                 path: path.clone(),
                 message,
             })?;
-        write_atomic(&path, &bytes)?;
+        write_atomic_in(&path, &bytes, &self.options.space)?;
         self.checkpoint_time = Some(sim.time);
         Ok(())
     }
@@ -180,22 +191,35 @@ impl RunWriter {
             stats.time,
             stats.thermal_time
         );
-        write_atomic(
+        let space = &self.options.space;
+        write_atomic_in(
             &frames.join(frame_file_name(n, "ply")),
             &ply::encode_particles(&sim.particles, &comment),
+            space,
         )?;
         if self.options.vtk {
             let name = frame_file_name(n, "vtp");
-            write_atomic(
+            write_atomic_in(
                 &frames.join(&name),
                 &vtk::encode_vtp(&sim.particles, stats.time),
+                space,
             )?;
-            self.pvd.push((stats.time, format!("frames/{name}")));
-            write_atomic(&self.dir.join("particles.pvd"), &vtk::encode_pvd(&self.pvd))?;
+            let mut pvd = self.pvd.clone();
+            pvd.push((stats.time, format!("frames/{name}")));
+            write_atomic_in(
+                &self.dir.join("particles.pvd"),
+                &vtk::encode_pvd(&pvd),
+                space,
+            )?;
+            self.pvd = pvd;
         }
-        self.csv.push_str(&stats.values().join(","));
-        self.csv.push('\n');
-        write_atomic(&self.dir.join("stats.csv"), self.csv.as_bytes())?;
+        // The row joins the in-memory table only once stats.csv holds it, so that a failed
+        // write leaves the writer as it was.
+        let mut csv = self.csv.clone();
+        csv.push_str(&stats.values().join(","));
+        csv.push('\n');
+        write_atomic_in(&self.dir.join("stats.csv"), csv.as_bytes(), space)?;
+        self.csv = csv;
         self.frames += 1;
         Ok(())
     }
@@ -203,6 +227,10 @@ impl RunWriter {
     /// Write `run.json`.
     pub fn finish(&self, info: &serde_json::Value) -> Result<(), OutputError> {
         let text = serde_json::to_string_pretty(info).unwrap_or_default();
-        write_atomic(&self.dir.join("run.json"), text.as_bytes())
+        write_atomic_in(
+            &self.dir.join("run.json"),
+            text.as_bytes(),
+            &self.options.space,
+        )
     }
 }

@@ -125,3 +125,157 @@ fn bounds_come_from_the_scene_temperatures() {
     assert_eq!(lo, 0.0);
     assert!((hi - 593.15).abs() < 1e-9, "{hi}");
 }
+
+// ---- disk faults (issue 7, item 6) ----------------------------------------------------
+
+/// Files of `dir` and `dir/frames`, by relative name.
+fn tree(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    let mut v = files_named(dir, "");
+    if dir.join("frames").is_dir() {
+        v.extend(files_named(&dir.join("frames"), "frames/"));
+    }
+    v.sort();
+    v
+}
+
+fn files_named(dir: &Path, prefix: &str) -> Vec<(String, Vec<u8>)> {
+    std::fs::read_dir(dir)
+        .unwrap()
+        .filter_map(|e| {
+            let e = e.unwrap();
+            e.path().is_file().then(|| {
+                (
+                    format!("{prefix}{}", e.file_name().to_string_lossy()),
+                    std::fs::read(e.path()).unwrap(),
+                )
+            })
+        })
+        .collect()
+}
+
+/// A disk that fills up at every byte count in turn (scene.toml, a frame, stats.csv, a
+/// checkpoint): the run stops with an error naming the file and the full disk, leaves no
+/// temporary file, and every file under a final name is whole: the frames are those of an
+/// uninterrupted run byte for byte, stats.csv holds a prefix of its rows, and the
+/// checkpoint reads back.
+#[test]
+fn a_full_disk_stops_the_run_naming_the_file_and_leaves_only_whole_files() {
+    use thaw::output::atomic::DiskSpace;
+    let control = RunControl {
+        checkpoint_every: 2,
+        stop: None,
+    };
+    let reference = scratch("disk-reference");
+    let mut s = sim(0.2);
+    let mut w = RunWriter::create(&reference, &s, OutputOptions::default()).unwrap();
+    run_to_end(&mut s, &mut w, &control, |_, _| {}).unwrap();
+    let whole = tree(&reference);
+    let total: u64 = whole.iter().map(|(_, b)| b.len() as u64).sum();
+    let ref_stats = String::from_utf8(std::fs::read(reference.join("stats.csv")).unwrap()).unwrap();
+
+    let mut failed_at = std::collections::BTreeSet::new();
+    // Budgets from nothing to almost everything the run writes (several files are written
+    // more than once, so the run needs more than `total`).
+    // Budgets that run out inside the first stats.csv and the first checkpoint, from the
+    // sizes of the reference files (written in the order scene.toml, frame 0, stats.csv,
+    // frame 1, stats.csv, frame 2, stats.csv, checkpoint.bin, ...).
+    let size = |name: &str| {
+        whole
+            .iter()
+            .find(|(n, _)| n == name)
+            .map_or(0, |(_, b)| b.len() as u64)
+    };
+    let rows = |k: usize| -> u64 { ref_stats.lines().take(k).map(|l| l.len() as u64 + 1).sum() };
+    let (scene, ply) = (size("scene.toml"), size("frames/particles_00000.ply"));
+    let in_stats = scene + ply + rows(2) / 2;
+    let in_checkpoint = scene + 3 * ply + rows(2) + rows(3) + rows(4) + size("checkpoint.bin") / 2;
+    let budgets = (0..30u64)
+        .map(|k| total * k / 20)
+        .chain([in_stats, in_checkpoint]);
+    for budget in budgets {
+        let dir = scratch("disk-full");
+        let options = OutputOptions {
+            space: DiskSpace::bytes(budget),
+            ..OutputOptions::default()
+        };
+        let mut s = sim(0.2);
+        let result = RunWriter::create(&dir, &s, options)
+            .map_err(RunError::from)
+            .and_then(|mut w| run_to_end(&mut s, &mut w, &control, |_, _| {}));
+        let Err(e) = result else {
+            continue;
+        };
+        let m = e.to_string();
+        assert!(matches!(e, RunError::Output(_)), "{m}");
+        assert!(m.contains("no space left on device"), "{m}");
+        assert!(
+            m.contains(dir.to_str().unwrap()),
+            "the file is not named: {m}"
+        );
+        let file = m
+            .split_once("cannot write ")
+            .and_then(|(_, rest)| rest.split(':').next())
+            .map(|f| f.rsplit('/').next().unwrap_or(f).to_string());
+        failed_at.insert(file.clone().unwrap_or_default());
+        for (name, bytes) in tree(&dir) {
+            assert!(
+                !name.rsplit('/').next().unwrap_or(&name).starts_with('.'),
+                "budget {budget}: a temporary file {name} is left"
+            );
+            match name.as_str() {
+                "stats.csv" => {
+                    let text = String::from_utf8(bytes).unwrap();
+                    assert!(
+                        ref_stats.starts_with(&text),
+                        "budget {budget}: stats.csv:\n{text}"
+                    );
+                    assert!(text.ends_with('\n'));
+                }
+                "checkpoint.bin" => {
+                    thaw::output::checkpoint::read(&dir, &s.scene)
+                        .unwrap_or_else(|e| panic!("budget {budget}: {e}"));
+                }
+                _ => {
+                    let want = whole.iter().find(|(n, _)| *n == name);
+                    assert_eq!(
+                        want.map(|(_, b)| b),
+                        Some(&bytes),
+                        "budget {budget}: {name} is not whole"
+                    );
+                }
+            }
+        }
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+    // The budgets hit the disk being full in each kind of file.
+    for kind in ["scene.toml", "stats.csv", "checkpoint.bin"] {
+        assert!(
+            failed_at.contains(kind),
+            "never failed at {kind}: {failed_at:?}"
+        );
+    }
+    assert!(
+        failed_at.iter().any(|f| f.ends_with(".ply")),
+        "never failed at a frame: {failed_at:?}"
+    );
+    let _ = std::fs::remove_dir_all(&reference);
+}
+
+/// An output directory that cannot exist (a file is in its way) is refused naming it.
+#[test]
+fn an_output_directory_below_a_file_is_refused_naming_the_file() {
+    let dir = scratch("below-file");
+    let file = dir.join("plain.txt");
+    std::fs::write(&file, b"not a directory").unwrap();
+    let s = sim(0.1);
+    for out in [file.clone(), file.join("run")] {
+        thaw::output::check_output_dir(&out, &s.scene).unwrap();
+        let e = match RunWriter::create(&out, &s, OutputOptions::default()) {
+            Ok(_) => panic!("{} was accepted as an output directory", out.display()),
+            Err(e) => e.to_string(),
+        };
+        assert!(e.contains("plain.txt exists and is not a directory"), "{e}");
+    }
+    assert_eq!(std::fs::read(&file).unwrap(), b"not a directory");
+    let _ = std::fs::remove_dir_all(&dir);
+}
