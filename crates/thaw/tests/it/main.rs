@@ -1,6 +1,7 @@
 //! The library's integration tests, one binary with a module per subsystem.
 
 mod checkpoint;
+mod fuzz;
 mod geometry;
 mod instability;
 mod neighbors;
