@@ -9,13 +9,14 @@
 //!
 //! | test | cases | budget |
 //! | --- | --- | --- |
-//! | `mutated_scenes_never_panic_and_every_error_names_the_scene` | 4000 | 45 s |
-//! | `hostile_mesh_files_never_panic_and_every_error_says_what_is_wrong` | 1500 | 25 s |
+//! | `mutated_scenes_never_panic_and_every_error_names_the_scene` | 25 000 | 45 s |
+//! | `hostile_mesh_files_never_panic_and_every_error_says_what_is_wrong` | 20 000 | 25 s |
 //!
-//! In release mode on two slow cores the two take about a minute together (each stops at
-//! its budget there; a faster machine runs every case sooner). `THAW_FUZZ_SECONDS` scales
-//! each budget (e.g. `THAW_FUZZ_SECONDS=600` for a long local session, with as many cases as
-//! fit) and `THAW_FUZZ_SEED` picks another seed; neither is needed in CI. Each case runs on
+//! In release mode on two shared cores the two run side by side and finish every case in
+//! 20 to 40 s each (about 22 s of wall time for both when run alone); on a slower machine
+//! the budgets stop them at 45 s. `THAW_FUZZ_SECONDS=N` sets both budgets to N seconds
+//! (the case counts still cap them) and `THAW_FUZZ_SEED` picks another seed, for local
+//! sessions; neither is needed in CI. Each case runs on
 //! a thread of its own and must finish within [`CASE_LIMIT`], or the test fails naming it
 //! (a hang). Scenes that set up are limited to [`MAX_PARTICLES`] particles and stepped with
 //! at most two thermal sub-steps per step, so a valid-but-slow scene cannot stall the run.
