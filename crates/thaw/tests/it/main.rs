@@ -2,6 +2,7 @@
 
 mod checkpoint;
 mod fluid;
+mod fuzz;
 mod geometry;
 mod instability;
 mod neighbors;
