@@ -6,12 +6,13 @@
 //! Data flows one way: a [`scene`] file is validated, its objects are voxelised into
 //! [`particles`] by [`geometry`], and a [`simulation::Simulation`] advances them through the
 //! stages of a step — [`neighbors`], densities ([`kernels`]), heat and phase change
-//! ([`thermal`], [`materials`]) — while [`run`] writes frames through [`output`] and
+//! ([`thermal`], [`materials`]) and rigid [`bodies`] — while [`run`] writes frames through [`output`] and
 //! [`render`] draws pictures of them. Physics modules do no I/O; I/O modules do no physics.
 //! [`surface`] wraps the water and the ice of each frame in triangle meshes.
 //!
 //! All quantities are SI: m, kg, s, K, J, W.
 
+pub mod bodies;
 pub mod error;
 pub mod geometry;
 pub mod kernels;

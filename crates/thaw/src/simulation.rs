@@ -6,10 +6,13 @@
 //! of the limits the stages report, the `max_time_step` and the time to the next frame.
 //! The heat stage sub-steps itself when its stability limit is smaller than the step.
 //!
-//! Stages present today: neighbours, densities, heat and phase change. The mechanical
-//! stages (forces, pressure, integration, bodies) are not part of this version: particles
-//! keep their voxel positions, and meltwater stays where it melted.
+//! Stages present today: neighbours, densities, heat and phase change, and rigid bodies
+//! ([`crate::bodies`]): solids fall, collide, rest and split as they melt. The fluid stages
+//! (forces, pressure, integration) are not part of this version: meltwater stays where it
+//! melted. Neighbour lists, densities and heat caches are rebuilt only in steps after
+//! particles moved, so bodies at rest (asleep) cost nothing.
 
+use crate::bodies::{Bodies, BodyParams};
 use crate::error::{SceneError, SimError};
 use crate::geometry::{Shape, TriMesh, VoxelGrid, voxelize_scene};
 use crate::kernels::CubicSpline;
@@ -106,6 +109,8 @@ pub struct Simulation {
     pub particles: Particles,
     pub neighbors: NeighborList,
     pub heat: HeatModel,
+    /// The rigid bodies of the solid particles.
+    pub bodies: Bodies,
     /// Simulated (mechanical) time, s.
     pub time: f64,
     /// Steps taken.
@@ -268,6 +273,7 @@ impl Simulation {
         let params = HeatParams::from_scene(&scene);
         let heat = HeatModel::new(params, scene.materials.clone());
         heat.init_enthalpy(&mut p);
+        let bodies = Bodies::new(BodyParams::from_scene(&scene), &mut p);
         let mut sim = Simulation {
             density_kernel: CubicSpline::new(2.0 * d),
             per_object: vox.per_object.clone(),
@@ -275,6 +281,7 @@ impl Simulation {
             particles: p,
             neighbors: NeighborList::default(),
             heat,
+            bodies,
             time: 0.0,
             steps: 0,
             thermal_substeps: 0,
@@ -337,9 +344,15 @@ impl Simulation {
         self.stage_times.add(Stage::Densities, t0);
     }
 
-    /// The largest step the stages allow now, s, before clipping to frame times.
+    /// The largest step the stages allow now, s, before clipping to frame times: the
+    /// scene's `max_time_step` and the bodies' travel limit (no particle of a moving body
+    /// moves more than 0.4 d per step).
     pub fn max_step(&self) -> f64 {
-        self.scene.file.simulation.max_time_step
+        self.scene
+            .file
+            .simulation
+            .max_time_step
+            .min(self.bodies.time_step_limit())
     }
 
     /// Check that the thermal limit is not absurd; returns the thermal step, s.
@@ -376,6 +389,22 @@ impl Simulation {
         }
         self.stage_times.add(Stage::Heat, t0);
         self.check_thermal_state(sub, dt_th)?;
+
+        // Bodies stage. The fluid stage will pass its pressure and viscous forces on the
+        // solid particles here (Akinci et al. 2012) instead of `None`.
+        let t0 = Instant::now();
+        let bodies = self
+            .bodies
+            .step(&mut self.particles, &self.neighbors, dt, None)
+            .map_err(|m| {
+                SimError::Unstable(format!(
+                    "at t = {:.6} s: {m}; likely cause: a time step too large for the forces \
+                     (lower max_time_step)",
+                    self.time
+                ))
+            })?;
+        self.positions_changed |= bodies.moved;
+        self.stage_times.add(Stage::Bodies, t0);
 
         self.time += dt;
         self.steps += 1;
@@ -470,6 +499,7 @@ impl Simulation {
             steps: self.steps,
             thermal_substeps: self.thermal_substeps,
             heat_totals: self.heat.totals,
+            bodies: self.bodies.state().clone(),
             writer,
         }
     }
@@ -497,9 +527,13 @@ impl Simulation {
             p.id.len(),
         ];
         let objects = self.scene.file.objects.len();
+        let bodies = state.bodies.bodies.len();
         if n != self.particles.len()
             || lengths.iter().any(|&l| l != n)
             || p.object.iter().any(|&o| o as usize >= objects)
+            || state.bodies.cells.len() != n
+            || p.id.iter().any(|&i| i as usize >= n)
+            || p.body.iter().any(|&b| b >= 0 && b as usize >= bodies)
         {
             return Err(CheckpointError::Inconsistent(format!(
                 "it holds {n} particles (or arrays of other lengths), {} makes {}",
@@ -512,6 +546,7 @@ impl Simulation {
         self.steps = state.steps;
         self.thermal_substeps = state.thermal_substeps;
         self.heat.totals = state.heat_totals;
+        self.bodies.set_state(state.bodies);
         self.positions_changed = true;
         self.update_neighbors();
         self.update_densities();

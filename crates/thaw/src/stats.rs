@@ -104,7 +104,7 @@ impl FrameStats {
             snow: count[Phase::Snow as usize],
             water: count[Phase::Water as usize],
             rigid: count[Phase::Rigid as usize],
-            bodies: 0,
+            bodies: sim.bodies.dynamic_count() as u64,
             water_mass,
             min_temperature: tmin,
             mean_temperature: if mass > 0.0 { mt / mass } else { 0.0 },

@@ -17,6 +17,7 @@
 //! step reads, and everything else (neighbour lists, material caches, stability rates) is a
 //! pure function of it.
 
+use crate::bodies::BodiesState;
 use crate::particles::Particles;
 use crate::scene::Scene;
 use crate::thermal::HeatTotals;
@@ -26,7 +27,7 @@ use std::path::{Path, PathBuf};
 /// File name of the checkpoint inside a run's output directory.
 pub const CHECKPOINT_FILE: &str = "checkpoint.bin";
 /// Version of the checkpoint layout; a different one is refused.
-pub const FORMAT_VERSION: u32 = 1;
+pub const FORMAT_VERSION: u32 = 2;
 const MAGIC: &[u8; 16] = b"THAW-CHECKPOINT\n";
 
 /// Everything a run needs to continue from a frame.
@@ -42,6 +43,8 @@ pub struct CheckpointState {
     pub thermal_substeps: u64,
     /// Cumulative heat from air, ground and sources, J.
     pub heat_totals: HeatTotals,
+    /// The rigid bodies and their particles' lattice cells.
+    pub bodies: BodiesState,
     /// The writer's state after the last frame.
     pub writer: WriterState,
 }

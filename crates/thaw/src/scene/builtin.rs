@@ -25,6 +25,11 @@ pub const BUILTIN_SCENES: &[(&str, &str, &str)] = &[
         "three snow spheres of decreasing size in 15 °C air on cold ground",
         include_str!("../../scenes/snowman.toml"),
     ),
+    (
+        "dumbbell",
+        "two ice blocks joined by a thin neck on 25 °C ground: the neck melts, the top falls",
+        include_str!("../../scenes/dumbbell.toml"),
+    ),
 ];
 
 /// The TOML text of a built-in scene.

@@ -227,6 +227,20 @@ pub struct ObjectSpec {
     /// Initial velocity, m/s. Default [0, 0, 0].
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub velocity: Option<[f64; 3]>,
+    /// Solids only: Coulomb friction coefficient of the object's bodies against the
+    /// ground, the container and other bodies (the geometric mean of both bodies').
+    /// Default 0.5; 0..=10.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub friction: Option<f64>,
+    /// Solids only: coefficient of restitution of the object's bodies (the larger of two
+    /// bodies' applies). Default 0.1; 0..=1.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub restitution: Option<f64>,
+    /// Solids only: objects with the same `body` name form rigid bodies together (each
+    /// face-connected set of their particles is one body), so a body can be built of
+    /// several primitives. Default: the object alone. All of them fixed or none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub body: Option<String>,
 }
 
 /// `[materials.NAME]`: overrides of the preset's properties of one material.

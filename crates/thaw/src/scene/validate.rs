@@ -355,6 +355,48 @@ fn validate_object(
     if let Some(v) = o.velocity {
         c.finite3(&key("velocity"), v)?;
     }
+    for (name, value, hi) in [
+        ("friction", o.friction, 10.0),
+        ("restitution", o.restitution, 1.0),
+    ] {
+        if let Some(v) = value {
+            if o.material == Phase::Water {
+                return Err(c.err(
+                    key(name),
+                    "water has no friction or restitution; only solids (ice, snow, rigid)",
+                ));
+            }
+            c.range(&key(name), v, 0.0, hi, "")?;
+        }
+    }
+    if let Some(name) = &o.body {
+        if o.material == Phase::Water {
+            return Err(c.err(
+                key("body"),
+                "water is not part of a rigid body; only solids (ice, snow, rigid)",
+            ));
+        }
+        if name.is_empty() {
+            return Err(c.err(key("body"), "must be a non-empty name"));
+        }
+        if let Some((j, other)) = file
+            .objects
+            .iter()
+            .enumerate()
+            .take(index)
+            .find(|(_, p)| p.body.as_ref() == Some(name) && p.fixed != o.fixed)
+        {
+            return Err(c.err(
+                key("fixed"),
+                format!(
+                    "{} is of body \"{name}\" too but has fixed = {}; the objects of one body \
+                     are all fixed or none",
+                    object_display_name(other, j),
+                    other.fixed
+                ),
+            ));
+        }
+    }
     Ok(())
 }
 

@@ -1,5 +1,6 @@
 //! The library's integration tests, one binary with a module per subsystem.
 
+mod bodies;
 mod checkpoint;
 mod geometry;
 mod instability;

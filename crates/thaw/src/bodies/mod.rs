@@ -1,0 +1,1107 @@
+//! Rigid bodies (SPEC §4, issue 5): every face-connected set of solid particles (ice, snow,
+//! rigid) of an object (or of the objects that share a `body` name) moves as one rigid body, feels gravity, external per-particle forces
+//! (the water's, Akinci et al. 2012), the ground, the container and other bodies, and
+//! splits when melting cuts it through.
+//!
+//! **State.** A body has a mass `M`, a centre of mass `c`, an orientation `q` (unit
+//! quaternion, rotation `R`), a linear velocity `v` and an angular momentum `L` about `c`;
+//! its angular velocity is `w = I_w^-1 L` with `I_w = R I_b R^T` (Goldstein 2002, eq. 5.5
+//! and §5.3), so torque-free motion conserves `L` exactly. Each particle keeps its lattice
+//! cell in its body's frame (integers), so the body stays a rigid lattice and face
+//! connectivity after any motion is exact: particle `i` sits at
+//! `x_i = c + R ((cell_i + 1/2) d - c_f)`, with `c_f` the centre of mass in the lattice
+//! frame, and moves at `v + w x (x_i - c)`.
+//!
+//! **A step** ([`Bodies::step`]): (1) particles that melted leave their body (taking the
+//! body's velocity at their place), particles that froze join a body they touch or start
+//! one, and bodies that lost particles are split into their face-connected pieces, each
+//! keeping its particles' velocity; (2) gravity and external forces change `v` and `L`;
+//! (3) contacts are solved by sequential impulses ([`contacts`]); (4) awake bodies are
+//! moved (the rotation by the explicit midpoint rule on the rotation group), pushed out of
+//! any remaining penetration, and their particles' `position` and `velocity` written.
+//!
+//! **Rest.** A body whose particles all move slower than [`SLEEP_SPEED`] spacings per
+//! second for [`SLEEP_TIME`] falls asleep: its velocity is zeroed and its particles are not
+//! moved again, so a body at rest stays bitwise still and neighbour lists need no rebuild.
+//! Every step a sleeping body is still solved from rest; it wakes when what the contacts
+//! leave of its velocity is more than [`WAKE_FRACTION`] of what the forces gave it (its
+//! support melted or moved, or something hit it).
+
+pub mod connectivity;
+pub mod contacts;
+pub mod mass;
+
+use crate::materials::Phase;
+use crate::neighbors::NeighborList;
+use crate::particles::{Particles, flags};
+use crate::scene::Scene;
+use contacts::{Contact, Plane, SolverBody};
+use glam::{DMat3, DQuat, DVec3};
+use serde::{Deserialize, Serialize};
+use std::collections::HashSet;
+
+/// Default Coulomb friction coefficient of an object (`friction`).
+pub const DEFAULT_FRICTION: f64 = 0.5;
+/// Default coefficient of restitution of an object (`restitution`).
+pub const DEFAULT_RESTITUTION: f64 = 0.1;
+/// Sweeps of the contact solver per step.
+pub const SOLVER_ITERATIONS: usize = 20;
+/// Time step limit: the fastest particle of a body moves at most this many spacings per
+/// step.
+pub const MAX_STEP_TRAVEL: f64 = 0.4;
+/// A body whose particles are all slower than this many spacings per second ...
+pub const SLEEP_SPEED: f64 = 0.2;
+/// ... for this long, s, falls asleep.
+pub const SLEEP_TIME: f64 = 0.1;
+/// A sleeping body wakes when the contacts leave more than this fraction of the point
+/// speed the forces gave it in a step.
+pub const WAKE_FRACTION: f64 = 0.1;
+
+/// Passes of the positional correction between bodies per step.
+pub const POSITION_PASSES: usize = 4;
+
+/// Parameters of the bodies stage, resolved from a scene.
+#[derive(Clone, Debug)]
+pub struct BodyParams {
+    /// Particle spacing `d`, m.
+    pub spacing: f64,
+    /// Gravitational acceleration, m/s^2.
+    pub gravity: DVec3,
+    /// Height of the ground plane `y = height`, m, if any.
+    pub ground: Option<f64>,
+    /// The container's corners (min, max), m, if any: an open-top box of walls.
+    pub container: Option<(DVec3, DVec3)>,
+    /// Per object: Coulomb friction coefficient, >= 0.
+    pub friction: Vec<f64>,
+    /// Per object: coefficient of restitution, 0..=1.
+    pub restitution: Vec<f64>,
+    /// Per object: its body group (objects of one group form bodies together; the index
+    /// of the group's first object).
+    pub group: Vec<u32>,
+    /// Sweeps of the contact solver per step. Default [`SOLVER_ITERATIONS`].
+    pub iterations: usize,
+}
+
+impl BodyParams {
+    /// The parameters of a scene.
+    pub fn from_scene(scene: &Scene) -> BodyParams {
+        let f = &scene.file;
+        BodyParams {
+            spacing: f.simulation.particle_spacing,
+            gravity: DVec3::from_array(f.simulation.gravity),
+            ground: f.ground.as_ref().map(|g| g.height),
+            container: f
+                .container
+                .as_ref()
+                .map(|c| (DVec3::from_array(c.min), DVec3::from_array(c.max))),
+            friction: f
+                .objects
+                .iter()
+                .map(|o| o.friction.unwrap_or(DEFAULT_FRICTION))
+                .collect(),
+            restitution: f
+                .objects
+                .iter()
+                .map(|o| o.restitution.unwrap_or(DEFAULT_RESTITUTION))
+                .collect(),
+            group: f
+                .objects
+                .iter()
+                .enumerate()
+                .map(|(k, o)| {
+                    let first = o.body.as_ref().and_then(|name| {
+                        f.objects.iter().position(|q| q.body.as_ref() == Some(name))
+                    });
+                    first.unwrap_or(k) as u32
+                })
+                .collect(),
+            iterations: SOLVER_ITERATIONS,
+        }
+    }
+
+    fn group_of(&self, object: u32) -> u32 {
+        self.group.get(object as usize).copied().unwrap_or(object)
+    }
+
+    /// The static planes: the ground, then the container's floor and four walls.
+    pub fn planes(&self) -> Vec<Plane> {
+        let d = self.spacing;
+        let mut planes = Vec::new();
+        if let Some(h) = self.ground {
+            planes.push(Plane {
+                normal: DVec3::Y,
+                offset: h,
+                region: None,
+            });
+        }
+        if let Some((lo, hi)) = self.container {
+            // The walls hold what is inside the box (up to its rim); the margin of d/2
+            // lets a particle that penetrates a wall still see it.
+            let margin = DVec3::new(0.5 * d, 0.5 * d, 0.5 * d);
+            let region = Some((
+                lo - margin,
+                DVec3::new(hi.x + 0.5 * d, hi.y, hi.z + 0.5 * d),
+            ));
+            for (normal, offset) in [
+                (DVec3::Y, lo.y),
+                (DVec3::X, lo.x),
+                (-DVec3::X, -hi.x),
+                (DVec3::Z, lo.z),
+                (-DVec3::Z, -hi.z),
+            ] {
+                planes.push(Plane {
+                    normal,
+                    offset,
+                    region,
+                });
+            }
+        }
+        planes
+    }
+
+    fn friction_of(&self, object: u32) -> f64 {
+        self.friction
+            .get(object as usize)
+            .copied()
+            .unwrap_or(DEFAULT_FRICTION)
+    }
+
+    fn restitution_of(&self, object: u32) -> f64 {
+        self.restitution
+            .get(object as usize)
+            .copied()
+            .unwrap_or(DEFAULT_RESTITUTION)
+    }
+}
+
+/// One rigid body.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Body {
+    /// The scene object it came from (friction and restitution are the object's).
+    pub object: u32,
+    /// A static body (`fixed = true`): never moves, still collides.
+    pub fixed: bool,
+    /// Number of particles.
+    pub particles: u32,
+    /// Mass, kg.
+    pub mass: f64,
+    /// Centre of mass in the world, m.
+    pub com: DVec3,
+    /// Orientation: rotation from the body's lattice frame to the world.
+    pub orientation: DQuat,
+    /// Linear velocity of the centre of mass, m/s.
+    pub velocity: DVec3,
+    /// Angular momentum about the centre of mass, world frame, kg m^2/s.
+    pub angular_momentum: DVec3,
+    /// Inertia tensor about the centre of mass in the lattice frame, kg m^2.
+    pub inertia: DMat3,
+    /// Centre of mass in the lattice frame, m.
+    pub frame_com: DVec3,
+    /// Largest distance of a particle's centre from the centre of mass, m.
+    pub radius: f64,
+    /// Asleep: at rest, not moved (see the module doc).
+    pub sleeping: bool,
+    /// How long the body has been slow enough to sleep, s.
+    pub slow_time: f64,
+}
+
+impl Body {
+    /// Rotation matrix `R`.
+    pub fn rotation(&self) -> DMat3 {
+        DMat3::from_quat(self.orientation)
+    }
+
+    /// World-frame inertia tensor `R I_b R^T`, kg m^2.
+    pub fn world_inertia(&self) -> DMat3 {
+        let r = self.rotation();
+        r * self.inertia * r.transpose()
+    }
+
+    /// World-frame inverse inertia tensor, 1/(kg m^2).
+    pub fn world_inverse_inertia(&self) -> DMat3 {
+        let r = self.rotation();
+        r * self.inertia.inverse() * r.transpose()
+    }
+
+    /// Angular velocity `I_w^-1 L`, rad/s.
+    pub fn angular_velocity(&self) -> DVec3 {
+        self.world_inverse_inertia() * self.angular_momentum
+    }
+
+    /// Velocity of the body at world point `x`, m/s.
+    pub fn velocity_at(&self, x: DVec3) -> DVec3 {
+        self.velocity + self.angular_velocity().cross(x - self.com)
+    }
+
+    /// Largest speed of a particle centre, m/s.
+    pub fn max_point_speed(&self) -> f64 {
+        self.velocity.length() + self.angular_velocity().length() * self.radius
+    }
+}
+
+/// The bodies' state: all a checkpoint needs to continue bitwise identically.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct BodiesState {
+    /// The bodies; `Particles::body` indexes this.
+    pub bodies: Vec<Body>,
+    /// Per particle id: its lattice cell in its body's frame (the cell it was voxelised
+    /// in, or froze into).
+    pub cells: Vec<[i32; 3]>,
+}
+
+/// What membership updates did in a step.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Membership {
+    /// Particles that left a body (melted).
+    pub left: usize,
+    /// Particles that joined a body or started one (froze).
+    pub joined: usize,
+    /// Bodies added by splitting or freezing.
+    pub created: usize,
+    /// Bodies removed (fully melted).
+    pub removed: usize,
+}
+
+/// What the bodies stage did in a step.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct BodyReport {
+    pub membership: Membership,
+    /// Particle positions were changed (neighbour lists must be rebuilt).
+    pub moved: bool,
+    /// Contacts solved.
+    pub contacts: usize,
+}
+
+/// The rigid bodies of a simulation and the stage that moves them.
+#[derive(Clone, Debug)]
+pub struct Bodies {
+    pub params: BodyParams,
+    state: BodiesState,
+    planes: Vec<Plane>,
+    /// Scratch: particles of body `b` are `members[start[b]..start[b + 1]]`.
+    start: Vec<usize>,
+    members: Vec<usize>,
+}
+
+fn cell_center(c: [i32; 3], d: f64) -> DVec3 {
+    (DVec3::new(c[0] as f64, c[1] as f64, c[2] as f64) + 0.5) * d
+}
+
+fn cell_of(x: DVec3, d: f64) -> [i32; 3] {
+    let c = (x / d - 0.5).round();
+    [c.x as i32, c.y as i32, c.z as i32]
+}
+
+impl Bodies {
+    /// Make the bodies of freshly voxelised particles: one per face-connected set of solid
+    /// particles of each object. Sets `p.body`.
+    pub fn new(params: BodyParams, p: &mut Particles) -> Bodies {
+        let d = params.spacing;
+        let n = p.len();
+        let mut cells = vec![[0i32; 3]; n];
+        for i in 0..n {
+            cells[p.id[i] as usize] = cell_of(p.position[i], d);
+        }
+        let solid: Vec<usize> = (0..n).filter(|&i| p.phase[i] != Phase::Water).collect();
+        for &i in &solid {
+            p.body[i] = -1;
+        }
+        let mut bodies = Bodies {
+            planes: params.planes(),
+            params,
+            state: BodiesState {
+                bodies: Vec::new(),
+                cells,
+            },
+            start: Vec::new(),
+            members: Vec::new(),
+        };
+        let mut groups: Vec<u32> = solid
+            .iter()
+            .map(|&i| bodies.params.group_of(p.object[i]))
+            .collect();
+        groups.sort_unstable();
+        groups.dedup();
+        for group in groups {
+            let set: Vec<usize> = solid
+                .iter()
+                .copied()
+                .filter(|&i| bodies.params.group_of(p.object[i]) == group)
+                .collect();
+            let cs: Vec<[i32; 3]> = set
+                .iter()
+                .map(|&i| bodies.state.cells[p.id[i] as usize])
+                .collect();
+            let (labels, count) = connectivity::components(&cs);
+            for k in 0..count {
+                let part: Vec<usize> = set
+                    .iter()
+                    .zip(&labels)
+                    .filter(|(_, l)| **l == k)
+                    .map(|(i, _)| *i)
+                    .collect();
+                let b = bodies.state.bodies.len();
+                for &i in &part {
+                    p.body[i] = b as i32;
+                }
+                let fixed = part.iter().any(|&i| p.has(i, flags::FIXED));
+                let obj = p.object[part[0]];
+                let body = bodies.body_from_particles(p, &part, obj, fixed, DQuat::IDENTITY);
+                bodies.state.bodies.push(body);
+            }
+        }
+        bodies
+    }
+
+    /// A body of particles `part` (indices) at their current positions and velocities,
+    /// with lattice cells already set and orientation `q`: its mass properties from the
+    /// cells, and the momentum of the particles.
+    fn body_from_particles(
+        &self,
+        p: &Particles,
+        part: &[usize],
+        object: u32,
+        fixed: bool,
+        q: DQuat,
+    ) -> Body {
+        let d = self.params.spacing;
+        let cells = &self.state.cells;
+        let mp = mass::mass_properties(
+            part.iter()
+                .map(|&i| (p.mass[i], cell_center(cells[p.id[i] as usize], d))),
+            d,
+        );
+        let Some(mp) = mp else {
+            return Body {
+                object,
+                fixed,
+                particles: 0,
+                mass: 0.0,
+                com: DVec3::ZERO,
+                orientation: q,
+                velocity: DVec3::ZERO,
+                angular_momentum: DVec3::ZERO,
+                inertia: DMat3::IDENTITY,
+                frame_com: DVec3::ZERO,
+                radius: 0.0,
+                sleeping: false,
+                slow_time: 0.0,
+            };
+        };
+        let com = part
+            .iter()
+            .fold(DVec3::ZERO, |s, &i| s + p.mass[i] * p.position[i])
+            / mp.mass;
+        let mut momentum = DVec3::ZERO;
+        let mut angular = DVec3::ZERO;
+        if !fixed {
+            for &i in part {
+                momentum += p.mass[i] * p.velocity[i];
+                angular += (p.position[i] - com).cross(p.mass[i] * p.velocity[i]);
+            }
+        }
+        let radius = part
+            .iter()
+            .map(|&i| (cell_center(cells[p.id[i] as usize], d) - mp.center).length())
+            .fold(0.0, f64::max);
+        Body {
+            object,
+            fixed,
+            particles: part.len() as u32,
+            mass: mp.mass,
+            com,
+            orientation: q,
+            velocity: momentum / mp.mass,
+            angular_momentum: angular,
+            inertia: mp.inertia,
+            frame_com: mp.center,
+            radius,
+            sleeping: false,
+            slow_time: 0.0,
+        }
+    }
+
+    /// The bodies.
+    pub fn list(&self) -> &[Body] {
+        &self.state.bodies
+    }
+
+    /// Number of dynamic (not fixed) bodies.
+    pub fn dynamic_count(&self) -> usize {
+        self.state.bodies.iter().filter(|b| !b.fixed).count()
+    }
+
+    /// The state to checkpoint.
+    pub fn state(&self) -> &BodiesState {
+        &self.state
+    }
+
+    /// Continue from a checkpointed state.
+    pub fn set_state(&mut self, state: BodiesState) {
+        self.state = state;
+    }
+
+    /// The lattice cell of particle `i` in its body's frame.
+    pub fn cell(&self, p: &Particles, i: usize) -> [i32; 3] {
+        self.state.cells[p.id[i] as usize]
+    }
+
+    /// Set the motion of dynamic body `b` (waking it): centre-of-mass velocity `v` (m/s)
+    /// and angular velocity `w` (rad/s); writes its particles' velocities.
+    pub fn set_motion(&mut self, p: &mut Particles, b: usize, v: DVec3, w: DVec3) {
+        let Some(body) = self.state.bodies.get_mut(b) else {
+            return;
+        };
+        if body.fixed {
+            return;
+        }
+        body.velocity = v;
+        body.angular_momentum = body.world_inertia() * w;
+        body.sleeping = false;
+        body.slow_time = 0.0;
+        let body = body.clone();
+        for i in 0..p.len() {
+            if p.body[i] == b as i32 {
+                p.velocity[i] = body.velocity_at(p.position[i]);
+            }
+        }
+    }
+
+    /// The largest step that keeps every particle of a moving body within
+    /// [`MAX_STEP_TRAVEL`] spacings, s (infinite when none moves).
+    pub fn time_step_limit(&self) -> f64 {
+        let speed = self
+            .state
+            .bodies
+            .iter()
+            .filter(|b| !b.fixed && !b.sleeping)
+            .map(Body::max_point_speed)
+            .fold(0.0, f64::max);
+        if speed > 0.0 {
+            MAX_STEP_TRAVEL * self.params.spacing / speed
+        } else {
+            f64::INFINITY
+        }
+    }
+
+    /// Index the particles of every body (counting sort over `p.body`).
+    fn index_members(&mut self, p: &Particles) {
+        let nb = self.state.bodies.len();
+        self.start.clear();
+        self.start.resize(nb + 2, 0);
+        for &b in &p.body {
+            if b >= 0 && (b as usize) < nb {
+                self.start[b as usize + 2] += 1;
+            }
+        }
+        for b in 0..nb {
+            self.start[b + 2] += self.start[b + 1];
+        }
+        self.members.clear();
+        self.members.resize(self.start[nb + 1], 0);
+        for (i, &b) in p.body.iter().enumerate() {
+            if b >= 0 && (b as usize) < nb {
+                let slot = &mut self.start[b as usize + 1];
+                self.members[*slot] = i;
+                *slot += 1;
+            }
+        }
+        self.start.truncate(nb + 1);
+    }
+
+    /// Particles of body `b` (valid after `index_members`).
+    fn of(&self, b: usize) -> &[usize] {
+        &self.members[self.start[b]..self.start[b + 1]]
+    }
+
+    /// Recompute mass, centre of mass, inertia and radius of body `b` from its particles
+    /// (`members` must be current), keeping its rigid motion: the centre's new velocity is
+    /// the body's velocity there and `L = I_w w` with `w` unchanged.
+    fn refresh_mass_properties(&mut self, p: &Particles, b: usize) {
+        let d = self.params.spacing;
+        let part = self.of(b).to_vec();
+        let cells = &self.state.cells;
+        let Some(mp) = mass::mass_properties(
+            part.iter()
+                .map(|&i| (p.mass[i], cell_center(cells[p.id[i] as usize], d))),
+            d,
+        ) else {
+            self.state.bodies[b].particles = 0;
+            return;
+        };
+        let radius = part
+            .iter()
+            .map(|&i| (cell_center(cells[p.id[i] as usize], d) - mp.center).length())
+            .fold(0.0, f64::max);
+        let body = &mut self.state.bodies[b];
+        let w = body.angular_velocity();
+        let new_com = body.com + body.rotation() * (mp.center - body.frame_com);
+        body.velocity += w.cross(new_com - body.com);
+        body.com = new_com;
+        body.frame_com = mp.center;
+        body.mass = mp.mass;
+        body.inertia = mp.inertia;
+        body.radius = radius;
+        body.particles = part.len() as u32;
+        body.angular_momentum = body.world_inertia() * w;
+        if body.fixed {
+            body.velocity = DVec3::ZERO;
+            body.angular_momentum = DVec3::ZERO;
+        }
+    }
+
+    /// Handle phase changes: melted particles leave their bodies, frozen ones join a body
+    /// they touch (face contact, within 1.2 d, SPEC §3.3) or start one, and bodies that
+    /// lost particles are split into face-connected pieces. Cheap (one pass over the
+    /// particles' phases) when nothing changed.
+    pub fn update_membership(&mut self, p: &mut Particles, nl: &NeighborList) -> Membership {
+        let mut report = Membership::default();
+        let nb = self.state.bodies.len();
+        let mut dirty: Vec<bool> = Vec::new();
+        let mut frozen = Vec::new();
+        for i in 0..p.len() {
+            let b = p.body[i];
+            let solid = p.phase[i] != Phase::Water;
+            if b >= 0 && !solid {
+                if dirty.is_empty() {
+                    dirty = vec![false; nb];
+                }
+                let body = &self.state.bodies[b as usize];
+                // Melting hand-over: the water leaves with the body's velocity there.
+                p.velocity[i] = if body.fixed || body.sleeping {
+                    DVec3::ZERO
+                } else {
+                    body.velocity_at(p.position[i])
+                };
+                p.body[i] = -1;
+                dirty[b as usize] = true;
+                report.left += 1;
+            } else if b < 0 && solid {
+                frozen.push(i);
+            }
+        }
+        if dirty.is_empty() && frozen.is_empty() {
+            return report;
+        }
+        dirty.resize(nb, false);
+        self.index_members(p);
+        if !frozen.is_empty() {
+            self.freeze(p, nl, &frozen, &mut dirty, &mut report);
+            self.index_members(p);
+        }
+        // Split or refresh the bodies that changed.
+        for b in 0..dirty.len() {
+            if !dirty[b] {
+                continue;
+            }
+            let part = self.of(b).to_vec();
+            let cs: Vec<[i32; 3]> = part
+                .iter()
+                .map(|&i| self.state.cells[p.id[i] as usize])
+                .collect();
+            let (labels, count) = connectivity::components(&cs);
+            if count > 1 {
+                let parent = self.state.bodies[b].clone();
+                let w = parent.angular_velocity();
+                for k in 1..count {
+                    let nb = self.state.bodies.len() as i32;
+                    for (&i, &l) in part.iter().zip(&labels) {
+                        if l == k {
+                            p.body[i] = nb;
+                        }
+                    }
+                    self.state.bodies.push(parent.clone());
+                    report.created += 1;
+                }
+                self.index_members(p);
+                // Each piece keeps the velocity its particles had: v + w x (c_k - c).
+                let first_new = self.state.bodies.len() - (count as usize - 1);
+                let pieces: Vec<usize> = std::iter::once(b)
+                    .chain(first_new..self.state.bodies.len())
+                    .collect();
+                for k in pieces {
+                    let body = &mut self.state.bodies[k];
+                    body.velocity = parent.velocity;
+                    body.angular_momentum = parent.world_inertia() * w;
+                    body.inertia = parent.inertia;
+                    self.refresh_mass_properties(p, k);
+                }
+            } else {
+                self.refresh_mass_properties(p, b);
+            }
+        }
+        // Remove bodies without particles, keeping the order of the others.
+        let empty = self.state.bodies.iter().any(|b| b.particles == 0);
+        if empty {
+            let mut map = vec![-1i32; self.state.bodies.len()];
+            let mut kept = Vec::with_capacity(self.state.bodies.len());
+            for (b, body) in std::mem::take(&mut self.state.bodies)
+                .into_iter()
+                .enumerate()
+            {
+                if body.particles > 0 {
+                    map[b] = kept.len() as i32;
+                    kept.push(body);
+                } else {
+                    report.removed += 1;
+                }
+            }
+            self.state.bodies = kept;
+            for b in p.body.iter_mut() {
+                if *b >= 0 {
+                    *b = map[*b as usize];
+                }
+            }
+        }
+        report
+    }
+
+    /// Frozen particles join the body of the nearest touching solid particle, in that
+    /// body's lattice (snapped to its cell), or start a body of their own.
+    fn freeze(
+        &mut self,
+        p: &mut Particles,
+        nl: &NeighborList,
+        frozen: &[usize],
+        dirty: &mut Vec<bool>,
+        report: &mut Membership,
+    ) {
+        let d = self.params.spacing;
+        let rc2 = (crate::thermal::exchange::CONTACT_RADIUS * d).powi(2);
+        let mut occupied: Vec<Option<HashSet<[i32; 3]>>> = vec![None; self.state.bodies.len()];
+        for &i in frozen {
+            let x = p.position[i];
+            let touching = nl
+                .of(i)
+                .iter()
+                .map(|&j| j as usize)
+                .filter(|&j| p.body[j] >= 0 && p.phase[j] != Phase::Water)
+                .map(|j| (x.distance_squared(p.position[j]), j))
+                .filter(|&(r2, _)| r2 < rc2)
+                .min_by(|a, b| a.0.total_cmp(&b.0));
+            let mut joined = false;
+            if let Some((_, j)) = touching {
+                let b = p.body[j] as usize;
+                let body = &self.state.bodies[b];
+                let local = body.rotation().transpose() * (x - body.com) + body.frame_com;
+                let cell = cell_of(local, d);
+                if occupied.len() <= b {
+                    occupied.resize(b + 1, None);
+                }
+                let set = occupied[b].get_or_insert_with(|| {
+                    (0..p.len())
+                        .filter(|&k| p.body[k] == b as i32)
+                        .map(|k| self.state.cells[p.id[k] as usize])
+                        .collect()
+                });
+                if set.insert(cell) {
+                    // Momentum is conserved: P and J about the origin are unchanged.
+                    let body = &mut self.state.bodies[b];
+                    let snapped =
+                        body.com + body.rotation() * (cell_center(cell, d) - body.frame_com);
+                    let m = p.mass[i];
+                    let vi = if body.fixed {
+                        DVec3::ZERO
+                    } else {
+                        p.velocity[i]
+                    };
+                    let momentum = body.mass * body.velocity + m * vi;
+                    let spin = body.angular_momentum
+                        + body.com.cross(body.mass * body.velocity)
+                        + snapped.cross(m * vi);
+                    let new_com = (body.mass * body.com + m * snapped) / (body.mass + m);
+                    if !body.fixed {
+                        body.velocity = momentum / (body.mass + m);
+                        body.angular_momentum = spin - new_com.cross(momentum);
+                    }
+                    self.state.cells[p.id[i] as usize] = cell;
+                    p.position[i] = snapped;
+                    p.body[i] = b as i32;
+                    dirty[b] = true;
+                    joined = true;
+                }
+            }
+            if !joined {
+                let cell = cell_of(x, d);
+                self.state.cells[p.id[i] as usize] = cell;
+                let b = self.state.bodies.len();
+                p.body[i] = b as i32;
+                let mut body =
+                    self.body_from_particles(p, &[i], p.object[i], false, DQuat::IDENTITY);
+                // The lattice frame is the world's, shifted so the particle stays put.
+                body.frame_com = cell_center(cell, d);
+                body.com = x;
+                self.state.bodies.push(body);
+                dirty.push(false);
+                occupied.push(None);
+                report.created += 1;
+            }
+            report.joined += 1;
+        }
+    }
+
+    /// One step of the bodies stage, after the thermal stage: membership changes, forces
+    /// (gravity and `external_forces`), contacts, motion. `external_forces` (N, one per
+    /// particle, e.g. the water's pressure and viscous forces on the solid particles,
+    /// Akinci et al. 2012) are summed into each body's force and torque; forces on
+    /// particles of no body are ignored. `nl` must hold the neighbours (within at least 1.5
+    /// d) of the particles' current positions. Afterwards the solid particles' `position`
+    /// and `velocity` hold the rigid motion. Fails on a non-finite body state.
+    pub fn step(
+        &mut self,
+        p: &mut Particles,
+        nl: &NeighborList,
+        dt: f64,
+        external_forces: Option<&[DVec3]>,
+    ) -> Result<BodyReport, String> {
+        let membership = self.update_membership(p, nl);
+        let mut report = BodyReport {
+            membership,
+            moved: membership.joined > 0,
+            contacts: 0,
+        };
+        let nb = self.state.bodies.len();
+        if nb == 0 || dt <= 0.0 {
+            return Ok(report);
+        }
+        self.index_members(p);
+        let d = self.params.spacing;
+
+        // Forces and torques about the centres of mass.
+        let mut force = vec![DVec3::ZERO; nb];
+        let mut torque = vec![DVec3::ZERO; nb];
+        if let Some(f) = external_forces {
+            for (i, fi) in f.iter().enumerate().take(p.len()) {
+                let b = p.body[i];
+                if b >= 0 {
+                    let b = b as usize;
+                    force[b] += *fi;
+                    torque[b] += (p.position[i] - self.state.bodies[b].com).cross(*fi);
+                }
+            }
+        }
+        let g = self.params.gravity;
+        let mut solver = Vec::with_capacity(nb);
+        let mut disturbance = vec![0.0; nb];
+        let mut momentum = vec![DVec3::ZERO; nb];
+        for (b, body) in self.state.bodies.iter().enumerate() {
+            if body.fixed {
+                solver.push(SolverBody::STATIC);
+                continue;
+            }
+            let inv_i = body.world_inverse_inertia();
+            let dv = (g + force[b] / body.mass) * dt;
+            let dl = torque[b] * dt;
+            let (v0, l0) = if body.sleeping {
+                (DVec3::ZERO, DVec3::ZERO)
+            } else {
+                (body.velocity, body.angular_momentum)
+            };
+            momentum[b] = l0 + dl;
+            disturbance[b] = dv.length() + (inv_i * dl).length() * body.radius;
+            solver.push(SolverBody {
+                inv_mass: 1.0 / body.mass,
+                inv_inertia: inv_i,
+                v: v0 + dv,
+                w: inv_i * (l0 + dl),
+            });
+        }
+
+        // Contacts.
+        let detected = self.detect(p, nl);
+        let mut list = contacts::reduce(detected.clone());
+        report.contacts = list.len();
+        let mut touched = vec![false; nb];
+        for c in &list {
+            touched[c.a] = true;
+            if let Some(b) = c.b {
+                touched[b] = true;
+            }
+        }
+        if !list.is_empty() {
+            let centers: Vec<DVec3> = self.state.bodies.iter().map(|b| b.com).collect();
+            contacts::solve(
+                &mut solver,
+                &centers,
+                &mut list,
+                dt,
+                self.params.iterations,
+                2.0 * g.length() * dt,
+                contacts::TOUCH_SLOP * d,
+            );
+        }
+
+        // New velocities; sleeping bodies stay asleep when the contacts hold them.
+        let mut moving = vec![false; nb];
+        let mut rewrite = vec![false; nb];
+        for (b, body) in self.state.bodies.iter_mut().enumerate() {
+            if body.fixed {
+                continue;
+            }
+            let s = &solver[b];
+            let l = if touched[b] {
+                body.world_inertia() * s.w
+            } else {
+                momentum[b]
+            };
+            if !(s.v.is_finite() && l.is_finite()) {
+                return Err(format!(
+                    "body {b} (of object #{}) has a non-finite velocity or angular momentum",
+                    body.object + 1
+                ));
+            }
+            if body.sleeping {
+                let speed = s.v.length() + s.w.length() * body.radius;
+                if speed <= WAKE_FRACTION * disturbance[b] {
+                    continue;
+                }
+                body.sleeping = false;
+                body.slow_time = 0.0;
+            }
+            body.velocity = s.v;
+            body.angular_momentum = l;
+            moving[b] = true;
+        }
+
+        // Integrate the awake bodies.
+        for (b, body) in self.state.bodies.iter_mut().enumerate() {
+            if !moving[b] {
+                continue;
+            }
+            body.com += body.velocity * dt;
+            // Explicit midpoint rule on the rotation group (e.g. Buss 2000, "Accurate and
+            // efficient simulation of rigid-body rotations", J. Comput. Phys. 164, §2):
+            // w at q_half = exp(w0 dt/2) q, then q' = exp(w_half dt) q; L is unchanged.
+            let w0 = body.angular_velocity();
+            let q0 = body.orientation;
+            body.orientation = (DQuat::from_scaled_axis(w0 * (0.5 * dt)) * q0).normalize();
+            let w_half = body.angular_velocity();
+            body.orientation = (DQuat::from_scaled_axis(w_half * dt) * q0).normalize();
+            rewrite[b] = true;
+            let speed = body.max_point_speed();
+            if speed < SLEEP_SPEED * d {
+                body.slow_time += dt;
+                if body.slow_time >= SLEEP_TIME {
+                    body.sleeping = true;
+                    body.velocity = DVec3::ZERO;
+                    body.angular_momentum = DVec3::ZERO;
+                }
+            } else {
+                body.slow_time = 0.0;
+            }
+        }
+        if !rewrite.iter().any(|&r| r) {
+            return Ok(report);
+        }
+        for (b, &r) in rewrite.iter().enumerate() {
+            if r {
+                self.place(p, b);
+            }
+        }
+        self.correct_positions(p, &detected, &rewrite);
+        report.moved = true;
+        Ok(report)
+    }
+
+    /// Write the positions and velocities of body `b`'s particles from its state.
+    fn place(&self, p: &mut Particles, b: usize) {
+        let d = self.params.spacing;
+        let body = &self.state.bodies[b];
+        let r = body.rotation();
+        let w = body.angular_velocity();
+        for &i in self.of(b) {
+            let off = r * (cell_center(self.state.cells[p.id[i] as usize], d) - body.frame_com);
+            p.position[i] = body.com + off;
+            p.velocity[i] = body.velocity + w.cross(off);
+        }
+    }
+
+    /// Translate moved bodies out of any penetration left after the velocity solve: first
+    /// apart from each other (by inverse mass, along the deepest pair's direction, a few
+    /// passes over every detected particle pair), then out of the planes, which have the
+    /// last word. Positions only; velocities are those of the solve.
+    fn correct_positions(&mut self, p: &mut Particles, pairs: &[Contact], moved: &[bool]) {
+        let d = self.params.spacing;
+        let nb = self.state.bodies.len();
+        let slop = contacts::TOUCH_SLOP * d;
+        for _ in 0..POSITION_PASSES {
+            let mut shift = vec![DVec3::ZERO; nb];
+            let mut any = false;
+            let mut k = 0;
+            while k < pairs.len() {
+                let g = pairs[k].group;
+                let end = k + pairs[k..].iter().take_while(|c| c.group == g).count();
+                let c0 = pairs[k];
+                if let Some(b) = c0.b {
+                    let a = c0.a;
+                    let wa = if moved[a] {
+                        1.0 / self.state.bodies[a].mass
+                    } else {
+                        0.0
+                    };
+                    let wb = if moved[b] {
+                        1.0 / self.state.bodies[b].mass
+                    } else {
+                        0.0
+                    };
+                    let mut depth: f64 = 0.0;
+                    let mut normal = DVec3::ZERO;
+                    for c in &pairs[k..end] {
+                        if let Some(pb) = c.particle_b {
+                            let dx = p.position[c.particle_a] - p.position[pb];
+                            let pen = d - dx.length();
+                            if pen > depth {
+                                depth = pen;
+                                normal = dx.normalize_or(c.normal);
+                            }
+                        }
+                    }
+                    if depth > slop && wa + wb > 0.0 {
+                        shift[a] += normal * (depth * wa / (wa + wb));
+                        shift[b] -= normal * (depth * wb / (wa + wb));
+                        any = true;
+                    }
+                }
+                k = end;
+            }
+            if !any {
+                break;
+            }
+            for b in 0..nb {
+                if moved[b] && shift[b] != DVec3::ZERO {
+                    self.state.bodies[b].com += shift[b];
+                    for &i in &self.members[self.start[b]..self.start[b + 1]] {
+                        p.position[i] += shift[b];
+                    }
+                }
+            }
+        }
+        // Planes: the deepest particle of each moved body along each plane's normal.
+        for b in 0..nb {
+            if !moved[b] {
+                continue;
+            }
+            let mut push = DVec3::ZERO;
+            for plane in &self.planes {
+                let mut depth: f64 = 0.0;
+                for &i in self.of(b) {
+                    if let Some(gap) = plane.gap(p.position[i], d) {
+                        depth = depth.max(-gap);
+                    }
+                }
+                if depth > 0.0 {
+                    // Opposite walls: take the larger push on each axis.
+                    let s = plane.normal * depth;
+                    for ax in 0..3 {
+                        if s[ax].abs() > push[ax].abs() {
+                            push[ax] = s[ax];
+                        }
+                    }
+                }
+            }
+            if push != DVec3::ZERO {
+                self.state.bodies[b].com += push;
+                for &i in &self.members[self.start[b]..self.start[b + 1]] {
+                    p.position[i] += push;
+                }
+            }
+        }
+    }
+
+    /// Contacts of the particles of dynamic bodies with the planes and with particles of
+    /// other bodies, within [`contacts::CONTACT_MARGIN`] spacings, sorted by group.
+    fn detect(&self, p: &Particles, nl: &NeighborList) -> Vec<Contact> {
+        let d = self.params.spacing;
+        let margin = contacts::CONTACT_MARGIN * d;
+        let bodies = &self.state.bodies;
+        let nb = bodies.len();
+        let mut out = Vec::new();
+        for (b, body) in bodies.iter().enumerate() {
+            if body.fixed {
+                continue;
+            }
+            let mu = self.params.friction_of(body.object);
+            let e = self.params.restitution_of(body.object);
+            for (k, plane) in self.planes.iter().enumerate() {
+                for &i in self.of(b) {
+                    let x = p.position[i];
+                    if let Some(gap) = plane.gap(x, d)
+                        && gap < margin
+                    {
+                        out.push(Contact::new(
+                            b,
+                            None,
+                            i,
+                            None,
+                            x - plane.normal * (0.5 * d),
+                            plane.normal,
+                            gap,
+                            mu,
+                            e,
+                            (b, nb + k),
+                        ));
+                    }
+                }
+            }
+        }
+        if nb > 1 {
+            let reach2 = (d + margin).powi(2);
+            for i in 0..p.len() {
+                let bi = p.body[i];
+                if bi < 0 {
+                    continue;
+                }
+                for &j in nl.of(i) {
+                    let j = j as usize;
+                    let bj = p.body[j];
+                    if j <= i || bj < 0 || bj == bi {
+                        continue;
+                    }
+                    let (bi, bj) = (bi as usize, bj as usize);
+                    if bodies[bi].fixed && bodies[bj].fixed {
+                        continue;
+                    }
+                    let r2 = p.position[i].distance_squared(p.position[j]);
+                    if r2 >= reach2 {
+                        continue;
+                    }
+                    // Body `a` is the one of lower index; the normal points from b to a.
+                    let (a, b, pa, pb) = if bi < bj {
+                        (bi, bj, i, j)
+                    } else {
+                        (bj, bi, j, i)
+                    };
+                    let (a, b, pa, pb) = if bodies[a].fixed {
+                        (b, a, pb, pa)
+                    } else {
+                        (a, b, pa, pb)
+                    };
+                    let dx = p.position[pa] - p.position[pb];
+                    let dist = r2.sqrt();
+                    let normal = if dist > 0.0 { dx / dist } else { DVec3::Y };
+                    let mu = (self.params.friction_of(bodies[a].object)
+                        * self.params.friction_of(bodies[b].object))
+                    .sqrt();
+                    let e = self
+                        .params
+                        .restitution_of(bodies[a].object)
+                        .max(self.params.restitution_of(bodies[b].object));
+                    out.push(Contact::new(
+                        a,
+                        Some(b),
+                        pa,
+                        Some(pb),
+                        0.5 * (p.position[pa] + p.position[pb]),
+                        normal,
+                        dist - d,
+                        mu,
+                        e,
+                        (a.min(b), a.max(b)),
+                    ));
+                }
+            }
+        }
+        out.sort_by_key(|c| c.group);
+        out
+    }
+}
