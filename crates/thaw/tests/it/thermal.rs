@@ -77,6 +77,7 @@ fn melting_particle_holds_melting_point_until_beta_is_one() {
     let mut s = sim(&format!(
         r#"format = 1
 [simulation]
+gravity = [0.0, 0.0, 0.0]  # heat only: the particles stay where they are
 particle_spacing = {d}
 duration = 1.0
 thermal_time_scale = {sf}
@@ -125,6 +126,7 @@ fn gaussian_diffuses_as_analytic() {
     let mut s = sim(&format!(
         r#"format = 1
 [simulation]
+gravity = [0.0, 0.0, 0.0]  # heat only: the particles stay where they are
 particle_spacing = {d}
 duration = 1.0
 thermal_time_scale = {sf}
@@ -188,6 +190,7 @@ fn contact_bar(formulation: &str) -> (Simulation, f64) {
     let s = sim(&format!(
         r#"format = 1
 [simulation]
+gravity = [0.0, 0.0, 0.0]  # heat only: the particles stay where they are
 particle_spacing = {d}
 duration = 1.0
 thermal_time_scale = 1.0
@@ -311,6 +314,7 @@ fn formulations_agree_in_one_material() {
         let mut s = sim(&format!(
             r#"format = 1
 [simulation]
+gravity = [0.0, 0.0, 0.0]  # heat only: the particles stay where they are
 particle_spacing = 0.005
 thermal_time_scale = 100.0
 heat_formulation = "{f}"
@@ -347,6 +351,7 @@ fn one_phase_stefan_front_follows_neumann() {
     let mut s = sim(&format!(
         r#"format = 1
 [simulation]
+gravity = [0.0, 0.0, 0.0]  # heat only: the particles stay where they are
 particle_spacing = {d}
 duration = 1.0
 thermal_time_scale = {sf}
@@ -420,6 +425,7 @@ fn energy_balance_over_a_melting_run() {
 [simulation]
 particle_spacing = 0.004
 thermal_time_scale = 500.0
+gravity = [0.0, 0.0, 0.0]  # a partial melt: the cube stays above the plate's contact layer
 [air]
 temperature = 298.15
 [ground]
