@@ -271,8 +271,8 @@ pub fn solve(
         };
     }
     for _ in 0..iterations {
-        for k in 0..contacts.len() {
-            let mut c = contacts[k];
+        for slot in contacts.iter_mut() {
+            let mut c = *slot;
             // Friction first, so that the normal constraint has the last word.
             let dv = relative_velocity(bodies, &c);
             let vt = dv - dv.dot(c.normal) * c.normal;
@@ -295,7 +295,7 @@ pub fn solve(
             let delta = acc - c.lambda_n;
             c.lambda_n = acc;
             apply(bodies, &c, c.normal * delta);
-            contacts[k] = c;
+            *slot = c;
         }
     }
 }

@@ -590,10 +590,7 @@ impl Bodies {
             self.index_members(p);
         }
         // Split or refresh the bodies that changed.
-        for b in 0..dirty.len() {
-            if !dirty[b] {
-                continue;
-            }
+        for (b, _) in dirty.iter().enumerate().filter(|(_, d)| **d) {
             let part = self.of(b).to_vec();
             let cs: Vec<[i32; 3]> = part
                 .iter()
@@ -977,10 +974,7 @@ impl Bodies {
             }
         }
         // Planes: the deepest particle of each moved body along each plane's normal.
-        for b in 0..nb {
-            if !moved[b] {
-                continue;
-            }
+        for (b, _) in moved.iter().enumerate().filter(|(_, m)| **m) {
             let mut push = DVec3::ZERO;
             for plane in &self.planes {
                 let mut depth: f64 = 0.0;
