@@ -36,7 +36,8 @@ fn show(args: &[&str], o: &Output) -> String {
 /// thermal clock 10 000 times faster: the heat stage sizes its sub-steps for water, the
 /// water freezes within the first step, and ice conducts about 7.6 times faster than water
 /// did, so the rest of that step is far beyond the stable sub-step and the temperatures
-/// oscillate out of bounds. Every value passes validation; the time step is simply far too
+/// oscillate out of bounds (the water is held still, `[fluid] flow = false`, so that only
+/// the heat stage sets the step). Every value passes validation; the time step is simply far too
 /// large for what happens within it.
 ///
 /// This relies on the heat stage keeping the sub-step it chose at the start of a step when
@@ -44,6 +45,8 @@ fn show(args: &[&str], o: &Output) -> String {
 /// phase change), the scene will run through and this test must find another way to make
 /// a run unstable from the scene file (the mechanical stages' CFL limit, when they exist).
 const UNSTABLE_SCENE: &str = r#"format = 1
+[fluid]
+flow = false
 [simulation]
 particle_spacing = 0.01
 duration = 3.0

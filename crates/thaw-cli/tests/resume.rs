@@ -23,6 +23,12 @@ thermal_time_scale = 10000
 max_time_step = 0.0001
 checkpoint_every = 5
 
+# The meltwater flows (its warm starts are part of the checkpoint); the cube is held in
+# place and adhesion is off: at this coarse spacing a moving cube of a few particles, or
+# meltwater held to a corner by adhesion, is unstable (see the notes of issues 4 and 5).
+[fluid]
+adhesion = 0.0
+
 [air]
 temperature = 300.0
 
@@ -35,6 +41,7 @@ min = [0.0, 0.0, 0.0]
 max = [0.08, 0.08, 0.08]
 material = "ice"
 temperature = 268.0
+fixed = true
 "#;
 
 /// Frames [`SCENE`] writes.

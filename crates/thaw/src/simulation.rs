@@ -6,11 +6,13 @@
 //! of the limits the stages report, the `max_time_step` and the time to the next frame.
 //! The heat stage sub-steps itself when its stability limit is smaller than the step.
 //!
-//! Stages present today: neighbours, densities, heat and phase change, and the water's
-//! forces, pressure solve and integration ([`crate::fluid`]). Solid particles do not move
-//! in this version: ice, snow and rigid objects stay where they were voxelised and are
-//! boundaries of the water.
+//! Stages present today: neighbours, densities, heat and phase change, the water's
+//! forces, pressure solve and integration ([`crate::fluid`]), and rigid bodies
+//! ([`crate::bodies`]): solids fall, collide, rest, float and split as they melt, pushed by
+//! the water's forces on their particles. Neighbour lists, densities and heat caches are
+//! rebuilt only in steps after particles moved, so a scene of resting solids costs nothing.
 
+use crate::bodies::{Bodies, BodyParams};
 use crate::error::{SceneError, SimError};
 use crate::fluid::{Fluid, FluidReport, FluidTimes};
 use crate::geometry::{Shape, TriMesh, VoxelGrid, voxelize_scene};
@@ -114,6 +116,8 @@ pub struct Simulation {
     pub fluid: Fluid,
     /// Speed no particle of a sound run reaches, m/s ([`Simulation::speed_bound`]).
     speed_bound: f64,
+    /// The rigid bodies of the solid particles.
+    pub bodies: Bodies,
     /// Simulated (mechanical) time, s.
     pub time: f64,
     /// Steps taken.
@@ -132,6 +136,52 @@ pub struct Simulation {
 /// A mean density error of the water above this after the solve means it has blown up.
 const DENSITY_ERROR_BLOWUP: f64 = 0.05;
 
+/// Refuse particles inside the container's walls or below the ground: the water would be
+/// crushed between wall particles, and solids would start interpenetrating them.
+fn check_inside_walls(scene: &Scene, p: &Particles, fluid: &Fluid) -> Result<(), SimError> {
+    let f = &scene.file;
+    let ground = f.ground.as_ref().map(|g| g.height);
+    let bad = |i: usize| {
+        let x = p.position[i];
+        fluid.walls().is_wall(x) || ground.is_some_and(|g| x.y < g)
+    };
+    let Some(i) = (0..p.len()).find(|&i| bad(i)) else {
+        return Ok(());
+    };
+    let count = (0..p.len()).filter(|&i| bad(i)).count();
+    let o = p.object[i] as usize;
+    let x = p.position[i];
+    let (key, what) = if ground.is_some_and(|g| x.y < g) {
+        ("ground.height".to_string(), "below the ground".to_string())
+    } else {
+        let c = f
+            .container
+            .as_ref()
+            .map(|c| (c.min, c.max))
+            .unwrap_or_default();
+        (
+            "container".to_string(),
+            format!(
+                "inside the walls of the container (min {:?}, max {:?} m; the walls are two \
+                 particle spacings thick outside it)",
+                c.0, c.1
+            ),
+        )
+    };
+    Err(SimError::Scene(SceneError::Invalid {
+        origin: scene.origin.clone(),
+        key,
+        message: format!(
+            "{count} particles of {} lie {what}, the first at ({:.4}, {:.4}, {:.4}) m; move the \
+             object inside the container and above the ground, or enlarge the container",
+            scene.object_name(o),
+            x.x,
+            x.y,
+            x.z
+        ),
+    }))
+}
+
 /// See [`Simulation::speed_bound`].
 fn speed_bound(scene: &Scene, p: &Particles, mut extent: crate::geometry::Aabb) -> f64 {
     let f = &scene.file;
@@ -148,7 +198,7 @@ fn speed_bound(scene: &Scene, p: &Particles, mut extent: crate::geometry::Aabb) 
         .max_element()
         .max(f.simulation.particle_spacing);
     let v0 = p.velocity.iter().map(|v| v.length()).fold(0.0, f64::max);
-    5.0 * ((2.0 * g * height).sqrt() + v0) + 1.0
+    5.0 * ((2.0 * g * height).sqrt() + v0) + 10.0
 }
 
 /// Build the shapes of a scene's objects (reading meshes).
@@ -324,11 +374,13 @@ impl Simulation {
         let params = HeatParams::from_scene(&scene);
         let heat = HeatModel::new(params, scene.materials.clone());
         heat.init_enthalpy(&mut p);
+        let bodies = Bodies::new(BodyParams::from_scene(&scene), &mut p);
         let mut extent = crate::geometry::Aabb::empty();
         for x in &p.position {
             extent.include(*x);
         }
-        let fluid = Fluid::new(&scene, extent);
+        let fluid = Fluid::new(&scene);
+        check_inside_walls(&scene, &p, &fluid)?;
         let speed_bound = speed_bound(&scene, &p, extent);
         let mut sim = Simulation {
             fluid,
@@ -339,6 +391,7 @@ impl Simulation {
             particles: p,
             neighbors: NeighborList::default(),
             heat,
+            bodies,
             time: 0.0,
             steps: 0,
             thermal_substeps: 0,
@@ -401,9 +454,16 @@ impl Simulation {
         self.stage_times.add(Stage::Densities, t0);
     }
 
-    /// The largest step the stages allow now, s, before clipping to frame times.
+    /// The largest step the stages allow now, s, before clipping to frame times: the
+    /// scene's `max_time_step` and the bodies' travel limit (no particle of a moving body
+    /// moves more than 0.4 d per step).
     pub fn max_step(&self) -> f64 {
-        let s = self.scene.file.simulation.max_time_step;
+        let s = self
+            .scene
+            .file
+            .simulation
+            .max_time_step
+            .min(self.bodies.time_step_limit());
         if self.has_water() {
             s.min(self.fluid.time_step_limit(&self.particles))
         } else {
@@ -411,14 +471,14 @@ impl Simulation {
         }
     }
 
-    /// True while any particle is water.
+    /// True while any particle is water and the water flows (`[fluid] flow`).
     pub fn has_water(&self) -> bool {
-        self.particles.phase.contains(&Phase::Water)
+        self.scene.file.fluid.flow && self.particles.phase.contains(&Phase::Water)
     }
 
     /// The largest speed a sound run reaches, m/s: five times the free-fall speed over the
-    /// scene's height (objects, container) plus its fastest initial velocity, and at least
-    /// 1 m/s more. Faster particles mean the pressure solve has blown up.
+    /// scene's height (objects, container) plus its fastest initial velocity, and 10 m/s
+    /// more. Faster particles mean the pressure solve has blown up.
     pub fn speed_bound(&self) -> f64 {
         self.speed_bound
     }
@@ -488,6 +548,24 @@ impl Simulation {
         } else {
             FluidReport::default()
         };
+
+        // Bodies stage, with the water's pressure, friction and adhesion on the solid
+        // particles (Akinci et al. 2012).
+        let t0 = Instant::now();
+        let water_forces = fluid.particles > 0;
+        let forces = water_forces.then_some(self.fluid.solid_force.as_slice());
+        let bodies = self
+            .bodies
+            .step(&mut self.particles, &self.neighbors, dt, forces)
+            .map_err(|m| {
+                SimError::Unstable(format!(
+                    "at t = {:.6} s: {m}; likely cause: a time step too large for the forces \
+                     (lower max_time_step)",
+                    self.time
+                ))
+            })?;
+        self.positions_changed |= bodies.moved;
+        self.stage_times.add(Stage::Bodies, t0);
 
         self.time += dt;
         self.steps += 1;
@@ -665,6 +743,8 @@ impl Simulation {
             thermal_substeps: self.thermal_substeps,
             heat_totals: self.heat.totals,
             fluid_dt_prev: self.fluid.dt_prev,
+            fluid_max_acceleration: self.fluid.max_acceleration,
+            bodies: self.bodies.state().clone(),
             writer,
         }
     }
@@ -694,9 +774,13 @@ impl Simulation {
             p.warm_divergence.len(),
         ];
         let objects = self.scene.file.objects.len();
+        let bodies = state.bodies.bodies.len();
         if n != self.particles.len()
             || lengths.iter().any(|&l| l != n)
             || p.object.iter().any(|&o| o as usize >= objects)
+            || state.bodies.cells.len() != n
+            || p.id.iter().any(|&i| i as usize >= n)
+            || p.body.iter().any(|&b| b >= 0 && b as usize >= bodies)
         {
             return Err(CheckpointError::Inconsistent(format!(
                 "it holds {n} particles (or arrays of other lengths), {} makes {}",
@@ -710,9 +794,12 @@ impl Simulation {
         self.thermal_substeps = state.thermal_substeps;
         self.heat.totals = state.heat_totals;
         self.fluid.dt_prev = state.fluid_dt_prev;
+        self.fluid.max_acceleration = state.fluid_max_acceleration;
+        self.bodies.set_state(state.bodies);
+        // Neighbours, densities and caches are rebuilt at the next step, exactly when the
+        // interrupted run rebuilt them (its last step may have moved particles without
+        // re-sorting them yet).
         self.positions_changed = true;
-        self.update_neighbors();
-        self.update_densities();
         Ok(state.writer)
     }
 

@@ -27,6 +27,8 @@ pub const STATS_COLUMNS: &[&str] = &[
     "heat_sources",
     "melted_mass",
     "thermal_substeps",
+    "max_speed",
+    "density_error",
 ];
 
 /// One row of `stats.csv`.
@@ -65,6 +67,11 @@ pub struct FrameStats {
     pub melted_mass: f64,
     /// Thermal sub-steps since t = 0.
     pub thermal_substeps: u64,
+    /// Largest particle speed, m/s.
+    pub max_speed: f64,
+    /// Mean relative density error of the water after the last density solve (0 without
+    /// water).
+    pub density_error: f64,
 }
 
 impl FrameStats {
@@ -104,7 +111,7 @@ impl FrameStats {
             snow: count[Phase::Snow as usize],
             water: count[Phase::Water as usize],
             rigid: count[Phase::Rigid as usize],
-            bodies: 0,
+            bodies: sim.bodies.dynamic_count() as u64,
             water_mass,
             min_temperature: tmin,
             mean_temperature: if mass > 0.0 { mt / mass } else { 0.0 },
@@ -115,6 +122,12 @@ impl FrameStats {
             heat_sources: sim.heat.totals.sources,
             melted_mass: melted,
             thermal_substeps: sim.thermal_substeps,
+            max_speed: p.velocity.iter().map(|v| v.length()).fold(0.0, f64::max),
+            density_error: if count[Phase::Water as usize] > 0 {
+                sim.fluid.last.density_error
+            } else {
+                0.0
+            },
         }
     }
 
@@ -143,6 +156,8 @@ impl FrameStats {
             f(self.heat_sources),
             f(self.melted_mass),
             self.thermal_substeps.to_string(),
+            f(self.max_speed),
+            f(self.density_error),
         ]
     }
 }

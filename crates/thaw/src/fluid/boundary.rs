@@ -25,61 +25,116 @@ pub fn boundary_volume(spacing: f64) -> f64 {
     spacing * spacing * spacing
 }
 
-/// Static wall particles of the ground and the container.
-#[derive(Clone, Debug, Default)]
+/// The static wall particles of the ground and the container, never stored: they are the
+/// lattice points (centres `(k + 1/2) d`) in `WALL_LAYERS`-deep bands just outside the
+/// water's side of the ground plane and of the container's floor and four side walls (an
+/// open-top box), enumerated around each water particle when it is near one. The ground is
+/// infinite this way and costs no memory, however large the scene.
+#[derive(Clone, Copy, Debug, Default)]
 pub struct Walls {
-    /// Positions, m.
-    pub position: Vec<DVec3>,
+    ground: Option<f64>,
+    container: Option<Aabb>,
+    spacing: f64,
 }
 
 impl Walls {
-    /// Sample the ground plane `y = ground` over `extent` (x and z), and the container's
-    /// floor and four side walls (an open-top box), `WALL_LAYERS` layers outside the fluid
-    /// side, at spacing `d`. Where the container stands on the ground its floor replaces
-    /// the ground's particles.
-    pub fn sample(ground: Option<f64>, container: Option<Aabb>, extent: Aabb, d: f64) -> Walls {
-        let mut pos = Vec::new();
-        let cells = |lo: f64, hi: f64| {
-            let a = (lo / d).floor() as i64;
-            let b = (hi / d).ceil() as i64;
-            (a..b).map(move |k| (k as f64 + 0.5) * d)
-        };
+    /// The walls of a scene's ground plane `y = ground` and container, at spacing `d`.
+    /// Where the container stands on the ground its floor replaces the ground.
+    pub fn new(ground: Option<f64>, container: Option<Aabb>, d: f64) -> Walls {
+        Walls {
+            ground,
+            container,
+            spacing: d,
+        }
+    }
+
+    /// True when there are no walls.
+    pub fn is_empty(&self) -> bool {
+        self.ground.is_none() && self.container.is_none()
+    }
+
+    /// Whether the lattice point `p` is a container wall particle.
+    pub fn is_wall(&self, p: DVec3) -> bool {
+        let d = self.spacing;
         let m = WALL_LAYERS as f64 * d;
-        if let Some(c) = container {
-            let (lo, hi) = (c.min - DVec3::splat(m), c.max + DVec3::new(m, 0.0, m));
-            for x in cells(lo.x, hi.x) {
-                for y in cells(lo.y, hi.y) {
-                    for z in cells(lo.z, hi.z) {
-                        let inside =
-                            x > c.min.x && x < c.max.x && y > c.min.y && z > c.min.z && z < c.max.z;
-                        if !inside {
-                            pos.push(DVec3::new(x, y, z));
+        if let Some(c) = self.container {
+            let band = p.x > c.min.x - m
+                && p.x < c.max.x + m
+                && p.z > c.min.z - m
+                && p.z < c.max.z + m
+                && p.y > c.min.y - m
+                && p.y < c.max.y;
+            let inside =
+                p.x > c.min.x && p.x < c.max.x && p.y > c.min.y && p.z > c.min.z && p.z < c.max.z;
+            if band {
+                return !inside;
+            }
+        }
+        false
+    }
+
+    /// Call `f` with the offset `x - x_b` of every wall particle `b` within `radius` of `x`.
+    pub fn for_each_near(&self, x: DVec3, radius: f64, mut f: impl FnMut(DVec3)) {
+        let d = self.spacing;
+        let r2 = radius * radius;
+        let reach = (radius / d).ceil() as i64;
+        if let Some(c) = self.container {
+            let m = WALL_LAYERS as f64 * d + radius;
+            let near_box = x.x > c.min.x - m
+                && x.x < c.max.x + m
+                && x.z > c.min.z - m
+                && x.z < c.max.z + m
+                && x.y > c.min.y - m
+                && x.y < c.max.y + radius;
+            // Far from every wall of the box: nothing to do.
+            let inner = x.x > c.min.x + radius
+                && x.x < c.max.x - radius
+                && x.z > c.min.z + radius
+                && x.z < c.max.z - radius
+                && x.y > c.min.y + radius;
+            if near_box && !inner {
+                let k = (x / d).floor();
+                for i in -reach..=reach {
+                    for j in -reach..=reach {
+                        for l in -reach..=reach {
+                            let p = (k + DVec3::new(i as f64, j as f64, l as f64) + 0.5) * d;
+                            let r = x - p;
+                            if r.length_squared() < r2 && self.is_wall(p) {
+                                f(r);
+                            }
                         }
                     }
                 }
             }
         }
-        if let Some(g) = ground {
-            // Ground layers sit on the lattice below the plane: the plane is a voxel face
-            // when `g` is a multiple of `d` (as in the built-in scenes); otherwise its
-            // layers are offset so their top face is the plane.
-            for x in cells(extent.min.x, extent.max.x) {
-                for z in cells(extent.min.z, extent.max.z) {
-                    if let Some(c) = container {
-                        let under = x > c.min.x - m
-                            && x < c.max.x + m
-                            && z > c.min.z - m
-                            && z < c.max.z + m;
+        if let Some(g) = self.ground {
+            if x.y - g >= radius {
+                return;
+            }
+            let m = WALL_LAYERS as f64 * d;
+            let kx = (x.x / d).floor();
+            let kz = (x.z / d).floor();
+            for i in -reach..=reach {
+                for l in -reach..=reach {
+                    let (px, pz) = ((kx + i as f64 + 0.5) * d, (kz + l as f64 + 0.5) * d);
+                    if let Some(c) = self.container {
+                        let under = px > c.min.x - m
+                            && px < c.max.x + m
+                            && pz > c.min.z - m
+                            && pz < c.max.z + m;
                         if under && c.min.y <= g + 1e-9 * d {
                             continue;
                         }
                     }
                     for k in 0..WALL_LAYERS {
-                        pos.push(DVec3::new(x, g - (k as f64 + 0.5) * d, z));
+                        let p = DVec3::new(px, g - (k as f64 + 0.5) * d, pz);
+                        let r = x - p;
+                        if r.length_squared() < r2 {
+                            f(r);
+                        }
                     }
                 }
             }
         }
-        Walls { position: pos }
     }
 }

@@ -49,7 +49,7 @@ pub mod forces;
 use crate::geometry::Aabb;
 use crate::kernels::CubicSpline;
 use crate::materials::Phase;
-use crate::neighbors::{CellGrid, NeighborList};
+use crate::neighbors::NeighborList;
 use crate::particles::Particles;
 use crate::scene::{FluidSpec, Scene};
 use crate::sum::deterministic_sum;
@@ -170,7 +170,6 @@ pub struct Fluid {
     ground: Option<f64>,
     container: Option<Aabb>,
     walls: Walls,
-    wall_grid: Option<CellGrid>,
     /// Water particles this step (local index `k` -> particle index).
     water: Vec<u32>,
     /// Particle index -> local water index, `u32::MAX` for solids.
@@ -179,7 +178,7 @@ pub struct Fluid {
     pairs: PairList<DVec3>,
     /// Solid neighbours (particle indices) with `grad W_kb` (times nothing: `V_b = d^3`).
     solid_pairs: PairList<DVec3>,
-    /// Wall neighbours (wall indices) with `grad W_kb`.
+    /// Wall neighbours with the offset `x_k - x_b` (the index is unused).
     wall_pairs: PairList<DVec3>,
     x: Vec<DVec3>,
     v: Vec<DVec3>,
@@ -193,6 +192,8 @@ pub struct Fluid {
     bdiv: Vec<f64>,
     /// Step length of the previous fluid step, s (warm starts scale by `dt / dt_prev`).
     pub dt_prev: f64,
+    /// Largest non-pressure acceleration of a water particle in the last step, m/s^2.
+    pub max_acceleration: f64,
     /// Force of the water on each particle (non-zero on solids only), N, from the last step.
     pub solid_force: Vec<DVec3>,
     /// Force of the water on the ground and container walls in the last step (their
@@ -206,9 +207,8 @@ pub struct Fluid {
 }
 
 impl Fluid {
-    /// The fluid of a scene. `extent` bounds the initial particles; the ground is sampled
-    /// over it widened by one and a half times its size on each side.
-    pub fn new(scene: &Scene, extent: Aabb) -> Fluid {
+    /// The fluid of a scene.
+    pub fn new(scene: &Scene) -> Fluid {
         let s = &scene.file.simulation;
         let d = s.particle_spacing;
         let ground = scene.file.ground.as_ref().map(|g| g.height);
@@ -216,20 +216,8 @@ impl Fluid {
             min: DVec3::from_array(c.min),
             max: DVec3::from_array(c.max),
         });
-        let mut ext = extent;
-        if let Some(c) = container {
-            ext.include(c.min);
-            ext.include(c.max);
-        }
-        let size = ext.size().max_element().max(20.0 * d);
-        let margin = DVec3::new(1.5 * size, 0.0, 1.5 * size);
-        let ext = Aabb {
-            min: ext.min - margin,
-            max: ext.max + margin,
-        };
-        let walls = Walls::sample(ground, container, ext, d);
+        let walls = Walls::new(ground, container, d);
         let h = 2.0 * d;
-        let wall_grid = (!walls.position.is_empty()).then(|| CellGrid::build(&walls.position, h));
         Fluid {
             spec: scene.file.fluid.clone(),
             kernel: CubicSpline::new(h),
@@ -242,7 +230,6 @@ impl Fluid {
             ground,
             container,
             walls,
-            wall_grid,
             water: Vec::new(),
             local: Vec::new(),
             pairs: PairList::default(),
@@ -257,6 +244,7 @@ impl Fluid {
             bgrad: Vec::new(),
             bdiv: Vec::new(),
             dt_prev: 0.0,
+            max_acceleration: 0.0,
             solid_force: Vec::new(),
             wall_force: DVec3::ZERO,
             last: FluidReport::default(),
@@ -275,9 +263,9 @@ impl Fluid {
         }
     }
 
-    /// Wall particles (ground and container).
-    pub fn wall_positions(&self) -> &[DVec3] {
-        &self.walls.position
+    /// The ground and container walls.
+    pub fn walls(&self) -> &Walls {
+        &self.walls
     }
 
     /// Kernel support of the water, m (`2 d`).
@@ -304,13 +292,12 @@ impl Fluid {
     /// Gravity compresses the water by about `|g| dt^2 / d` per step before the pressure
     /// solve corrects it; keeping that below [`GRAVITY_COMPRESSION`] keeps the Jacobi
     /// iterations of the density solve in their convergent range: `dt <= sqrt(c d / |g|)`.
+    /// The same holds for the other forces: `a` is the largest of gravity, the last step's
+    /// largest non-pressure acceleration of any water particle and 9.81 m/s^2 (so that a
+    /// first step in zero gravity, before any force is known, is not unbounded).
     pub fn gravity_limit(&self) -> f64 {
-        let g = self.gravity.length();
-        if g > 0.0 {
-            (GRAVITY_COMPRESSION * self.spacing / g).sqrt()
-        } else {
-            f64::INFINITY
-        }
+        let a = self.gravity.length().max(self.max_acceleration).max(9.81);
+        (GRAVITY_COMPRESSION * self.spacing / a).sqrt()
     }
 
     /// Gather this step's water, solid and wall neighbours and cache the kernel gradients.
@@ -362,15 +349,7 @@ impl Fluid {
                     }
                 }
                 let mut b = Vec::new();
-                if let Some(g) = &self.wall_grid {
-                    g.for_each_candidate(xi, |k| {
-                        let r = xi - self.walls.position[k as usize];
-                        if r.length_squared() < h2 {
-                            b.push((k, w.grad(r)));
-                        }
-                    });
-                    b.sort_unstable_by_key(|e| e.0);
-                }
+                self.walls.for_each_near(xi, h, |r| b.push((0, r)));
                 (f, s, b)
             })
             .collect();
@@ -409,24 +388,32 @@ impl Fluid {
                 }
                 let mut bg = DVec3::ZERO;
                 let mut bd = 0.0;
+                let mut sb2 = 0.0;
                 for e in self.solid_pairs.range(k) {
                     let b = self.solid_pairs.index[e] as usize;
                     rho += vb * w.w(xk.distance(p.position[b]));
                     let gv = self.solid_pairs.value[e] * vb;
                     bg += gv;
+                    sb2 += gv.length_squared() / vb;
                     bd += p.velocity[b].dot(gv);
                 }
                 for e in self.wall_pairs.range(k) {
-                    let b = self.wall_pairs.index[e] as usize;
-                    rho += vb * w.w(xk.distance(self.walls.position[b]));
-                    bg += self.wall_pairs.value[e] * vb;
+                    let r = self.wall_pairs.value[e];
+                    rho += vb * w.w(r.length());
+                    let gv = w.grad(r) * vb;
+                    bg += gv;
+                    sb2 += gv.length_squared() / vb;
                 }
                 // The diagonal of the solve is `(g + bg) . (g + w bg) + V_k s2` for boundary
                 // weight `w`; its cross term can be negative next to a wall, which would
                 // make `alpha` overshoot, so only its positive part is kept.
                 let gt = g + bg;
                 let cross = (BOUNDARY_PRESSURE - 1.0) * gt.dot(bg);
-                let denom = gt.length_squared() + cross.max(0.0) + self.vol[k] * s2;
+                // The boundary's own `|grad W|^2` sum is added too (as if it could move): it
+                // changes nothing in the bulk, where the water's sum dominates, but keeps
+                // `alpha` bounded for a lone particle among solids, whose gradient sum can
+                // nearly cancel (a melted voxel in a notch of ice).
+                let denom = gt.length_squared() + cross.max(0.0) + self.vol[k] * (s2 + sb2);
                 let alpha = if denom > eps { 1.0 / denom } else { 0.0 };
                 (rho, alpha, bg, bd)
             })
@@ -588,11 +575,10 @@ impl Fluid {
                     }
                 }
                 for e in self.wall_pairs.range(k) {
-                    let b = self.wall_pairs.index[e] as usize;
-                    let r = xk - self.walls.position[b];
+                    let r = self.wall_pairs.value[e];
                     let r2 = r.length_squared();
                     wsum += vb * w.w(r2.sqrt());
-                    fric += self.wall_pairs.value[e] * (vb * vk.dot(r) / (r2 + reg));
+                    fric += w.grad(r) * (vb * vk.dot(r) / (r2 + reg));
                     f += self.boundary_pull(r, r2, mk, beta_wall, vb, rho0);
                 }
                 // Skin friction of the unresolved (turbulent) boundary layer: the wall shear
@@ -693,6 +679,7 @@ impl Fluid {
         // `self.v` keeps the velocities the forces saw, for the solids' friction reaction.
         self.v.clone_from(&v);
         let (acc, shear) = self.accelerations(p, dt);
+        self.max_acceleration = acc.iter().map(|a| a.length()).fold(0.0, f64::max);
         for (vk, a) in v.iter_mut().zip(&acc) {
             *vk += dt * *a;
         }
@@ -753,7 +740,7 @@ impl Fluid {
                 let g: DVec3 = self
                     .wall_pairs
                     .range(k)
-                    .map(|e| self.wall_pairs.value[e])
+                    .map(|e| self.kernel.grad(self.wall_pairs.value[e]))
                     .sum();
                 g * (BOUNDARY_PRESSURE * self.mass[k] * vb * (div_c[k] + den_c[k]) / dt)
             })

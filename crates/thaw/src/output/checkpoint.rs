@@ -17,6 +17,7 @@
 //! step reads, and everything else (neighbour lists, material caches, stability rates) is a
 //! pure function of it.
 
+use crate::bodies::BodiesState;
 use crate::particles::Particles;
 use crate::scene::Scene;
 use crate::thermal::HeatTotals;
@@ -44,6 +45,10 @@ pub struct CheckpointState {
     pub heat_totals: HeatTotals,
     /// Length of the water's previous step, s (its warm starts scale by `dt / dt_prev`).
     pub fluid_dt_prev: f64,
+    /// The water's largest non-pressure acceleration in its last step, m/s^2 (a step limit).
+    pub fluid_max_acceleration: f64,
+    /// The rigid bodies and their particles' lattice cells.
+    pub bodies: BodiesState,
     /// The writer's state after the last frame.
     pub writer: WriterState,
 }

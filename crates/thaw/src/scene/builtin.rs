@@ -25,6 +25,21 @@ pub const BUILTIN_SCENES: &[(&str, &str, &str)] = &[
         "three snow spheres of decreasing size in 15 °C air on cold ground",
         include_str!("../../scenes/snowman.toml"),
     ),
+    (
+        "dumbbell",
+        "two ice blocks joined by a thin neck on 25 °C ground: the neck melts, the top falls",
+        include_str!("../../scenes/dumbbell.toml"),
+    ),
+    (
+        "dam-break",
+        "a 10 cm x 20 cm water column collapsing in a tank (Martin & Moyce 1952)",
+        include_str!("../../scenes/dam-break.toml"),
+    ),
+    (
+        "ice-in-water",
+        "a 4 cm ice cube at -5 °C floating and melting in a tank of 20 °C water",
+        include_str!("../../scenes/ice-in-water.toml"),
+    ),
 ];
 
 /// The TOML text of a built-in scene.

@@ -120,6 +120,10 @@ impl Default for SimulationSpec {
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct FluidSpec {
+    /// Whether the water moves. `false` keeps every water particle where it is (heat
+    /// transfer and phase change only, as in the validation cases of SPEC §3a). Default
+    /// true.
+    pub flow: bool,
     /// Largest mean relative density error after the density solve, dimensionless.
     /// Default 0.0005 (0.05 %); 1e-6..=0.1.
     pub max_density_error: f64,
@@ -166,6 +170,7 @@ pub struct FluidSpec {
 impl Default for FluidSpec {
     fn default() -> Self {
         FluidSpec {
+            flow: true,
             max_density_error: 0.0005,
             max_divergence_error: 0.001,
             max_iterations: 100,
@@ -305,6 +310,20 @@ pub struct ObjectSpec {
     /// Initial velocity, m/s. Default [0, 0, 0]; magnitude at most 1000.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub velocity: Option<[f64; 3]>,
+    /// Solids only: Coulomb friction coefficient of the object's bodies against the
+    /// ground, the container and other bodies (the geometric mean of both bodies').
+    /// Default 0.5; 0..=10.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub friction: Option<f64>,
+    /// Solids only: coefficient of restitution of the object's bodies (the larger of two
+    /// bodies' applies). Default 0.1; 0..=1.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub restitution: Option<f64>,
+    /// Solids only: objects with the same `body` name form rigid bodies together (each
+    /// face-connected set of their particles is one body), so a body can be built of
+    /// several primitives. Default: the object alone. All of them fixed or none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub body: Option<String>,
 }
 
 /// `[materials.NAME]`: overrides of the preset's properties of one material.

@@ -30,6 +30,8 @@ fn lone_particle_cools_as_newton() {
     let (t0, tair) = (350.0, 293.15);
     let mut s = sim(&format!(
         r#"format = 1
+[fluid]
+flow = false  # heat only: the water stays where it is
 [simulation]
 particle_spacing = {d}
 duration = 1.0
@@ -76,7 +78,10 @@ fn melting_particle_holds_melting_point_until_beta_is_one() {
     let tair = 293.15;
     let mut s = sim(&format!(
         r#"format = 1
+[fluid]
+flow = false  # heat only: the water stays where it is
 [simulation]
+gravity = [0.0, 0.0, 0.0]  # heat only: the particles stay where they are
 particle_spacing = {d}
 duration = 1.0
 thermal_time_scale = {sf}
@@ -124,7 +129,10 @@ fn gaussian_diffuses_as_analytic() {
     let sf = 1000.0;
     let mut s = sim(&format!(
         r#"format = 1
+[fluid]
+flow = false  # heat only: the water stays where it is
 [simulation]
+gravity = [0.0, 0.0, 0.0]  # heat only: the particles stay where they are
 particle_spacing = {d}
 duration = 1.0
 thermal_time_scale = {sf}
@@ -187,7 +195,10 @@ fn contact_bar(formulation: &str) -> (Simulation, f64) {
     let (nx, ny) = (24.0, 10.0);
     let s = sim(&format!(
         r#"format = 1
+[fluid]
+flow = false  # heat only: the water stays where it is
 [simulation]
+gravity = [0.0, 0.0, 0.0]  # heat only: the particles stay where they are
 particle_spacing = {d}
 duration = 1.0
 thermal_time_scale = 1.0
@@ -310,7 +321,10 @@ fn formulations_agree_in_one_material() {
     let run = |f: &str| {
         let mut s = sim(&format!(
             r#"format = 1
+[fluid]
+flow = false  # heat only: the water stays where it is
 [simulation]
+gravity = [0.0, 0.0, 0.0]  # heat only: the particles stay where they are
 particle_spacing = 0.005
 thermal_time_scale = 100.0
 heat_formulation = "{f}"
@@ -346,7 +360,10 @@ fn one_phase_stefan_front_follows_neumann() {
     let sf = 1000.0;
     let mut s = sim(&format!(
         r#"format = 1
+[fluid]
+flow = false  # heat only: the water stays where it is
 [simulation]
+gravity = [0.0, 0.0, 0.0]  # heat only: the particles stay where they are
 particle_spacing = {d}
 duration = 1.0
 thermal_time_scale = {sf}
@@ -417,9 +434,12 @@ conductivity = 0.6
 #[test]
 fn energy_balance_over_a_melting_run() {
     let mut s = sim(r#"format = 1
+[fluid]
+flow = false  # heat only: the water stays where it is
 [simulation]
 particle_spacing = 0.004
 thermal_time_scale = 500.0
+gravity = [0.0, 0.0, 0.0]  # a partial melt: the cube stays above the plate's contact layer
 [air]
 temperature = 298.15
 [ground]
