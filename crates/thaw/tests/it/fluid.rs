@@ -281,3 +281,93 @@ fn drop_clings_to_ice_with_adhesion() {
         "water got {depth_a}/{depth_b} m into the ice"
     );
 }
+
+/// An ice cube (917 kg/m^3) placed on a pool of water (1000 kg/m^3) settles floating with
+/// 91.7 % of its volume below the surface, and a block of density 2000 sinks. The water
+/// level follows from the water's volume and what the body displaces: with `N` water
+/// particles of volume `d^3` in a container of floor area `A`, `level = (N d^3 + f V) / A`
+/// for a cube of volume `V` with its fraction `f` below the level.
+///
+/// FAILS TODAY, so it is ignored (run it with `--ignored`): measured, the cube sinks until
+/// its top is level with the surface (f = 1.16 by the formula, which assumes it is not
+/// fully under), held up partly by the bodies' water contacts: the boundary pressure
+/// `p_b = 0` of Akinci et al. (2012) carries only about 60 % of the water's load on a solid
+/// (the resting column's floor takes the rest through the confinement). With pressure
+/// mirroring (`BOUNDARY_PRESSURE = 2`) it floats at about 0.9 to 0.99 with a tilt, but the
+/// resting column then has 0.2 m/s of velocity noise. The next step of issues 4 and 5.
+#[test]
+#[ignore = "fails: buoyancy from the boundary pressure is too weak (issues 4 and 5)"]
+fn ice_floats_with_its_density_ratio_submerged_and_a_dense_block_sinks() {
+    let d = 0.004;
+    let w = 0.08;
+    let run = |density: f64| {
+        let mut s = sim(&format!(
+            r#"format = 1
+[simulation]
+particle_spacing = {d}
+duration = 10.0
+[air]
+temperature = 273.15
+[materials.ice]
+density = {density}
+[container]
+min = [0.0, 0.0, 0.0]
+max = [{w}, 0.12, {w}]
+[[object]]
+name = "pool"
+shape = "box"
+min = [0.0, 0.0, 0.0]
+max = [{w}, 0.048, {w}]
+material = "water"
+temperature = 273.15
+[[object]]
+name = "cube"
+shape = "box"
+min = [0.024, 0.048, 0.024]
+max = [0.056, 0.08, 0.056]
+material = "ice"
+temperature = 273.15
+"#
+        ));
+        advance(&mut s, 2.5, [0.0; 3], [w, 0.12, w]);
+        let p = &s.particles;
+        let cube: Vec<usize> = (0..p.len()).filter(|&i| p.phase[i] == Phase::Ice).collect();
+        let n_water = p.len() - cube.len();
+        let volume = cube.len() as f64 * d * d * d;
+        let side = 0.032;
+        let bottom = cube
+            .iter()
+            .map(|&i| p.position[i].y)
+            .fold(f64::INFINITY, f64::min)
+            - 0.5 * d;
+        let top = cube
+            .iter()
+            .map(|&i| p.position[i].y)
+            .fold(f64::NEG_INFINITY, f64::max)
+            + 0.5 * d;
+        // level = (N d^3 + f V) / A and f = (level - bottom) / side, solved together.
+        let area = w * w;
+        let f = (n_water as f64 * d * d * d / area - bottom) / (side - volume / area);
+        let speed = cube
+            .iter()
+            .map(|&i| p.velocity[i].length())
+            .fold(0.0, f64::max);
+        println!(
+            "density {density}: cube from {bottom:.4} to {top:.4} m (tilt {:.4} m), submerged \
+             fraction {f:.4}, cube speed {speed:.4} m/s",
+            top - bottom - side
+        );
+        (f, bottom, top - bottom - side)
+    };
+    let (f, _, tilt) = run(917.0);
+    assert!(
+        (f - 0.917).abs() < 0.02,
+        "ice floats with {f} of its volume submerged"
+    );
+    assert!(
+        tilt.abs() < 0.5 * d,
+        "the cube stays upright: {tilt} m of tilt"
+    );
+    let (_, bottom, _) = run(2000.0);
+    assert!(bottom < 0.5 * d, "the dense block sank to {bottom} m");
+}
