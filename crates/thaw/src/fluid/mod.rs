@@ -794,11 +794,16 @@ impl Fluid {
         let kice = self.spec.interfacial_tension_ice;
         let local = &self.local;
         let me = &*self;
+        // Only solids with water within the support feel it: those in the solid pairs.
+        let mut touched = vec![false; p.len()];
+        for &b in &me.solid_pairs.index {
+            touched[b as usize] = true;
+        }
         let mut out = Vec::with_capacity(p.len());
         (0..p.len())
             .into_par_iter()
             .map(|b| {
-                if local[b] != u32::MAX {
+                if !touched[b] {
                     return DVec3::ZERO;
                 }
                 let xb = p.position[b];
