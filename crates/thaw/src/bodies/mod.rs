@@ -57,6 +57,10 @@ pub const SLEEP_TIME: f64 = 0.1;
 /// speed the forces gave it in a step.
 pub const WAKE_FRACTION: f64 = 0.1;
 
+/// Weight of this step's water force in the force applied to a body (the rest is the
+/// force applied in the previous step).
+pub const WATER_RELAXATION: f64 = 0.5;
+
 /// Passes of the positional correction between bodies per step.
 pub const POSITION_PASSES: usize = 4;
 
@@ -203,6 +207,10 @@ pub struct Body {
     pub sleeping: bool,
     /// How long the body has been slow enough to sleep, s.
     pub slow_time: f64,
+    /// The water's force on the body applied in the last step (under-relaxed), N.
+    pub water_force: DVec3,
+    /// The water's torque about the centre of mass applied in the last step, N m.
+    pub water_torque: DVec3,
 }
 
 impl Body {
@@ -385,6 +393,8 @@ impl Bodies {
                 frame_com: DVec3::ZERO,
                 radius: 0.0,
                 sleeping: false,
+                water_force: DVec3::ZERO,
+                water_torque: DVec3::ZERO,
                 slow_time: 0.0,
             };
         };
@@ -417,6 +427,8 @@ impl Bodies {
             frame_com: mp.center,
             radius,
             sleeping: false,
+            water_force: DVec3::ZERO,
+            water_torque: DVec3::ZERO,
             slow_time: 0.0,
         }
     }
@@ -776,6 +788,19 @@ impl Bodies {
                     torque[b] += (p.position[i] - self.state.bodies[b].com).cross(*fi);
                 }
             }
+        }
+        // Under-relaxation of the water's force (Kuettler & Wall 2008): the water's
+        // pressure answers the body's velocity of the previous step, which for a body
+        // lighter than the water it moves would flip the body's velocity every step.
+        for (b, body) in self.state.bodies.iter_mut().enumerate() {
+            if external_forces.is_some() && !body.fixed {
+                force[b] =
+                    WATER_RELAXATION * force[b] + (1.0 - WATER_RELAXATION) * body.water_force;
+                torque[b] =
+                    WATER_RELAXATION * torque[b] + (1.0 - WATER_RELAXATION) * body.water_torque;
+            }
+            body.water_force = force[b];
+            body.water_torque = torque[b];
         }
         let g = self.params.gravity;
         let mut solver = Vec::with_capacity(nb);

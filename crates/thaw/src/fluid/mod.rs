@@ -74,6 +74,14 @@ pub const GRAVITY_COMPRESSION: f64 = 0.01;
 /// the second 10 % less, while the pressure gradient above is hydrostatic.
 const BOUNDARY_PRESSURE: f64 = 1.0;
 
+/// Weight of the boundary term for the particles of moving bodies: pressure mirroring
+/// (`p_b = p_i`, Akinci et al. 2012, eq. 9 with `p_b = p_i`). A body floats on the pressure
+/// its particles receive; with weight 1 a smooth pressure field would have to vanish at
+/// the solid's face (in a stack of layers the balance of the first one reads
+/// `(w - 2) c_1 = c_1 - c_2`, which for a deep layer asks `w = 2`), so a floating body
+/// received only about 60 % of its buoyancy and sank.
+const MOVING_BOUNDARY_PRESSURE: f64 = 2.0;
+
 /// Distance from the ground and container planes, in spacings, inside which a water
 /// particle is put back (a safety net only: the walls' particles hold the water about half a
 /// spacing away).
@@ -90,6 +98,17 @@ const WARM_START: f64 = 0.5;
 
 /// Fewest iterations of the density solve (Bender & Koschier 2017, algorithm 2).
 const MIN_DENSITY_ITERATIONS: u32 = 2;
+
+/// Pressure weight of solid particle `b` as a boundary: mirrored on moving bodies,
+/// Akinci's on fixed objects.
+#[inline]
+fn boundary_weight(p: &Particles, b: usize) -> f64 {
+    if p.has(b, crate::particles::flags::FIXED) {
+        BOUNDARY_PRESSURE
+    } else {
+        MOVING_BOUNDARY_PRESSURE
+    }
+}
 
 /// What the last fluid step did.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -188,8 +207,14 @@ pub struct Fluid {
     alpha: Vec<f64>,
     /// `sum_b V_b grad W_kb` over all boundary neighbours.
     bgrad: Vec<DVec3>,
+    /// `sum_b w_b V_b grad W_kb`, with each boundary particle's pressure weight `w_b`
+    /// ([`BOUNDARY_PRESSURE`] or [`MOVING_BOUNDARY_PRESSURE`]).
+    bgrad_p: Vec<DVec3>,
     /// `sum_b V_b v_b . grad W_kb`.
     bdiv: Vec<f64>,
+    /// The previous step's pressure of each water particle as a coefficient of this step,
+    /// `dt p_k / rho_0`, m^2/s (for the moving bodies' hydrostatic correction).
+    c_prev: Vec<f64>,
     /// Step length of the previous fluid step, s (warm starts scale by `dt / dt_prev`).
     pub dt_prev: f64,
     /// Largest non-pressure acceleration of a water particle in the last step, m/s^2.
@@ -242,6 +267,8 @@ impl Fluid {
             rho: Vec::new(),
             alpha: Vec::new(),
             bgrad: Vec::new(),
+            bgrad_p: Vec::new(),
+            c_prev: Vec::new(),
             bdiv: Vec::new(),
             dt_prev: 0.0,
             max_acceleration: 0.0,
@@ -372,7 +399,7 @@ impl Fluid {
         let vb = boundary_volume(self.spacing);
         let n = self.water.len();
         let eps = 1e-9 / (self.spacing * self.spacing);
-        let rows: Vec<(f64, f64, DVec3, f64)> = (0..n)
+        let rows: Vec<(f64, f64, DVec3, DVec3, f64)> = (0..n)
             .into_par_iter()
             .map(|k| {
                 let xk = self.x[k];
@@ -387,6 +414,7 @@ impl Fluid {
                     s2 += gv.length_squared() / self.vol[j];
                 }
                 let mut bg = DVec3::ZERO;
+                let mut bgp = DVec3::ZERO;
                 let mut bd = 0.0;
                 let mut sb2 = 0.0;
                 for e in self.solid_pairs.range(k) {
@@ -394,6 +422,7 @@ impl Fluid {
                     rho += vb * w.w(xk.distance(p.position[b]));
                     let gv = self.solid_pairs.value[e] * vb;
                     bg += gv;
+                    bgp += gv * boundary_weight(p, b);
                     sb2 += gv.length_squared() / vb;
                     bd += p.velocity[b].dot(gv);
                 }
@@ -402,30 +431,34 @@ impl Fluid {
                     rho += vb * w.w(r.length());
                     let gv = w.grad(r) * vb;
                     bg += gv;
+                    bgp += gv * BOUNDARY_PRESSURE;
                     sb2 += gv.length_squared() / vb;
                 }
-                // The diagonal of the solve is `(g + bg) . (g + w bg) + V_k s2` for boundary
-                // weight `w`; its cross term can be negative next to a wall, which would
-                // make `alpha` overshoot, so only its positive part is kept.
+                // The diagonal of the solve is `(g + bg) . (g + sum_b w_b V_b grad W) +
+                // V_k s2` for boundary weights `w_b`; its cross term can be negative next
+                // to a wall, which would make `alpha` overshoot, so only its positive part
+                // is kept.
                 let gt = g + bg;
-                let cross = (BOUNDARY_PRESSURE - 1.0) * gt.dot(bg);
+                let cross = gt.dot(bgp - bg);
                 // The boundary's own `|grad W|^2` sum is added too (as if it could move): it
                 // changes nothing in the bulk, where the water's sum dominates, but keeps
                 // `alpha` bounded for a lone particle among solids, whose gradient sum can
                 // nearly cancel (a melted voxel in a notch of ice).
                 let denom = gt.length_squared() + cross.max(0.0) + self.vol[k] * (s2 + sb2);
                 let alpha = if denom > eps { 1.0 / denom } else { 0.0 };
-                (rho, alpha, bg, bd)
+                (rho, alpha, bg, bgp, bd)
             })
             .collect();
         self.rho.clear();
         self.alpha.clear();
         self.bgrad.clear();
+        self.bgrad_p.clear();
         self.bdiv.clear();
-        for (r, a, g, d) in rows {
+        for (r, a, g, gp, d) in rows {
             self.rho.push(r);
             self.alpha.push(a);
             self.bgrad.push(g);
+            self.bgrad_p.push(gp);
             self.bdiv.push(d);
         }
     }
@@ -446,7 +479,7 @@ impl Fluid {
         (0..v.len())
             .into_par_iter()
             .map(|k| {
-                let mut d = -self.bgrad[k] * (BOUNDARY_PRESSURE * c[k]);
+                let mut d = -self.bgrad_p[k] * c[k];
                 for e in self.pairs.range(k) {
                     let j = self.pairs.index[e] as usize;
                     d -= self.pairs.value[e] * (c[k] + c[j]);
@@ -573,6 +606,7 @@ impl Fluid {
                     if kice != 0.0 && p.phase[b].melts() {
                         f -= r * (kice * self.interfacial.w(r2));
                     }
+                    f -= self.solid_pairs.value[e] * (mk * vb * self.hydrostatic(p, k, b) / dt);
                 }
                 for e in self.wall_pairs.range(k) {
                     let r = self.wall_pairs.value[e];
@@ -598,6 +632,23 @@ impl Fluid {
                 (a, (shear * mk, wsum))
             })
             .unzip()
+    }
+
+    /// Hydrostatic part `delta_kb` of the mirrored pressure of a moving body's particle
+    /// `b` seen by water particle `k`, as a coefficient (`dt p / rho_0`, m^2/s): Adami et
+    /// al. (2012, eq. 27) extrapolate the wall pressure `p_b = p_k + rho_0 g . (x_b - x_k)`
+    /// (the body's own acceleration neglected), never below zero, with `p_k` from the
+    /// previous step. Without it, a body would receive the pressure at the first water
+    /// layer rather than at its face, half a spacing of water too much, and float half a
+    /// spacing too high. Zero for fixed solids (Akinci's `p_b = 0` there).
+    #[inline]
+    fn hydrostatic(&self, p: &Particles, k: usize, b: usize) -> f64 {
+        if p.has(b, crate::particles::flags::FIXED) {
+            return 0.0;
+        }
+        let dt = self.dt_prev;
+        let delta = dt * self.gravity.dot(p.position[b] - self.x[k]);
+        delta.max(-self.c_prev[k])
     }
 
     /// Akinci et al. (2013, eq. 6) adhesion of water particle `k` (mass `mk`) to a boundary
@@ -636,6 +687,16 @@ impl Fluid {
         } else {
             0.0
         };
+        let scale = if self.dt_prev > 0.0 {
+            dt / self.dt_prev
+        } else {
+            0.0
+        };
+        self.c_prev.clear();
+        self.c_prev.extend(self.water.iter().map(|&i| {
+            let i = i as usize;
+            scale * (p.warm_density[i] + p.warm_divergence[i])
+        }));
         self.dt_prev = dt;
         let mut v = self.v.clone();
 
@@ -807,6 +868,7 @@ impl Fluid {
                     return DVec3::ZERO;
                 }
                 let xb = p.position[b];
+                let wb = boundary_weight(p, b);
                 let mut f = DVec3::ZERO;
                 for &i in nl.of(b) {
                     let k = local[i as usize];
@@ -821,8 +883,10 @@ impl Fluid {
                     }
                     let mk = me.mass[k];
                     let g = w.grad(r);
-                    // Pressure: the water lost m_k V_b c_k grad W_kb / dt of momentum to b.
-                    f += g * (BOUNDARY_PRESSURE * mk * vb * (div_c[k] + den_c[k]) / dt);
+                    // Pressure: the water lost (w_b c_k + delta_kb) m_k V_b grad W_kb / dt
+                    // of momentum to b.
+                    let c = wb * (div_c[k] + den_c[k]) + me.hydrostatic(p, k, b);
+                    f += g * (c * mk * vb / dt);
                     // Friction (the viscous term's boundary share, Akinci et al. 2012, eq. 14).
                     let vkb = me.v[k] - p.velocity[b];
                     f -= g * (mk * 10.0 * nub * vb * vkb.dot(r) / (r2 + reg));

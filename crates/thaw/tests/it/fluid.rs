@@ -2,6 +2,7 @@
 
 use std::path::Path;
 use thaw::materials::Phase;
+use thaw::particles::Particles;
 use thaw::scene::parse_scene_str;
 use thaw::{SetupOptions, Simulation};
 
@@ -282,25 +283,64 @@ fn drop_clings_to_ice_with_adhesion() {
     );
 }
 
-/// An ice cube (917 kg/m^3) placed on a pool of water (1000 kg/m^3) settles floating with
-/// 91.7 % of its volume below the surface, and a block of density 2000 sinks. The water
-/// level follows from the water's volume and what the body displaces: with `N` water
-/// particles of volume `d^3` in a container of floor area `A`, `level = (N d^3 + f V) / A`
-/// for a cube of volume `V` with its fraction `f` below the level.
+/// Water surface of a resting pool in container `[0, w]^2`, m: the mean over the lattice
+/// columns outside `exclude` (x and z ranges) of the top water particle's height plus half a
+/// spacing.
+fn surface_level(p: &Particles, d: f64, exclude: (f64, f64)) -> f64 {
+    let mut tops = std::collections::HashMap::new();
+    for i in 0..p.len() {
+        let x = p.position[i];
+        let inside = |c: f64| c > exclude.0 && c < exclude.1;
+        if p.phase[i] != Phase::Water || (inside(x.x) && inside(x.z)) {
+            continue;
+        }
+        let key = ((x.x / d).floor() as i64, (x.z / d).floor() as i64);
+        let t = tops.entry(key).or_insert(f64::NEG_INFINITY);
+        *t = x.y.max(*t);
+    }
+    tops.values().sum::<f64>() / tops.len() as f64 + 0.5 * d
+}
+
+/// Archimedes: an ice cube (917 kg/m^3, 3.2 cm, d = 4 mm), let go three quarters under
+/// the surface of a pool of water, settles floating upright with 91.7 % of its volume
+/// below the surface, and a block of density 2000 sinks to the floor. Buoyancy is not
+/// scripted: it is the water's pressure on the body's particles (mirrored, with the
+/// hydrostatic correction that puts the interface at the solid's face).
 ///
-/// FAILS TODAY, so it is ignored (run it with `--ignored`): measured, the cube sinks until
-/// its top is level with the surface (f = 1.16 by the formula, which assumes it is not
-/// fully under), held up partly by the bodies' water contacts: the boundary pressure
-/// `p_b = 0` of Akinci et al. (2012) carries only about 60 % of the water's load on a solid
-/// (the resting column's floor takes the rest through the confinement). With pressure
-/// mirroring (`BOUNDARY_PRESSURE = 2`) it floats at about 0.9 to 0.99 with a tilt, but the
-/// resting column then has 0.2 m/s of velocity noise. The next step of issues 4 and 5.
+/// The surface `L` is measured away from the cube (the top water particles plus half a
+/// spacing), corrected by that measure's offset in the same pool without the cube, whose
+/// level is exactly `N d^3 / A`. Two fractions must agree with 0.917 to 2 %:
+/// - the displaced volume: `(A L - N_w d^3) / V`, the volume the water sees taken away
+///   below its surface, over the cube's volume;
+/// - the geometric depth: `(L - bottom) / side` of the cube's bottom face.
+///
+/// If the water stood off the solid (as in a boundary that acts outside the surface) the
+/// first would exceed the second.
+///
+/// Adhesion and surface tension are off: this is the buoyancy test. (At this size real
+/// capillarity would matter: the meniscus of a wetting liquid on the 12.8 cm perimeter
+/// pulls with up to `P gamma = 9 mN`, about 3 % of the cube's weight.)
 #[test]
-#[ignore = "fails: buoyancy from the boundary pressure is too weak (issues 4 and 5)"]
 fn ice_floats_with_its_density_ratio_submerged_and_a_dense_block_sinks() {
     let d = 0.004;
     let w = 0.08;
-    let run = |density: f64| {
+    let side = 0.032;
+    let area = w * w;
+    let run = |density: Option<f64>, t: f64| {
+        let cube = density.map_or(String::new(), |rho| {
+            format!(
+                r#"[materials.ice]
+density = {rho}
+[[object]]
+name = "cube"
+shape = "box"
+min = [0.024, 0.024, 0.024]
+max = [0.056, 0.056, 0.056]
+material = "ice"
+temperature = 273.15
+"#
+            )
+        });
         let mut s = sim(&format!(
             r#"format = 1
 [simulation]
@@ -308,8 +348,9 @@ particle_spacing = {d}
 duration = 10.0
 [air]
 temperature = 273.15
-[materials.ice]
-density = {density}
+[fluid]
+adhesion = 0.0
+surface_tension = 0.0
 [container]
 min = [0.0, 0.0, 0.0]
 max = [{w}, 0.12, {w}]
@@ -320,54 +361,56 @@ min = [0.0, 0.0, 0.0]
 max = [{w}, 0.048, {w}]
 material = "water"
 temperature = 273.15
-[[object]]
-name = "cube"
-shape = "box"
-min = [0.024, 0.048, 0.024]
-max = [0.056, 0.08, 0.056]
-material = "ice"
-temperature = 273.15
-"#
+{cube}"#
         ));
-        advance(&mut s, 2.5, [0.0; 3], [w, 0.12, w]);
+        advance(&mut s, t, [0.0; 3], [w, 0.12, w]);
         let p = &s.particles;
-        let cube: Vec<usize> = (0..p.len()).filter(|&i| p.phase[i] == Phase::Ice).collect();
-        let n_water = p.len() - cube.len();
-        let volume = cube.len() as f64 * d * d * d;
-        let side = 0.032;
-        let bottom = cube
-            .iter()
-            .map(|&i| p.position[i].y)
-            .fold(f64::INFINITY, f64::min)
-            - 0.5 * d;
-        let top = cube
-            .iter()
-            .map(|&i| p.position[i].y)
-            .fold(f64::NEG_INFINITY, f64::max)
-            + 0.5 * d;
-        // level = (N d^3 + f V) / A and f = (level - bottom) / side, solved together.
-        let area = w * w;
-        let f = (n_water as f64 * d * d * d / area - bottom) / (side - volume / area);
-        let speed = cube
+        let ice: Vec<usize> = (0..p.len()).filter(|&i| p.phase[i] == Phase::Ice).collect();
+        let n_water = p.len() - ice.len();
+        let level = surface_level(p, d, (0.016, 0.064));
+        let (mut bottom, mut top) = (f64::INFINITY, f64::NEG_INFINITY);
+        for &i in &ice {
+            bottom = bottom.min(p.position[i].y - 0.5 * d);
+            top = top.max(p.position[i].y + 0.5 * d);
+        }
+        let speed = ice
             .iter()
             .map(|&i| p.velocity[i].length())
             .fold(0.0, f64::max);
-        println!(
-            "density {density}: cube from {bottom:.4} to {top:.4} m (tilt {:.4} m), submerged \
-             fraction {f:.4}, cube speed {speed:.4} m/s",
-            top - bottom - side
-        );
-        (f, bottom, top - bottom - side)
+        (level, n_water, bottom, top, speed)
     };
-    let (f, _, tilt) = run(917.0);
+    let d3 = d * d * d;
+    let (level0, n0, ..) = run(None, 1.0);
+    // The plain pool's true level is N d^3 / A; the surface measure reads it this low.
+    let offset = n0 as f64 * d3 / area - level0;
     assert!(
-        (f - 0.917).abs() < 0.02,
-        "ice floats with {f} of its volume submerged"
+        offset.abs() < 0.5 * d,
+        "the plain pool's surface {level0} m is off its volume's level by {offset} m"
+    );
+    let (measured, n_water, bottom, top, speed) = run(Some(917.0), 2.0);
+    let level = measured + offset;
+    let displaced = (area * level - n_water as f64 * d3) / (side * side * side);
+    let depth = (level - bottom) / side;
+    let tilt = top - bottom - side;
+    println!(
+        "ice: surface {level:.5} m (offset {offset:.5} m), cube {bottom:.5} to {top:.5} m, \
+         displaced fraction {displaced:.4}, depth fraction {depth:.4}, tilt {tilt:.5} m, \
+         speed {speed:.4} m/s"
+    );
+    assert!(
+        (displaced - 0.917).abs() < 0.02,
+        "the ice displaces {displaced} of its volume"
+    );
+    assert!(
+        (depth - 0.917).abs() < 0.02,
+        "the ice floats with {depth} of its height below the surface"
     );
     assert!(
         tilt.abs() < 0.5 * d,
         "the cube stays upright: {tilt} m of tilt"
     );
-    let (_, bottom, _) = run(2000.0);
-    assert!(bottom < 0.5 * d, "the dense block sank to {bottom} m");
+    assert!(speed < 0.01, "the floating cube still moves at {speed} m/s");
+    let (_, _, bottom, _, _) = run(Some(2000.0), 1.0);
+    println!("dense block: bottom at {bottom:.5} m");
+    assert!(bottom < 0.5 * d, "the dense block sank only to {bottom} m");
 }
