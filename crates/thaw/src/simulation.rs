@@ -223,6 +223,7 @@ pub fn scene_shapes(scene: &Scene) -> Result<Vec<Shape>, SceneError> {
                     base: v3(o.base),
                     top: v3(o.top),
                     radius: o.radius.unwrap_or(0.0),
+                    inner_radius: o.inner_radius.unwrap_or(0.0),
                 },
                 ShapeKind::Mesh => {
                     let rel = o.path.clone().unwrap_or_default();

@@ -74,13 +74,16 @@ pub const GRAVITY_COMPRESSION: f64 = 0.01;
 /// the second 10 % less, while the pressure gradient above is hydrostatic.
 const BOUNDARY_PRESSURE: f64 = 1.0;
 
-/// Weight of the boundary term for the particles of moving bodies: pressure mirroring
-/// (`p_b = p_i`, Akinci et al. 2012, eq. 9 with `p_b = p_i`). A body floats on the pressure
-/// its particles receive; with weight 1 a smooth pressure field would have to vanish at
-/// the solid's face (in a stack of layers the balance of the first one reads
-/// `(w - 2) c_1 = c_1 - c_2`, which for a deep layer asks `w = 2`), so a floating body
-/// received only about 60 % of its buoyancy and sank.
-const MOVING_BOUNDARY_PRESSURE: f64 = 2.0;
+/// Weight of the boundary term for solid particles (ice, snow, rigid objects, fixed or
+/// not): pressure mirroring (`p_b = p_i`), to which [`Fluid::hydrostatic`] adds the
+/// hydrostatic difference between the particles. A body floats on the pressure its
+/// particles receive; with weight 1 a smooth pressure field would have to vanish at the
+/// solid's face (in a stack of layers the balance of the first one reads
+/// `(w - 2) c_1 = c_1 - c_2`, which for a deep layer asks `w = 2`): a lattice sum for an
+/// exact hydrostatic field gives a submerged cube 61 % of its buoyancy (it sank), and water
+/// standing on a fixed solid sank 0.4 spacings into it. The ground and container keep
+/// weight 1 and their confinement.
+const SOLID_BOUNDARY_PRESSURE: f64 = 2.0;
 
 /// Distance from the ground and container planes, in spacings, inside which a water
 /// particle is put back (a safety net only: the walls' particles hold the water about half a
@@ -98,17 +101,6 @@ const WARM_START: f64 = 0.5;
 
 /// Fewest iterations of the density solve (Bender & Koschier 2017, algorithm 2).
 const MIN_DENSITY_ITERATIONS: u32 = 2;
-
-/// Pressure weight of solid particle `b` as a boundary: mirrored on moving bodies,
-/// Akinci's on fixed objects.
-#[inline]
-fn boundary_weight(p: &Particles, b: usize) -> f64 {
-    if p.has(b, crate::particles::flags::FIXED) {
-        BOUNDARY_PRESSURE
-    } else {
-        MOVING_BOUNDARY_PRESSURE
-    }
-}
 
 /// What the last fluid step did.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -208,7 +200,7 @@ pub struct Fluid {
     /// `sum_b V_b grad W_kb` over all boundary neighbours.
     bgrad: Vec<DVec3>,
     /// `sum_b w_b V_b grad W_kb`, with each boundary particle's pressure weight `w_b`
-    /// ([`BOUNDARY_PRESSURE`] or [`MOVING_BOUNDARY_PRESSURE`]).
+    /// ([`BOUNDARY_PRESSURE`] for walls, [`SOLID_BOUNDARY_PRESSURE`] for solids).
     bgrad_p: Vec<DVec3>,
     /// `sum_b V_b v_b . grad W_kb`.
     bdiv: Vec<f64>,
@@ -422,7 +414,7 @@ impl Fluid {
                     rho += vb * w.w(xk.distance(p.position[b]));
                     let gv = self.solid_pairs.value[e] * vb;
                     bg += gv;
-                    bgp += gv * boundary_weight(p, b);
+                    bgp += gv * SOLID_BOUNDARY_PRESSURE;
                     sb2 += gv.length_squared() / vb;
                     bd += p.velocity[b].dot(gv);
                 }
@@ -634,18 +626,16 @@ impl Fluid {
             .unzip()
     }
 
-    /// Hydrostatic part `delta_kb` of the mirrored pressure of a moving body's particle
-    /// `b` seen by water particle `k`, as a coefficient (`dt p / rho_0`, m^2/s): Adami et
-    /// al. (2012, eq. 27) extrapolate the wall pressure `p_b = p_k + rho_0 g . (x_b - x_k)`
-    /// (the body's own acceleration neglected), never below zero, with `p_k` from the
-    /// previous step. Without it, a body would receive the pressure at the first water
-    /// layer rather than at its face, half a spacing of water too much, and float half a
-    /// spacing too high. Zero for fixed solids (Akinci's `p_b = 0` there).
+    /// Hydrostatic part `delta_kb` of the mirrored pressure of solid particle `b` seen by
+    /// water particle `k`, as a coefficient (`dt p / rho_0`, m^2/s): Adami et al. (2012,
+    /// eq. 27) extrapolate the wall pressure `p_b = p_k + rho_0 g . (x_b - x_k)` (a body's
+    /// own acceleration neglected), never below zero, with `p_k` from the previous step.
+    /// Without it a body receives the pressure at the first water layer rather than at its
+    /// face, half a spacing of water too much (mirroring alone floats a cube half a spacing
+    /// too high; with it, a lattice sum for an exact hydrostatic field gives 102 % of the
+    /// buoyancy).
     #[inline]
     fn hydrostatic(&self, p: &Particles, k: usize, b: usize) -> f64 {
-        if p.has(b, crate::particles::flags::FIXED) {
-            return 0.0;
-        }
         let dt = self.dt_prev;
         let delta = dt * self.gravity.dot(p.position[b] - self.x[k]);
         delta.max(-self.c_prev[k])
@@ -868,7 +858,6 @@ impl Fluid {
                     return DVec3::ZERO;
                 }
                 let xb = p.position[b];
-                let wb = boundary_weight(p, b);
                 let mut f = DVec3::ZERO;
                 for &i in nl.of(b) {
                     let k = local[i as usize];
@@ -885,7 +874,8 @@ impl Fluid {
                     let g = w.grad(r);
                     // Pressure: the water lost (w_b c_k + delta_kb) m_k V_b grad W_kb / dt
                     // of momentum to b.
-                    let c = wb * (div_c[k] + den_c[k]) + me.hydrostatic(p, k, b);
+                    let c =
+                        SOLID_BOUNDARY_PRESSURE * (div_c[k] + den_c[k]) + me.hydrostatic(p, k, b);
                     f += g * (c * mk * vb / dt);
                     // Friction (the viscous term's boundary share, Akinci et al. 2012, eq. 14).
                     let vkb = me.v[k] - p.velocity[b];

@@ -57,11 +57,13 @@ pub enum Shape {
     Box { min: DVec3, max: DVec3 },
     /// Ball.
     Sphere { center: DVec3, radius: f64 },
-    /// Right circular cylinder from the centre of its `base` disc to that of its `top`.
+    /// Right circular cylinder from the centre of its `base` disc to that of its `top`;
+    /// hollow (a tube, open at both ends) inside `inner_radius` when that is positive.
     Cylinder {
         base: DVec3,
         top: DVec3,
         radius: f64,
+        inner_radius: f64,
     },
     /// A closed (or nearly closed) triangle mesh, already scaled and translated.
     Mesh(TriMesh),
@@ -79,7 +81,9 @@ impl Shape {
                 min: *center - DVec3::splat(*radius),
                 max: *center + DVec3::splat(*radius),
             },
-            Shape::Cylinder { base, top, radius } => {
+            Shape::Cylinder {
+                base, top, radius, ..
+            } => {
                 // Exact box of a cylinder: the discs' extents along each axis.
                 let axis = (*top - *base).normalize_or_zero();
                 let ext = DVec3::new(
@@ -101,8 +105,15 @@ impl Shape {
         match self {
             Shape::Box { min, max } => (*max - *min).element_product(),
             Shape::Sphere { radius, .. } => 4.0 / 3.0 * std::f64::consts::PI * radius.powi(3),
-            Shape::Cylinder { base, top, radius } => {
-                std::f64::consts::PI * radius * radius * (*top - *base).length()
+            Shape::Cylinder {
+                base,
+                top,
+                radius,
+                inner_radius,
+            } => {
+                std::f64::consts::PI
+                    * (radius * radius - inner_radius * inner_radius)
+                    * (*top - *base).length()
             }
             Shape::Mesh(m) => m.bounds().size().element_product(),
         }
@@ -116,13 +127,21 @@ impl Shape {
                 p.cmpge(*min - DVec3::splat(tol)).all() && p.cmple(*max + DVec3::splat(tol)).all()
             }
             Shape::Sphere { center, radius } => (p - *center).length() <= radius + tol,
-            Shape::Cylinder { base, top, radius } => {
+            Shape::Cylinder {
+                base,
+                top,
+                radius,
+                inner_radius,
+            } => {
                 let axis = *top - *base;
                 let len = axis.length();
                 let a = axis / len;
                 let s = (p - *base).dot(a);
                 let radial = (p - *base - a * s).length();
-                s >= -tol && s <= len + tol && radial <= radius + tol
+                s >= -tol
+                    && s <= len + tol
+                    && radial <= radius + tol
+                    && (*inner_radius <= 0.0 || radial >= inner_radius - tol)
             }
             Shape::Mesh(_) => return None,
         })

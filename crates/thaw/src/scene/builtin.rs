@@ -40,6 +40,11 @@ pub const BUILTIN_SCENES: &[(&str, &str, &str)] = &[
         "a 4 cm ice cube at -5 °C floating and melting in a tank of 20 °C water",
         include_str!("../../scenes/ice-in-water.toml"),
     ),
+    (
+        "ice-in-glass",
+        "two ice cubes at -10 °C floating and melting in 5 °C water in a glass in 25 °C air",
+        include_str!("../../scenes/ice-in-glass.toml"),
+    ),
 ];
 
 /// The TOML text of a built-in scene.

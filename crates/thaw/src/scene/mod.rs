@@ -150,7 +150,8 @@ pub struct FluidSpec {
     pub surface_tension: f64,
     /// Adhesion coefficient `beta` of Akinci et al. (2013) between water and the solid
     /// objects (ice, snow, rigid), N m^3/kg^2: meltwater clings to ice and runs down it.
-    /// Default 5; 0..=100.
+    /// Default 1; 0..=100. (With 5, water wrapped over the top of floating cubes of a few
+    /// particles per edge and sank them: `ice-in-water` at 6 mm, `ice-in-glass`.)
     pub adhesion: f64,
     /// Adhesion coefficient `beta` between water and the ground and container walls,
     /// N m^3/kg^2. Default 0 (water neither climbs the walls nor sticks to the floor);
@@ -179,7 +180,7 @@ impl Default for FluidSpec {
             wall_friction: 0.005,
             xsph: 0.1,
             surface_tension: 0.05,
-            adhesion: 5.0,
+            adhesion: 1.0,
             wall_adhesion: 0.0,
             interfacial_tension_water: 0.0,
             interfacial_tension_ice: 0.0,
@@ -277,6 +278,10 @@ pub struct ObjectSpec {
     /// Sphere, cylinder: radius, m; > 0 and at most 1e6.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub radius: Option<f64>,
+    /// Cylinder: radius of the hole along its axis, m (a tube: a glass's wall, a pipe).
+    /// Default 0 (solid); at least 0 and below `radius`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub inner_radius: Option<f64>,
     /// Cylinder: centre of the bottom disc, m.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub base: Option<[f64; 3]>,

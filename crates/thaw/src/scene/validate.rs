@@ -438,11 +438,12 @@ fn validate_object(
     let who = object_display_name(o, index);
     let key = |k: &str| format!("{who}.{k}");
     // Which geometric keys each shape takes.
-    let present: [(&str, bool); 9] = [
+    let present: [(&str, bool); 10] = [
         ("min", o.min.is_some()),
         ("max", o.max.is_some()),
         ("center", o.center.is_some()),
         ("radius", o.radius.is_some()),
+        ("inner_radius", o.inner_radius.is_some()),
         ("base", o.base.is_some()),
         ("top", o.top.is_some()),
         ("path", o.path.is_some()),
@@ -452,7 +453,7 @@ fn validate_object(
     let (required, optional): (&[&str], &[&str]) = match o.shape {
         ShapeKind::Box => (&["min", "max"], &[]),
         ShapeKind::Sphere => (&["center", "radius"], &[]),
-        ShapeKind::Cylinder => (&["base", "top", "radius"], &[]),
+        ShapeKind::Cylinder => (&["base", "top", "radius"], &["inner_radius"]),
         ShapeKind::Mesh => (&["path"], &["scale", "translation"]),
     };
     let shape_name = format!("{:?}", o.shape).to_lowercase();
@@ -500,6 +501,17 @@ fn validate_object(
                         "must differ from `base` (the axis has no length)",
                     ));
                 }
+            }
+            if let (Some(ri), Some(r)) = (o.inner_radius, o.radius)
+                && !(ri.is_finite() && ri >= 0.0 && ri < r)
+            {
+                return Err(c.err(
+                    key("inner_radius"),
+                    format!(
+                        "is {ri} m; it must be at least 0 and below `radius` = {r} m (0 makes \
+                         the cylinder solid)"
+                    ),
+                ));
             }
         }
         ShapeKind::Mesh => {

@@ -414,3 +414,64 @@ temperature = 273.15
     println!("dense block: bottom at {bottom:.5} m");
     assert!(bottom < 0.5 * d, "the dense block sank only to {bottom} m");
 }
+
+/// The built-in `ice-in-water` (here at 6 mm spacing rather than 4 mm, for time): the ice
+/// cube, let go above the tank, plunges, comes back up and floats: after 2 s its top is
+/// above the water's surface and the part above is about what Archimedes allows (8.3 % of
+/// its height; between 2 % and 20 % here, the cube still bobbing), no water has left the
+/// tank, the total mass is unchanged and the water stays slower than a fall from the
+/// tank's top.
+#[test]
+fn ice_in_water_plunges_and_floats() {
+    let src = thaw::scene::builtin_scene_source("ice-in-water").unwrap_or_else(|e| panic!("{e}"));
+    let src = src.replace("particle_spacing = 0.004 ", "particle_spacing = 0.006 ");
+    assert!(
+        src.contains("particle_spacing = 0.006"),
+        "the scene's spacing line changed"
+    );
+    let mut s = sim(&src);
+    let w = 0.12;
+    let m0: f64 = s.particles.mass.iter().sum();
+    let mut vmax: f64 = 0.0;
+    while s.time < 2.0 - 1e-12 {
+        let rem = 2.0 - s.time;
+        s.step(rem).unwrap_or_else(|e| panic!("{e}"));
+        let p = &s.particles;
+        for i in 0..p.len() {
+            let x = p.position[i];
+            assert!(
+                (0..3).all(|a| x[a] >= -1e-9) && x.x <= w + 1e-9 && x.z <= w + 1e-9,
+                "particle {} left the tank: {x:?}",
+                p.id[i]
+            );
+            if p.phase[i] == Phase::Water {
+                vmax = vmax.max(p.velocity[i].length());
+            }
+        }
+    }
+    let p = &s.particles;
+    let m: f64 = p.mass.iter().sum();
+    assert!(((m - m0) / m0).abs() < 1e-12, "mass {m} kg, was {m0} kg");
+    // The cube falls 4 mm onto the water (0.28 m/s at impact); its splash may be faster,
+    // but nothing is faster than a fall from the tank's top, sqrt(2 g 0.12 m) = 1.53 m/s.
+    assert!(vmax < 1.53, "water reached {vmax} m/s");
+    let d = 0.006;
+    let level = surface_level(p, d, (0.025, 0.095));
+    let ice: Vec<usize> = (0..p.len()).filter(|&i| p.phase[i].melts()).collect();
+    let (mut bottom, mut top) = (f64::INFINITY, f64::NEG_INFINITY);
+    for &i in &ice {
+        bottom = bottom.min(p.position[i].y - 0.5 * d);
+        top = top.max(p.position[i].y + 0.5 * d);
+    }
+    let above = (top - level) / (top - bottom);
+    println!(
+        "ice-in-water at 2 s: {} ice particles from {bottom:.4} to {top:.4} m, surface \
+         {level:.4} m, {:.1} % of the height above it, fastest water {vmax:.3} m/s",
+        ice.len(),
+        100.0 * above
+    );
+    assert!(
+        (0.02..0.2).contains(&above),
+        "the cube floats with {above} of its height above the surface"
+    );
+}

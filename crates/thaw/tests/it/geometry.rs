@@ -92,6 +92,7 @@ fn cylinder_count_matches_volume() {
                 base,
                 top,
                 radius: r,
+                inner_radius: 0.0,
             },
             d,
         ) as f64;
@@ -103,6 +104,31 @@ fn cylinder_count_matches_volume() {
         );
         assert!(e < 0.03, "cylinder: {n} vs {expected:.1}");
     }
+}
+
+/// A tube (`inner_radius`, a glass's wall) holds the annulus's volume, and no particle lies
+/// inside its hole.
+#[test]
+fn tube_count_matches_the_annulus_and_its_hole_is_empty() {
+    let (r, ri) = (0.03, 0.024);
+    let d = 0.001;
+    let (base, top) = (DVec3::new(0.0, 0.0, 0.0), DVec3::new(0.0, 0.05, 0.0));
+    let shape = Shape::Cylinder {
+        base,
+        top,
+        radius: r,
+        inner_radius: ri,
+    };
+    let n = count(&shape, d) as f64;
+    let expected = PI * (r * r - ri * ri) * 0.05 / d.powi(3);
+    let e = rel(n, expected);
+    println!("tube: {n} particles, {:.2} % off", 100.0 * e);
+    assert!(e < 0.03, "tube: {n} vs {expected:.1}");
+    let inside = |x: DVec3| shape.contains(x, 0.0) == Some(true);
+    assert!(!inside(DVec3::new(0.0, 0.025, 0.0)), "the axis is hollow");
+    assert!(!inside(DVec3::new(0.02, 0.025, 0.0)), "inside the hole");
+    assert!(inside(DVec3::new(0.027, 0.025, 0.0)), "in the wall");
+    assert!(!inside(DVec3::new(0.031, 0.025, 0.0)), "outside the wall");
 }
 
 #[test]
