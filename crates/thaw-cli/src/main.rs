@@ -513,6 +513,9 @@ fn run(
         "simulated_seconds": sim.time,
         "thermal_seconds": sim.time * sim.scene.file.simulation.thermal_time_scale,
         "stage_seconds": stages,
+        "fluid_steps": sim.solver_totals.fluid_steps,
+        "density_iterations": sim.solver_totals.density_iterations,
+        "divergence_iterations": sim.solver_totals.divergence_iterations,
         "complete": true,
     });
     writer.finish(&info)?;

@@ -46,6 +46,17 @@ impl Default for SetupOptions {
     }
 }
 
+/// Totals of the water's pressure solves.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct SolverTotals {
+    /// Steps in which water flowed.
+    pub fluid_steps: u64,
+    /// Iterations of the density solve over those steps.
+    pub density_iterations: u64,
+    /// Iterations of the divergence solve over those steps.
+    pub divergence_iterations: u64,
+}
+
 /// The stages of a step, in order.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Stage {
@@ -124,6 +135,9 @@ pub struct Simulation {
     pub steps: u64,
     /// Thermal sub-steps taken.
     pub thermal_substeps: u64,
+    /// Pressure-solver work since this `Simulation` was made (not checkpointed: a resumed
+    /// run counts from its resumption).
+    pub solver_totals: SolverTotals,
     pub stage_times: StageTimes,
     /// Warnings from setting up (overlapping objects, ...).
     pub warnings: Vec<String>,
@@ -396,6 +410,7 @@ impl Simulation {
             time: 0.0,
             steps: 0,
             thermal_substeps: 0,
+            solver_totals: SolverTotals::default(),
             stage_times: StageTimes::default(),
             warnings,
             positions_changed: true,
@@ -571,6 +586,12 @@ impl Simulation {
         self.time += dt;
         self.steps += 1;
         self.thermal_substeps += n_sub as u64;
+        if fluid.particles > 0 {
+            let t = &mut self.solver_totals;
+            t.fluid_steps += 1;
+            t.density_iterations += u64::from(fluid.density_iterations);
+            t.divergence_iterations += u64::from(fluid.divergence_iterations);
+        }
         Ok(StepReport {
             dt,
             thermal_substeps: n_sub,

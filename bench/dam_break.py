@@ -1,0 +1,281 @@
+#!/usr/bin/env python3
+"""Reference dam break: thaw against SPlisHSPlasH (PyPI `pysplishsplash`), same scene,
+same tolerances, measured in one run.
+
+The scene (the water issue's reference): a 4 x 3 x 1.5 m box, a cube of water of n
+particles per edge at its left end (n = 31: 29,791 particles at spacing 0.03125 m; n = 47:
+103,823 at 1/48 m), DFSPH with a mean density error of 0.05 %, a divergence error of 0.1 %,
+at most 100 iterations each, an adaptive step of at most 5 ms.
+
+Reported for each simulator: wall seconds per simulated second, ms per step, pressure
+iterations per step, and (thaw) the mean density error and the share of each stage.
+
+    python3 bench/dam_break.py                      # n = 31, 1 simulated second, both
+    python3 bench/dam_break.py --edge 47            # the 100k case
+    python3 bench/dam_break.py --skip-splishsplash  # thaw alone
+
+SPlisHSPlasH is installed into bench/.venv (numpy < 2; its wheel's bundled GL dispatcher
+crashes on import next to Debian's libGLX, so the system's libGLdispatch is preloaded).
+"""
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import textwrap
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+BOX = (4.0, 3.0, 1.5)
+
+
+def thaw_scene(edge, duration):
+    d = 1.0 / (edge + 1)
+    side = edge * d
+    return textwrap.dedent(
+        f"""\
+        # Reference dam break (bench/dam_break.py): {edge}^3 water particles.
+        format = 1
+
+        [simulation]
+        particle_spacing = {d!r}
+        duration = {duration!r}
+        frame_rate = 10
+        max_time_step = 0.005
+
+        [air]
+        temperature = 293.15
+
+        [fluid]
+        max_density_error = 0.0005
+        max_divergence_error = 0.001
+        max_iterations = 100
+
+        [container]
+        min = [0.0, 0.0, 0.0]
+        max = [{BOX[0]}, {BOX[1]}, {BOX[2]}]
+
+        [[object]]
+        name = "water"
+        shape = "box"
+        min = [0.0, 0.0, 0.0]
+        max = [{side!r}, {side!r}, {side!r}]
+        material = "water"
+        temperature = 293.15
+        """
+    )
+
+
+def run_thaw(exe, edge, duration, threads, work):
+    scene = work / "dam.toml"
+    scene.write_text(thaw_scene(edge, duration))
+    out = work / "thaw-out"
+    cmd = [str(exe), "run", str(scene), "-o", str(out), "-q", "--no-preview", "--force"]
+    if threads:
+        cmd += ["--threads", str(threads)]
+    t0 = time.perf_counter()
+    subprocess.run(cmd, check=True)
+    wall = time.perf_counter() - t0
+    info = json.loads((out / "run.json").read_text())
+    rows = (out / "stats.csv").read_text().strip().splitlines()
+    head = rows[0].split(",")
+    last = dict(zip(head, rows[-1].split(",")))
+    steps = info["steps"]
+    fsteps = max(info.get("fluid_steps", steps), 1)
+    stages = info["stage_seconds"]
+    total = sum(stages.values()) or 1.0
+    return {
+        "particles": info["particles"],
+        "wall": info["wall_seconds"],
+        "process_wall": wall,
+        "steps": steps,
+        "iterations": (info.get("density_iterations", 0) + info.get("divergence_iterations", 0))
+        / fsteps,
+        "density_iterations": info.get("density_iterations", 0) / fsteps,
+        "divergence_iterations": info.get("divergence_iterations", 0) / fsteps,
+        "density_error": float(last["density_error"]),
+        "stages": {k: v / total for k, v in stages.items()},
+    }
+
+
+SPH_DRIVER = r"""
+import json, sys, time
+import pysplishsplash as sph
+scene, out, duration = sys.argv[1], sys.argv[2], float(sys.argv[3])
+base = sph.Exec.SimulatorBase()
+base.init(useGui=False, outputDir=out, sceneFile=scene)
+base.setValueFloat(base.STOP_AT, duration)
+stats = {"steps": 0, "iterations": 0, "iterations_v": 0, "have_iterations": True}
+def count():
+    stats["steps"] += 1
+    if stats["have_iterations"]:
+        try:
+            ts = sph.Simulation.getCurrent().getTimeStep()
+            stats["iterations"] += ts.getValueInt(sph.TimeStepDFSPH.SOLVER_ITERATIONS)
+            stats["iterations_v"] += ts.getValueInt(sph.TimeStepDFSPH.SOLVER_ITERATIONS_V)
+        except Exception:
+            stats["have_iterations"] = False
+base.setTimeStepCB(count)
+base.initSimulation()
+n = sph.Simulation.getCurrent().getFluidModel(0).numActiveParticles()
+t0 = time.perf_counter()
+base.runSimulation()
+wall = time.perf_counter() - t0
+base.cleanup()
+stats.update(particles=n, wall=wall)
+print("RESULT " + json.dumps(stats))
+"""
+
+
+def sph_scene(edge, duration):
+    r = 0.5 / (edge + 1)
+    return {
+        "Configuration": {
+            "particleRadius": r,
+            "numberOfStepsPerRenderUpdate": 1,
+            "density0": 1000,
+            "simulationMethod": 4,
+            "gravitation": [0, -9.81, 0],
+            "timeStepSize": 0.001,
+            "cflMethod": 1,
+            "cflFactor": 0.5,
+            "cflMaxTimeStepSize": 0.005,
+            "maxIterations": 100,
+            "maxError": 0.05,
+            "maxIterationsV": 100,
+            "maxErrorV": 0.1,
+            "enableDivergenceSolver": True,
+            "boundaryHandlingMethod": 0,
+            "stopAt": duration,
+            "enablePartioExport": False,
+            "enableVTKExport": False,
+            "enableStateExport": False,
+        },
+        "Materials": [{"id": "Fluid", "viscosityMethod": 1, "viscosity": 1e-6}],
+        "RigidBodies": [
+            {
+                "geometryFile": "UnitBox.obj",
+                "translation": [BOX[0] / 2, BOX[1] / 2, BOX[2] / 2],
+                "scale": list(BOX),
+                "isDynamic": False,
+                "isWall": True,
+                "mapInvert": True,
+                "mapThickness": 0.0,
+                "mapResolution": [40, 30, 15],
+            }
+        ],
+        "FluidBlocks": [
+            {
+                "denseMode": 0,
+                "start": [0.0, 0.0, 0.0],
+                "end": [1.0, 1.0, 1.0],
+                "translation": [0.0, 0.0, 0.0],
+                "scale": [1, 1, 1],
+            }
+        ],
+    }
+
+
+UNIT_BOX = """\
+v -0.5 -0.5 -0.5
+v 0.5 -0.5 -0.5
+v 0.5 0.5 -0.5
+v -0.5 0.5 -0.5
+v -0.5 -0.5 0.5
+v 0.5 -0.5 0.5
+v 0.5 0.5 0.5
+v -0.5 0.5 0.5
+f 1 3 2
+f 1 4 3
+f 5 6 7
+f 5 7 8
+f 1 2 6
+f 1 6 5
+f 4 7 3
+f 4 8 7
+f 1 5 8
+f 1 8 4
+f 2 3 7
+f 2 7 6
+"""
+
+
+def sph_python():
+    venv = ROOT / "bench" / ".venv"
+    py = venv / "bin" / "python"
+    if not py.exists():
+        subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True)
+        subprocess.run(
+            [str(py), "-m", "pip", "install", "--quiet", "numpy<2", "pysplishsplash==2.19.0"],
+            check=True,
+        )
+    return py
+
+
+def run_sph(edge, duration, threads, work):
+    py = sph_python()
+    d = work / "sph"
+    d.mkdir(exist_ok=True)
+    (d / "UnitBox.obj").write_text(UNIT_BOX)
+    scene = d / "dam.json"
+    scene.write_text(json.dumps(sph_scene(edge, duration), indent=1))
+    env = dict(os.environ)
+    gldispatch = Path("/lib/x86_64-linux-gnu/libGLdispatch.so.0")
+    if gldispatch.exists():
+        env["LD_PRELOAD"] = str(gldispatch)
+    if threads:
+        env["OMP_NUM_THREADS"] = str(threads)
+    driver = d / "driver.py"
+    driver.write_text(SPH_DRIVER)
+    p = subprocess.run(
+        [str(py), str(driver), str(scene), str(d / "out"), str(duration)],
+        env=env,
+        capture_output=True,
+        text=True,
+    )
+    line = [x for x in p.stdout.splitlines() if x.startswith("RESULT ")]
+    if p.returncode != 0 or not line:
+        sys.exit(f"SPlisHSPlasH failed (exit {p.returncode}):\n{p.stdout[-2000:]}\n{p.stderr[-2000:]}")
+    r = json.loads(line[0][len("RESULT "):])
+    steps = max(r["steps"], 1)
+    r["iterations"] = (r["iterations"] + r["iterations_v"]) / steps if r["have_iterations"] else None
+    return r
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--edge", type=int, default=31, help="water particles per edge (31 or 47)")
+    ap.add_argument("--duration", type=float, default=1.0, help="simulated seconds")
+    ap.add_argument("--threads", type=int, default=0, help="threads (default: all cores)")
+    ap.add_argument("--thaw", default=str(ROOT / "target" / "release" / "thaw"))
+    ap.add_argument("--skip-splishsplash", action="store_true")
+    a = ap.parse_args()
+    if not Path(a.thaw).exists():
+        subprocess.run(["cargo", "build", "--release", "-p", "thaw-cli"], cwd=ROOT, check=True)
+    with tempfile.TemporaryDirectory() as tmp:
+        work = Path(tmp)
+        rows = []
+        t = run_thaw(a.thaw, a.edge, a.duration, a.threads, work)
+        rows.append(("thaw", t["particles"], t["wall"], t["steps"], t["iterations"], t["density_error"]))
+        s = None
+        if not a.skip_splishsplash:
+            s = run_sph(a.edge, a.duration, a.threads, work)
+            rows.append(("SPlisHSPlasH 2.19", s["particles"], s["wall"], s["steps"], s["iterations"], None))
+    print(f"reference dam break, {a.edge}^3 water particles, {a.duration} s simulated, threads {a.threads or 'all'}")
+    print("| simulator | particles | wall s per simulated s | ms per step | steps | pressure iterations per step | density error |")
+    print("| --- | --- | --- | --- | --- | --- | --- |")
+    for name, n, wall, steps, it, err in rows:
+        its = "n/a" if it is None else f"{it:.1f}"
+        errs = "n/a" if err is None else f"{100 * err:.3f} %"
+        print(f"| {name} | {n} | {wall / a.duration:.1f} | {1000 * wall / max(steps, 1):.1f} | {steps} | {its} | {errs} |")
+    if s:
+        print(f"thaw / SPlisHSPlasH wall time: {t['wall'] / s['wall']:.2f}")
+    print("thaw stage shares: " + ", ".join(f"{k} {100 * v:.0f} %" for k, v in sorted(t["stages"].items(), key=lambda kv: -kv[1])))
+    print(f"thaw iterations per step: density {t['density_iterations']:.1f}, divergence {t['divergence_iterations']:.1f}")
+
+
+if __name__ == "__main__":
+    main()
