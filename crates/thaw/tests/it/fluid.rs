@@ -67,7 +67,9 @@ temperature = 293.15
 /// front `Z = x/a` against `T = t sqrt(2 g / a)` for `1 <= T <= 3`.
 ///
 /// Measured at d = a/20: mean error 11.0 %, worst 16.2 % at T = 1.19, within 10 % from
-/// T = 2.32 on (the issue asks 10 % throughout: not met). The front runs ahead of the experiment early on by the same amount at
+/// T = 2.32 on (the issue asks 10 % throughout: not met). The surge's speed dZ/dT over
+/// 1.19 <= T <= 2.98 is the experiment's to within 1 % (1.271 against 1.261): the
+/// simulated front is ahead by a constant 0.24 a, set before T = 1. The front runs ahead of the experiment early on by the same amount at
 /// d = a/40 (resolution-converged), as inviscid simulations of this case do: Martin &
 /// Moyce's early points include the release of their column. The bounds below are what
 /// the model reaches, so that a regression fails this test.
@@ -85,6 +87,7 @@ fn dam_break_front_follows_martin_moyce() {
     ];
     let scale = (2.0 * 9.81 / a).sqrt();
     let (mut worst, mut worst_late, mut sum): (f64, f64, f64) = (0.0, 0.0, 0.0);
+    let mut sim_z = Vec::new();
     for (&t, z) in tt.iter().zip(zz) {
         advance(&mut s, t / scale, [0.0; 3], cmax);
         let p = &s.particles;
@@ -94,6 +97,7 @@ fn dam_break_front_follows_martin_moyce() {
             .map(|i| p.position[i].x + 0.5 * d)
             .fold(0.0, f64::max);
         let zs = front / a;
+        sim_z.push(zs);
         let err = (zs - z) / z;
         println!(
             "T = {t:.2}: Z = {zs:.3} vs {z:.2} ({err:+.3}); {} steps, last solve {} iterations, \
@@ -107,8 +111,22 @@ fn dam_break_front_follows_martin_moyce() {
         sum += err.abs();
     }
     let mean = sum / tt.len() as f64;
+    // The surge's speed dZ/dT: least-squares slopes of the simulated and measured fronts.
+    let slope = |z: &[f64]| {
+        let n = tt.len() as f64;
+        let (mt, mz) = (tt.iter().sum::<f64>() / n, z.iter().sum::<f64>() / n);
+        let num: f64 = tt.iter().zip(z).map(|(t, z)| (t - mt) * (z - mz)).sum();
+        let den: f64 = tt.iter().map(|t| (t - mt) * (t - mt)).sum();
+        num / den
+    };
+    let (speed, measured) = (slope(&sim_z), slope(&zz));
     println!(
-        "dam break: mean error {mean:.3}, worst {worst:.3}, worst from T = 1.98 {worst_late:.3}"
+        "dam break: mean error {mean:.3}, worst {worst:.3}, worst from T = 1.98 {worst_late:.3}; \
+         front speed dZ/dT {speed:.3} vs measured {measured:.3}"
+    );
+    assert!(
+        (speed - measured).abs() < 0.05 * measured,
+        "front speed {speed} vs {measured}"
     );
     assert!(mean < 0.12, "mean error {mean}");
     assert!(worst < 0.18, "worst error {worst}");
