@@ -554,6 +554,18 @@ impl Simulation {
         self.stage_times.add(Stage::Heat, t0);
         self.check_thermal_state(sub, dt_th, changes)?;
 
+        // Melting hand-over before the water moves: a particle that melted leaves its body
+        // with the body's velocity at its place and joins this step's fluid solve with it
+        // (handing it over after the fluid step threw away that step's pressure impulse).
+        if changes.melted > 0 || changes.frozen > 0 {
+            let t0 = Instant::now();
+            let m = self
+                .bodies
+                .update_membership(&mut self.particles, &self.neighbors);
+            self.positions_changed |= m.joined > 0;
+            self.stage_times.add(Stage::Bodies, t0);
+        }
+
         let fluid = if self.has_water() {
             let before = self.fluid.times;
             let r = self.fluid.step(&mut self.particles, &self.neighbors, dt);

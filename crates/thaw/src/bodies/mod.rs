@@ -586,9 +586,14 @@ impl Bodies {
                     body.velocity_at(p.position[i])
                 };
                 p.body[i] = -1;
+                // The water's warm starts begin afresh.
+                p.warm_density[i] = 0.0;
+                p.warm_divergence[i] = 0.0;
                 dirty[b as usize] = true;
                 report.left += 1;
             } else if b < 0 && solid {
+                p.warm_density[i] = 0.0;
+                p.warm_divergence[i] = 0.0;
                 frozen.push(i);
             }
         }
