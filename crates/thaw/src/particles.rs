@@ -10,6 +10,8 @@ pub mod flags {
     pub const FIXED: u8 = 1 << 0;
     /// The particle is held at its initial temperature (`fixed_temperature = true`).
     pub const FIXED_TEMPERATURE: u8 = 1 << 1;
+    /// The particle melted in this step and has not yet been through a fluid step.
+    pub const JUST_MELTED: u8 = 1 << 2;
 }
 
 /// All particles of a simulation as structure-of-arrays.
@@ -51,6 +53,10 @@ pub struct Particles {
     pub warm_density: Vec<f64>,
     /// Warm start of the water's divergence solve, 1/s. Zero for solids.
     pub warm_divergence: Vec<f64>,
+    /// Water: the part of its normalised density `rho^ - 1` that the density solve leaves
+    /// alone, 1, decaying to zero (a freshly melted particle may overlap the water that
+    /// crept round it; pushing that out in one step was a shock). Zero otherwise.
+    pub rest_excess: Vec<f64>,
 }
 
 impl Particles {
@@ -92,8 +98,9 @@ impl Particles {
         apply(&mut self.id, order);
         apply(&mut self.warm_density, order);
         apply(&mut self.warm_divergence, order);
+        apply(&mut self.rest_excess, order);
     }
 
     /// Bytes used per particle by the arrays above.
-    pub const BYTES_PER_PARTICLE: usize = 2 * 24 + 8 * 8 + 1 + 4 + 4 + 4 + 1 + 4;
+    pub const BYTES_PER_PARTICLE: usize = 2 * 24 + 9 * 8 + 1 + 4 + 4 + 4 + 1 + 4;
 }

@@ -383,6 +383,7 @@ impl Simulation {
             p.id.push(k as u32);
             p.warm_density.push(0.0);
             p.warm_divergence.push(0.0);
+            p.rest_excess.push(0.0);
         }
         debug_assert_eq!(p.len(), n);
 
@@ -806,6 +807,7 @@ impl Simulation {
             p.id.len(),
             p.warm_density.len(),
             p.warm_divergence.len(),
+            p.rest_excess.len(),
         ];
         let objects = self.scene.file.objects.len();
         let bodies = state.bodies.bodies.len();

@@ -586,9 +586,10 @@ impl Bodies {
                     body.velocity_at(p.position[i])
                 };
                 p.body[i] = -1;
-                // The water's warm starts begin afresh.
+                // The water's warm starts begin afresh; the fluid measures its overlap.
                 p.warm_density[i] = 0.0;
                 p.warm_divergence[i] = 0.0;
+                p.flags[i] |= flags::JUST_MELTED;
                 dirty[b as usize] = true;
                 report.left += 1;
             } else if b < 0 && solid {

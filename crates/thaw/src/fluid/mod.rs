@@ -99,6 +99,12 @@ const RELAX: f64 = 0.5;
 /// Share of the previous step's solver coefficients a step starts from.
 const WARM_START: f64 = 0.5;
 
+/// Time constant, s, over which a freshly melted particle's initial overlap with its
+/// neighbours ([`Particles::rest_excess`]) is let go: its excess density relaxes as
+/// `exp(-t / tau)`, so the water pushes it out at about `excess d / tau` (5 mm/s for a
+/// 5 % overlap at d = 1 cm) rather than within one step (3 to 4 m/s measured).
+const MELT_RELAXATION_TIME: f64 = 0.1;
+
 /// Fewest iterations of the density solve (Bender & Koschier 2017, algorithm 2).
 const MIN_DENSITY_ITERATIONS: u32 = 2;
 
@@ -207,6 +213,8 @@ pub struct Fluid {
     /// The previous step's pressure of each water particle as a coefficient of this step,
     /// `dt p_k / rho_0`, m^2/s (for the moving bodies' hydrostatic correction).
     c_prev: Vec<f64>,
+    /// Each water particle's [`Particles::rest_excess`] this step.
+    excess: Vec<f64>,
     /// Step length of the previous fluid step, s (warm starts scale by `dt / dt_prev`).
     pub dt_prev: f64,
     /// Largest non-pressure acceleration of a water particle in the last step, m/s^2.
@@ -261,6 +269,7 @@ impl Fluid {
             bgrad: Vec::new(),
             bgrad_p: Vec::new(),
             c_prev: Vec::new(),
+            excess: Vec::new(),
             bdiv: Vec::new(),
             dt_prev: 0.0,
             max_acceleration: 0.0,
@@ -668,6 +677,23 @@ impl Fluid {
         }
         let t0 = Instant::now();
         self.densities(p);
+        // Melting hand-over without a pressure shock: a particle that just melted keeps the
+        // overlap it has with its neighbours as its own excess density, which decays.
+        let decay = (-dt / MELT_RELAXATION_TIME).exp();
+        self.excess.clear();
+        for (k, &i) in self.water.iter().enumerate() {
+            let i = i as usize;
+            if p.has(i, crate::particles::flags::JUST_MELTED) {
+                p.flags[i] &= !crate::particles::flags::JUST_MELTED;
+                p.rest_excess[i] = (self.rho[k] - 1.0).max(0.0);
+            } else {
+                p.rest_excess[i] *= decay;
+                if p.rest_excess[i] < 1e-9 {
+                    p.rest_excess[i] = 0.0;
+                }
+            }
+            self.excess.push(p.rest_excess[i]);
+        }
         self.times.densities += t0.elapsed().as_secs_f64();
 
         // Warm starts: half the previous step's coefficients (as Bender & Koschier's
@@ -768,12 +794,12 @@ impl Fluid {
                 }
             })
             .collect();
-        let rho = &self.rho;
+        let (rho, excess) = (&self.rho, &self.excess);
         let (den_iters, den_err) = self.solve(
             &mut v,
             &mut den_c,
             |k, div| {
-                let err = (rho[k] + dt * div - 1.0).max(0.0);
+                let err = (rho[k] + dt * div - 1.0 - excess[k]).max(0.0);
                 (RELAX * self.alpha[k] * err / dt, err)
             },
             self.spec.max_density_error,
