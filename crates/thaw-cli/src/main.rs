@@ -510,6 +510,7 @@ fn run(
         "frames": writer.frames(),
         "steps": sim.steps,
         "thermal_substeps": sim.thermal_substeps,
+        "neighbor_builds": sim.neighbor_builds,
         "simulated_seconds": sim.time,
         "thermal_seconds": sim.time * sim.scene.file.simulation.thermal_time_scale,
         "stage_seconds": stages,

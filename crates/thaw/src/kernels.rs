@@ -89,11 +89,8 @@ impl ViscosityLaplacian {
     /// `lapW(r)`, 1/m^5.
     #[inline]
     pub fn lap(&self, r: f64) -> f64 {
-        if r >= self.h {
-            0.0
-        } else {
-            self.c * (self.h - r)
-        }
+        // `max` rather than a branch: zero from `r = h` on, without a jump.
+        self.c * (self.h - r).max(0.0)
     }
 
     /// Factor that makes the Laplacian exact for a quadratic field on a full cubic lattice

@@ -1,7 +1,9 @@
-//! Neighbour search: a uniform grid of cells of edge = search radius, filled by counting
-//! sort, queried over the 27 cells around each particle, in parallel. Neighbour lists are
-//! stored compressed (CSR). Also the Morton (Z-order) reordering that keeps particles
-//! that are close in space close in memory.
+//! Neighbour search: a uniform grid of cells of edge half the search radius (the search
+//! radius for sparse sets), filled by counting sort, queried over the 5^3 (3^3) cells
+//! around each particle, in parallel. Neighbour lists are stored compressed (CSR).
+//! Rebuilding reuses every buffer. Also the
+//! Morton (Z-order) reordering that keeps particles that are close in space close in
+//! memory.
 
 use glam::DVec3;
 use rayon::prelude::*;
@@ -11,9 +13,13 @@ use rayon::prelude::*;
 const DENSE_CELLS_PER_PARTICLE: usize = 16;
 
 /// A uniform grid over a set of points, with the points sorted by cell (counting sort).
-#[derive(Clone, Debug)]
+/// [`CellGrid::rebuild`] reuses the grid's buffers, so rebuilding allocates nothing once
+/// they have grown to the point set's size.
+#[derive(Clone, Debug, Default)]
 pub struct CellGrid {
     cell_size: f64,
+    /// Cells searched on each side of a point's cell.
+    reach: i64,
     origin: DVec3,
     dims: [i64; 3],
     /// Dense: `dims` product buckets. Hashed: a power of two.
@@ -21,13 +27,26 @@ pub struct CellGrid {
     hashed: bool,
     /// `start[b]..start[b + 1]` indexes `sorted` for bucket `b`.
     start: Vec<u32>,
-    /// Point indices, grouped by bucket.
+    /// Point indices, grouped by bucket (ascending within a bucket).
     sorted: Vec<u32>,
+    /// The points in the order of `sorted`, for contiguous scans.
+    sorted_points: Vec<DVec3>,
+    /// Scratch: each point's bucket.
+    keys: Vec<u32>,
 }
 
 impl CellGrid {
-    /// Sort `points` into cells of edge `cell_size`.
+    /// Sort `points` into cells of edge `cell_size`, searched one cell around.
     pub fn build(points: &[DVec3], cell_size: f64) -> CellGrid {
+        let mut grid = CellGrid::default();
+        grid.rebuild(points, cell_size, 1);
+        grid
+    }
+
+    /// Sort `points` into cells for a search `radius`, reusing this grid's buffers: cells
+    /// of edge `radius / reach` searched `reach` cells around, if that dense grid is small
+    /// enough; else cells of edge `radius` searched one cell around (dense or hashed).
+    pub fn rebuild(&mut self, points: &[DVec3], radius: f64, reach: usize) {
         let mut lo = DVec3::splat(f64::INFINITY);
         let mut hi = DVec3::splat(f64::NEG_INFINITY);
         for p in points {
@@ -38,46 +57,67 @@ impl CellGrid {
             lo = DVec3::ZERO;
             hi = DVec3::ZERO;
         }
-        let dims = [0, 1, 2].map(|k| ((hi[k] - lo[k]) / cell_size).floor() as i64 + 1);
-        let dense_cells = dims.iter().map(|&d| d.max(1) as u128).product::<u128>();
         let limit = (DENSE_CELLS_PER_PARTICLE * points.len() + 4096) as u128;
+        let dims_for = |cell_size: f64| {
+            let dims = [0, 1, 2].map(|k| ((hi[k] - lo[k]) / cell_size).floor() as i64 + 1);
+            let cells = dims.iter().map(|&d| d.max(1) as u128).product::<u128>();
+            (dims, cells)
+        };
+        let mut reach = reach.max(1) as i64;
+        let mut cell_size = radius / reach as f64;
+        let (mut dims, mut dense_cells) = dims_for(cell_size);
+        if reach > 1 && dense_cells > limit {
+            reach = 1;
+            cell_size = radius;
+            (dims, dense_cells) = dims_for(cell_size);
+        }
         let hashed = dense_cells > limit;
         let buckets = if hashed {
             (2 * points.len()).next_power_of_two().max(1024)
         } else {
             dense_cells as usize
         };
-        let mut grid = CellGrid {
-            cell_size,
-            origin: lo,
-            dims,
-            buckets,
-            hashed,
-            start: Vec::new(),
-            sorted: Vec::new(),
-        };
-        let keys: Vec<u32> = points
-            .par_iter()
-            .map(|p| grid.bucket(grid.cell_of(*p)) as u32)
-            .collect();
-        // Counting sort by bucket.
-        let mut start = vec![0u32; buckets + 1];
+        self.cell_size = cell_size;
+        self.reach = reach;
+        self.origin = lo;
+        self.dims = dims;
+        self.buckets = buckets;
+        self.hashed = hashed;
+        let mut keys = std::mem::take(&mut self.keys);
+        keys.clear();
+        keys.resize(points.len(), 0);
+        {
+            let grid = &*self;
+            keys.par_iter_mut()
+                .zip(points.par_iter())
+                .for_each(|(k, p)| *k = grid.bucket(grid.cell_of(*p)) as u32);
+        }
+        // Counting sort by bucket (stable: ascending point index within a bucket).
+        let start = &mut self.start;
+        start.clear();
+        start.resize(buckets + 1, 0);
         for &k in &keys {
             start[k as usize + 1] += 1;
         }
         for b in 0..buckets {
             start[b + 1] += start[b];
         }
-        let mut fill = start.clone();
-        let mut sorted = vec![0u32; points.len()];
+        self.sorted.clear();
+        self.sorted.resize(points.len(), 0);
+        // `start[b]` is used as the fill cursor of bucket `b` and restored afterwards.
         for (i, &k) in keys.iter().enumerate() {
-            let slot = &mut fill[k as usize];
-            sorted[*slot as usize] = i as u32;
+            let slot = &mut start[k as usize];
+            self.sorted[*slot as usize] = i as u32;
             *slot += 1;
         }
-        grid.start = start;
-        grid.sorted = sorted;
-        grid
+        for b in (1..=buckets).rev() {
+            start[b] = start[b - 1];
+        }
+        start[0] = 0;
+        self.sorted_points.clear();
+        self.sorted_points
+            .extend(self.sorted.iter().map(|&i| points[i as usize]));
+        self.keys = keys;
     }
 
     /// True when the cells are kept in a hash table (sparse point sets) rather than a
@@ -103,96 +143,143 @@ impl CellGrid {
         }
     }
 
-    /// Call `f(j)` for every point in the 27 cells around `p` (no distance test). In hashed
-    /// mode, buckets shared by several of those cells are visited once.
+    /// Call `f(j)` for every point in the cells around `p` (27, or 125 for a grid of half
+    /// cells; no distance test). In hashed mode, buckets shared by several of those cells
+    /// are visited once.
     #[inline]
     pub fn for_each_candidate(&self, p: DVec3, mut f: impl FnMut(u32)) {
+        self.for_each_range(p, |s, e| {
+            for &j in &self.sorted[s..e] {
+                f(j);
+            }
+        });
+    }
+
+    /// Call `f(s, e)` for ranges `s..e` of `sorted` that together hold every point in the
+    /// cells around `p`, each once. Dense grids give one range per row of cells along z
+    /// (they are adjacent buckets).
+    #[inline]
+    fn for_each_range(&self, p: DVec3, mut f: impl FnMut(usize, usize)) {
         let c = self.cell_of(p);
+        if !self.hashed {
+            let [nx, ny, nz] = self.dims;
+            let r = self.reach;
+            let (z0, z1) = ((c[2] - r).max(0), (c[2] + r).min(nz - 1));
+            if z0 > z1 {
+                return;
+            }
+            for x in (c[0] - r).max(0)..=(c[0] + r).min(nx - 1) {
+                for y in (c[1] - r).max(0)..=(c[1] + r).min(ny - 1) {
+                    let b0 = self.bucket([x, y, z0]);
+                    let b1 = self.bucket([x, y, z1]);
+                    f(self.start[b0] as usize, self.start[b1 + 1] as usize);
+                }
+            }
+            return;
+        }
         let mut seen = [usize::MAX; 27];
         let mut nseen = 0;
         for dx in -1..=1 {
             for dy in -1..=1 {
                 for dz in -1..=1 {
-                    let cc = [c[0] + dx, c[1] + dy, c[2] + dz];
-                    if !self.hashed && (0..3).any(|k| cc[k] < 0 || cc[k] >= self.dims[k]) {
+                    let b = self.bucket([c[0] + dx, c[1] + dy, c[2] + dz]);
+                    if seen[..nseen].contains(&b) {
                         continue;
                     }
-                    let b = self.bucket(cc);
-                    if self.hashed {
-                        if seen[..nseen].contains(&b) {
-                            continue;
-                        }
-                        seen[nseen] = b;
-                        nseen += 1;
-                    }
-                    let (s, e) = (self.start[b] as usize, self.start[b + 1] as usize);
-                    for &j in &self.sorted[s..e] {
-                        f(j);
-                    }
+                    seen[nseen] = b;
+                    nseen += 1;
+                    f(self.start[b] as usize, self.start[b + 1] as usize);
                 }
             }
         }
     }
+
+    /// Append to `out` every point `j != i` of the grid strictly closer than `sqrt(r2)` to
+    /// `p` (point `i` of the set), in the grid's order.
+    #[inline]
+    fn gather_within(&self, i: u32, p: DVec3, r2: f64, out: &mut Vec<u32>) {
+        let mut n = out.len();
+        self.for_each_range(p, |s, e| {
+            // Branch-free: every candidate is written, and kept if it is a neighbour (the
+            // test is taken in a ragged pattern that branch prediction cannot follow).
+            if out.len() < n + (e - s) {
+                out.resize(n + (e - s), 0);
+            }
+            for (&j, q) in self.sorted[s..e].iter().zip(&self.sorted_points[s..e]) {
+                out[n] = j;
+                n += usize::from((q.distance_squared(p) < r2) & (j != i));
+            }
+        });
+        out.truncate(n);
+    }
 }
 
+/// Particles per parallel task of [`NeighborList::rebuild`].
+const BUILD_BLOCK: usize = 256;
+
 /// Neighbour lists of every particle within a radius (the particle itself excluded),
-/// compressed: the neighbours of `i` are `indices[offsets[i]..offsets[i + 1]]`.
+/// compressed: the neighbours of `i` are `indices[offsets[i]..offsets[i + 1]]`, in an
+/// order that is a function of the points the list was built from (grid cells in a fixed
+/// order, ascending index within a cell), whatever the number of threads.
+///
+/// A list built with a radius larger than a consumer's (a Verlet skin, see
+/// [`crate::simulation`]) holds extra pairs; every consumer tests its own radius.
 #[derive(Clone, Debug, Default)]
 pub struct NeighborList {
     /// Search radius, m.
     pub radius: f64,
     offsets: Vec<u32>,
     indices: Vec<u32>,
+    /// Scratch reused by [`NeighborList::rebuild`].
+    grid: CellGrid,
+    blocks: Vec<Vec<u32>>,
+    counts: Vec<u32>,
 }
 
 impl NeighborList {
     /// All pairs closer than `radius` (strictly), by a uniform grid of that cell size.
     pub fn build(points: &[DVec3], radius: f64) -> NeighborList {
-        let grid = CellGrid::build(points, radius);
+        let mut nl = NeighborList::default();
+        nl.rebuild(points, radius);
+        nl
+    }
+
+    /// Rebuild for `points` and `radius`, reusing this list's buffers (no allocation once
+    /// they have grown to size).
+    pub fn rebuild(&mut self, points: &[DVec3], radius: f64) {
+        self.radius = radius;
+        self.grid.rebuild(points, radius, 2);
         let r2 = radius * radius;
-        let counts: Vec<u32> = points
-            .par_iter()
+        let n = points.len();
+        let nblocks = n.div_ceil(BUILD_BLOCK);
+        self.blocks.resize_with(nblocks, Vec::new);
+        self.counts.clear();
+        self.counts.resize(n, 0);
+        let grid = &self.grid;
+        self.blocks
+            .par_iter_mut()
+            .zip(self.counts.par_chunks_mut(BUILD_BLOCK))
             .enumerate()
-            .map(|(i, &p)| {
-                let mut n = 0u32;
-                grid.for_each_candidate(p, |j| {
-                    if j as usize != i && points[j as usize].distance_squared(p) < r2 {
-                        n += 1;
-                    }
-                });
-                n
-            })
-            .collect();
-        let mut offsets = Vec::with_capacity(points.len() + 1);
-        offsets.push(0u32);
-        let mut acc = 0u32;
-        for c in &counts {
-            acc += c;
-            offsets.push(acc);
-        }
-        let mut indices = vec![0u32; acc as usize];
-        // Split the flat array into one slice per particle and fill them in parallel.
-        let mut slices: Vec<&mut [u32]> = Vec::with_capacity(points.len());
-        let mut rest: &mut [u32] = &mut indices;
-        for c in &counts {
-            let (head, tail) = rest.split_at_mut(*c as usize);
-            slices.push(head);
-            rest = tail;
-        }
-        slices.into_par_iter().enumerate().for_each(|(i, out)| {
-            let p = points[i];
-            let mut n = 0;
-            grid.for_each_candidate(p, |j| {
-                if j as usize != i && points[j as usize].distance_squared(p) < r2 {
-                    out[n] = j;
-                    n += 1;
+            .for_each(|(b, (out, counts))| {
+                out.clear();
+                for (k, c) in counts.iter_mut().enumerate() {
+                    let i = b * BUILD_BLOCK + k;
+                    let before = out.len();
+                    grid.gather_within(i as u32, points[i], r2, out);
+                    *c = (out.len() - before) as u32;
                 }
             });
-        });
-        NeighborList {
-            radius,
-            offsets,
-            indices,
+        self.offsets.clear();
+        self.offsets.reserve(n + 1);
+        self.offsets.push(0);
+        let mut acc = 0u32;
+        for &c in &self.counts {
+            acc += c;
+            self.offsets.push(acc);
+        }
+        self.indices.clear();
+        for blk in &self.blocks {
+            self.indices.extend_from_slice(blk);
         }
     }
 

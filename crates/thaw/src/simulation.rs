@@ -9,8 +9,20 @@
 //! Stages present today: neighbours, densities, heat and phase change, the water's
 //! forces, pressure solve and integration ([`crate::fluid`]), and rigid bodies
 //! ([`crate::bodies`]): solids fall, collide, rest, float and split as they melt, pushed by
-//! the water's forces on their particles. Neighbour lists, densities and heat caches are
-//! rebuilt only in steps after particles moved, so a scene of resting solids costs nothing.
+//! the water's forces on their particles.
+//!
+//! Neighbours are a Verlet list (Verlet 1967): built with the search radius plus a skin,
+//! and rebuilt (with the Morton reordering) only once some particle has moved more than
+//! half the skin since the build, so the list still holds every pair within the search
+//! radius; each consumer tests its own radius. The skin is [`NEIGHBOR_SKIN`] spacings
+//! while particles move slowly enough for such a list to last [`SKIN_MIN_STEPS`] steps,
+//! and zero otherwise (fast water, where a list with a skin would be rebuilt almost every
+//! step anyway and only make every pass over it longer). The list is a function of the
+//! positions it was built from, and those are part of a checkpoint ([`VerletState`]), so a
+//! resumed run has the same list and rebuilds exactly when the interrupted one would have. In a step after particles moved, only what depends on
+//! positions is updated (the heat model's exposed areas and rates); nothing is updated
+//! in a step after nothing moved. SPH densities, which only the output reads, are computed
+//! in the step that ends at the caller's target time (a frame).
 
 use crate::bodies::{Bodies, BodyParams};
 use crate::error::{SceneError, SimError};
@@ -131,6 +143,32 @@ pub struct Simulation {
     pub per_object: Vec<u64>,
     density_kernel: CubicSpline,
     positions_changed: bool,
+    /// What the neighbour list was built from.
+    verlet: VerletState,
+    /// Neighbour builds (with reordering) since the start or the restore.
+    pub neighbor_builds: u64,
+    /// True when positions changed after `particles.density` was computed.
+    densities_stale: bool,
+}
+
+/// Verlet skin of the neighbour list while particles move slowly, in particle spacings.
+pub const NEIGHBOR_SKIN: f64 = 0.5;
+
+/// A list with a skin is built only if, at the speed particles moved since the last
+/// build, it would last at least this many steps (measured on `ice-cube`: a build costs
+/// about four steps' worth of the longer passes a skin brings).
+pub const SKIN_MIN_STEPS: f64 = 4.0;
+
+/// The state of the Verlet neighbour list that a checkpoint keeps: the list is rebuilt
+/// from it on restore.
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct VerletState {
+    /// Positions at the last build, in the particles' order.
+    pub reference: Vec<DVec3>,
+    /// Skin of the list, m.
+    pub skin: f64,
+    /// Steps taken when the list was built.
+    pub built_at_step: u64,
 }
 
 /// A mean density error of the water above this after the solve means it has blown up.
@@ -398,9 +436,13 @@ impl Simulation {
             stage_times: StageTimes::default(),
             warnings,
             positions_changed: true,
+            verlet: VerletState::default(),
+            neighbor_builds: 0,
+            densities_stale: true,
         };
         sim.update_neighbors();
         sim.update_densities();
+        sim.heat.compute_rates(&sim.particles, &sim.neighbors);
         Ok(sim)
     }
 
@@ -410,47 +452,102 @@ impl Simulation {
         (s.heat_support * s.particle_spacing).max(self.density_kernel.support())
     }
 
-    /// Neighbours stage: Morton reordering and the grid search (only when positions moved).
-    fn update_neighbors(&mut self) {
+    /// Radius the neighbour list is built with, m: the search radius plus the skin.
+    pub fn list_radius(&self) -> f64 {
+        self.search_radius() + self.verlet.skin
+    }
+
+    /// Neighbours stage (only when positions moved): rebuild the Verlet list, with the
+    /// Morton reordering, if a particle moved more than half the skin since the last
+    /// build (or there is none); then update the heat model's position-dependent caches.
+    /// Each step does this first; afterwards [`Simulation::neighbors`] holds every pair
+    /// closer than [`Simulation::search_radius`] at the current positions (and perhaps
+    /// more, up to [`Simulation::list_radius`] at the build's).
+    pub fn update_neighbors(&mut self) {
         if !self.positions_changed {
             return;
         }
         let t0 = Instant::now();
-        let r = self.search_radius();
-        let order = morton_order(&self.particles.position, r);
-        self.particles.permute(&order);
-        self.neighbors = NeighborList::build(&self.particles.position, r);
-        self.heat.refresh(&self.particles, &self.neighbors);
+        let n = self.particles.len();
+        let v = &self.verlet;
+        let valid = self.neighbors.len() == n && v.reference.len() == n;
+        let moved2 = if valid {
+            self.particles
+                .position
+                .par_iter()
+                .zip(v.reference.par_iter())
+                .map(|(x, x0)| x.distance_squared(*x0))
+                .reduce(|| 0.0, f64::max)
+        } else {
+            f64::INFINITY
+        };
+        // Half the skin, less a relative 1e-9 so that rounding in the displacement cannot
+        // let a pair within the search radius slip out of the list.
+        let limit = 0.5 * v.skin * (1.0 - 1e-9);
+        if moved2 > limit * limit {
+            let d = self.scene.file.simulation.particle_spacing;
+            let skin = NEIGHBOR_SKIN * d;
+            let per_step = if valid {
+                moved2.sqrt() / self.steps.saturating_sub(v.built_at_step).max(1) as f64
+            } else {
+                0.0
+            };
+            self.verlet.skin = if per_step * SKIN_MIN_STEPS <= 0.5 * skin {
+                skin
+            } else {
+                0.0
+            };
+            self.verlet.built_at_step = self.steps;
+            let order = morton_order(&self.particles.position, self.list_radius());
+            if order.iter().enumerate().any(|(k, &i)| i as usize != k) {
+                self.particles.permute(&order);
+            }
+            self.verlet.reference.clone_from(&self.particles.position);
+            self.rebuild_neighbors_from_reference();
+        } else {
+            self.heat.moved(&self.particles, &self.neighbors);
+        }
+        self.positions_changed = false;
+        self.densities_stale = true;
         self.stage_times.add(Stage::Neighbors, t0);
     }
 
+    /// Build the neighbour list from the reference positions and rebuild the heat model's
+    /// caches for the current positions. The list is a function of the reference positions
+    /// and the skin alone, so this gives back the very list the run had (after a restore).
+    fn rebuild_neighbors_from_reference(&mut self) {
+        let r = self.list_radius();
+        self.neighbors.rebuild(&self.verlet.reference, r);
+        self.neighbor_builds += 1;
+        self.heat.refresh(&self.particles, &self.neighbors);
+    }
+
     /// Densities stage: SPH density `rho_i = sum_j m_j W(r_ij)` with the cubic spline of
-    /// support `2 d` (Monaghan 1992), for every particle.
+    /// support `2 d` (Monaghan 1992), for every particle, if positions changed since the
+    /// last time.
     fn update_densities(&mut self) {
-        if !self.positions_changed {
+        if !self.densities_stale {
             return;
         }
         let t0 = Instant::now();
         let w = self.density_kernel;
         let h2 = w.support().powi(2);
-        let p = &self.particles;
+        let p = &mut self.particles;
         let nl = &self.neighbors;
-        let rho: Vec<f64> = (0..p.len())
-            .into_par_iter()
-            .map(|i| {
-                let xi = p.position[i];
-                let mut s = p.mass[i] * w.w(0.0);
-                for &j in nl.of(i) {
-                    let r2 = xi.distance_squared(p.position[j as usize]);
-                    if r2 < h2 {
-                        s += p.mass[j as usize] * w.w(r2.sqrt());
-                    }
+        let (position, mass) = (&p.position, &p.mass);
+        p.density.resize(position.len(), 0.0);
+        p.density.par_iter_mut().enumerate().for_each(|(i, rho)| {
+            let xi = position[i];
+            let mut s = mass[i] * w.w(0.0);
+            for &j in nl.of(i) {
+                let r2 = xi.distance_squared(position[j as usize]);
+                if r2 < h2 {
+                    s += mass[j as usize] * w.w(r2.sqrt());
                 }
-                s
-            })
-            .collect();
-        self.particles.density = rho;
-        self.positions_changed = false;
+            }
+            *rho = s;
+        });
+        self.densities_stale = false;
         self.stage_times.add(Stage::Densities, t0);
     }
 
@@ -522,7 +619,12 @@ impl Simulation {
             )));
         }
         self.update_neighbors();
-        self.update_densities();
+        // Only the output reads the SPH densities: compute them in the step that ends at
+        // the caller's target time (a frame), from the positions at its start, as a run
+        // that computed them every step would have written.
+        if dt == max_dt {
+            self.update_densities();
+        }
 
         let t0 = Instant::now();
         self.heat.update_rates(&self.particles, &self.neighbors);
@@ -745,13 +847,15 @@ impl Simulation {
             fluid_dt_prev: self.fluid.dt_prev,
             fluid_max_acceleration: self.fluid.max_acceleration,
             bodies: self.bodies.state().clone(),
+            verlet: self.verlet.clone(),
             writer,
         }
     }
 
     /// Continue from a checkpoint of this scene: take its particles, clocks and heat totals,
-    /// and rebuild neighbour lists and caches from them. The particles are already in Morton
-    /// order, and the stable sort keeps that order, so the next step is the one the
+    /// and rebuild the neighbour list from the positions of its last build (it holds them)
+    /// and the caches from the particles, so the list is the one the interrupted run had
+    /// and the next rebuild comes when it would have come: the next step is the one the
     /// interrupted run would have taken. Returns the writer's state.
     pub fn restore(&mut self, state: CheckpointState) -> Result<WriterState, CheckpointError> {
         let p = &state.particles;
@@ -781,6 +885,8 @@ impl Simulation {
             || state.bodies.cells.len() != n
             || p.id.iter().any(|&i| i as usize >= n)
             || p.body.iter().any(|&b| b >= 0 && b as usize >= bodies)
+            || (state.verlet.reference.len() != n && !state.verlet.reference.is_empty())
+            || !(state.verlet.skin >= 0.0 && state.verlet.skin.is_finite())
         {
             return Err(CheckpointError::Inconsistent(format!(
                 "it holds {n} particles (or arrays of other lengths), {} makes {}",
@@ -796,10 +902,15 @@ impl Simulation {
         self.fluid.dt_prev = state.fluid_dt_prev;
         self.fluid.max_acceleration = state.fluid_max_acceleration;
         self.bodies.set_state(state.bodies);
-        // Neighbours, densities and caches are rebuilt at the next step, exactly when the
-        // interrupted run rebuilt them (its last step may have moved particles without
-        // re-sorting them yet).
+        self.verlet = state.verlet;
+        if self.verlet.reference.len() == n {
+            self.rebuild_neighbors_from_reference();
+        }
+        // The next step checks the displacements since the build (its last step may have
+        // moved particles), as the interrupted run would have; densities follow at the
+        // next frame.
         self.positions_changed = true;
+        self.densities_stale = true;
         Ok(state.writer)
     }
 

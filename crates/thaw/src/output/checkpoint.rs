@@ -27,7 +27,7 @@ use std::path::{Path, PathBuf};
 /// File name of the checkpoint inside a run's output directory.
 pub const CHECKPOINT_FILE: &str = "checkpoint.bin";
 /// Version of the checkpoint layout; a different one is refused.
-pub const FORMAT_VERSION: u32 = 2;
+pub const FORMAT_VERSION: u32 = 3;
 const MAGIC: &[u8; 16] = b"THAW-CHECKPOINT\n";
 
 /// Everything a run needs to continue from a frame.
@@ -49,6 +49,9 @@ pub struct CheckpointState {
     pub fluid_max_acceleration: f64,
     /// The rigid bodies and their particles' lattice cells.
     pub bodies: BodiesState,
+    /// What the Verlet neighbour list was built from (it is rebuilt from this, and the
+    /// next rebuild is due when a particle has moved far enough from its positions).
+    pub verlet: crate::simulation::VerletState,
     /// The writer's state after the last frame.
     pub writer: WriterState,
 }

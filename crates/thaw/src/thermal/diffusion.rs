@@ -35,6 +35,14 @@ pub fn pair_conductivity(ki: f64, kj: f64) -> f64 {
     if s > 0.0 { 2.0 * (ki * kj) / s } else { 0.0 }
 }
 
+/// 1 for a pair within the support (`r^2 < h^2`), else 0: pairs of the neighbour list
+/// beyond the support (its skin) weigh zero, without a branch (which the ragged pattern
+/// of such pairs makes unpredictable). A zero weight adds exactly nothing to a sum.
+#[inline]
+fn inside(r2: f64, h2: f64) -> f64 {
+    f64::from(u8::from(r2 < h2))
+}
+
 impl Diffusion {
     /// Power into particle `i` from its neighbours, W, and its conduction rate
     /// `sum |dP/dT_i| / (m_i c_i)`, 1/s (for the stability limit).
@@ -59,10 +67,7 @@ impl Diffusion {
                 for &j in nl.of(i) {
                     let j = j as usize;
                     let r2 = xi.distance_squared(p.position[j]);
-                    if r2 >= h2 {
-                        continue;
-                    }
-                    let w = self.gamma * self.lap.lap(r2.sqrt());
+                    let w = self.gamma * self.lap.lap(r2.sqrt()) * inside(r2, h2);
                     let g = (vi * p.volume[j]) * pair_conductivity(ki, props[j].conductivity) * w;
                     power += g * (p.temperature[j] - ti);
                     diag += g;
@@ -75,10 +80,7 @@ impl Diffusion {
                 for &j in nl.of(i) {
                     let j = j as usize;
                     let r2 = xi.distance_squared(p.position[j]);
-                    if r2 >= h2 {
-                        continue;
-                    }
-                    let w = self.gamma * self.lap.lap(r2.sqrt()) * p.volume[j];
+                    let w = self.gamma * self.lap.lap(r2.sqrt()) * inside(r2, h2) * p.volume[j];
                     power += w * (p.temperature[j] - ti);
                     diag += w;
                 }

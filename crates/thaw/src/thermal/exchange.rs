@@ -31,12 +31,29 @@ pub fn exposed_areas(
     spacing: f64,
     ground: Option<f64>,
 ) -> ExposedAreas {
+    let mut a = ExposedAreas::default();
+    exposed_areas_into(&mut a, positions, neighbors, spacing, ground);
+    a
+}
+
+/// [`exposed_areas`] into `out`, reusing its buffers.
+pub fn exposed_areas_into(
+    out: &mut ExposedAreas,
+    positions: &[DVec3],
+    neighbors: &NeighborList,
+    spacing: f64,
+    ground: Option<f64>,
+) {
     let face = spacing * spacing;
     let rc2 = (CONTACT_RADIUS * spacing).powi(2);
-    let (air, ground): (Vec<f64>, Vec<f64>) = positions
-        .par_iter()
+    out.air.resize(positions.len(), 0.0);
+    out.ground.resize(positions.len(), 0.0);
+    out.air
+        .par_iter_mut()
+        .zip(out.ground.par_iter_mut())
         .enumerate()
-        .map(|(i, &p)| {
+        .for_each(|(i, (air, gr))| {
+            let p = positions[i];
             let n = neighbors
                 .of(i)
                 .iter()
@@ -46,10 +63,9 @@ pub fn exposed_areas(
                 .is_some_and(|g| p.y - 0.5 * spacing <= g + GROUND_CONTACT_TOLERANCE * spacing);
             let covered = n.min(6) + usize::from(on_ground);
             let air_faces = 6usize.saturating_sub(covered);
-            (air_faces as f64 * face, if on_ground { face } else { 0.0 })
-        })
-        .unzip();
-    ExposedAreas { air, ground }
+            *air = air_faces as f64 * face;
+            *gr = if on_ground { face } else { 0.0 };
+        });
 }
 
 #[cfg(test)]

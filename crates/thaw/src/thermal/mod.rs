@@ -106,9 +106,13 @@ pub struct HeatModel {
     work: Vec<Powers>,
     /// Stability rates from the latest pass: max conduction rate, its particle; Newton.
     max_rates: (f64, usize, f64, usize),
-    /// True when a phase changed after `max_rates` were computed, so they no longer
-    /// describe the current materials.
+    /// True when a phase changed or particles moved after `max_rates` were computed, so
+    /// they no longer describe the current state.
     rates_stale: bool,
+    /// True when `work`'s conduction terms were computed by [`HeatModel::update_rates`]
+    /// from the current temperatures, positions and phases, so the next sub-step reuses
+    /// them instead of recomputing the same values.
+    conduction_fresh: bool,
 }
 
 /// Powers into one particle and its stability rates.
@@ -145,6 +149,7 @@ impl HeatModel {
             work: Vec::new(),
             max_rates: (0.0, 0, 0.0, 0),
             rates_stale: true,
+            conduction_fresh: false,
         }
     }
 
@@ -169,33 +174,56 @@ impl HeatModel {
         }
     }
 
-    /// Rebuild the per-particle caches after the particles were reordered or the
-    /// neighbour lists rebuilt.
+    /// Rebuild every per-particle cache (materials, exposed areas; the stability rates are
+    /// marked for recomputation): after the particles were reordered or replaced. Reuses
+    /// the caches' buffers.
     pub fn refresh(&mut self, p: &Particles, nl: &NeighborList) {
-        self.props = (0..p.len())
-            .map(|i| {
-                self.materials
-                    .properties(p.phase[i], p.snow_content[i] as f64)
-            })
-            .collect();
-        self.h_ground = self.props.iter().map(|pr| self.ground_htc(pr)).collect();
-        self.areas = exchange::exposed_areas(
+        let mut props = std::mem::take(&mut self.props);
+        props.clear();
+        props.extend((0..p.len()).map(|i| {
+            self.materials
+                .properties(p.phase[i], p.snow_content[i] as f64)
+        }));
+        self.props = props;
+        let mut h_ground = std::mem::take(&mut self.h_ground);
+        h_ground.clear();
+        h_ground.extend(self.props.iter().map(|pr| self.ground_htc(pr)));
+        self.h_ground = h_ground;
+        self.work.resize(p.len(), Powers::default());
+        self.moved(p, nl);
+    }
+
+    /// Compute the stability rates behind [`HeatModel::time_step_limit`] now (valid after
+    /// [`HeatModel::refresh`]), keeping nothing else.
+    pub fn compute_rates(&mut self, p: &Particles, nl: &NeighborList) {
+        self.compute_powers(p, nl, 0.0);
+    }
+
+    /// Update what depends on positions (exposed areas; the stability rates are marked
+    /// for recomputation) after particles moved without being reordered. `nl` must hold
+    /// every pair within the heat support of the current positions.
+    pub fn moved(&mut self, p: &Particles, nl: &NeighborList) {
+        exchange::exposed_areas_into(
+            &mut self.areas,
             &p.position,
             nl,
             self.params.spacing,
             self.params.ground.map(|g| g.0),
         );
-        self.work.resize(p.len(), Powers::default());
-        self.compute_powers(p, nl, 0.0);
+        self.rates_stale = true;
+        self.conduction_fresh = false;
     }
 
     /// Recompute the stability rates behind [`HeatModel::time_step_limit`] if a phase
-    /// changed since they were computed. The rates depend only on the particles' materials,
-    /// masses, volumes and positions, so afterwards they are exactly those of the current
-    /// state, however it was reached (a resumed run picks the same thermal step).
+    /// changed or particles moved since they were computed. The rates depend only on the
+    /// particles' materials, masses, volumes and positions, so afterwards they are exactly
+    /// those of the current state, however it was reached (a resumed run picks the same
+    /// thermal step). The conduction powers computed on the way are kept for the next
+    /// [`HeatModel::substep`], which must follow before temperatures change.
     pub fn update_rates(&mut self, p: &Particles, nl: &NeighborList) {
         if self.rates_stale {
             self.compute_powers(p, nl, 0.0);
+            self.conduction_fresh = true;
         }
     }
 
@@ -274,8 +302,15 @@ impl HeatModel {
         let areas = &self.areas;
         let mut work = std::mem::take(&mut self.work);
         let this = &*self;
+        let reuse = self.conduction_fresh;
         work.par_iter_mut().enumerate().for_each(|(i, w)| {
-            let (cond, rate) = kernel.power(i, p, nl, props);
+            // The conduction terms of `update_rates` for these same temperatures, or new.
+            let (cond, conduction_rate) = if reuse {
+                (w.conduction, w.conduction_rate)
+            } else {
+                let (cond, rate) = kernel.power(i, p, nl, props);
+                (cond, sf * rate)
+            };
             let pr = &props[i];
             let mc = p.mass[i] * pr.specific_heat;
             let ha = pr.heat_transfer_coefficient * areas.air[i];
@@ -294,7 +329,7 @@ impl HeatModel {
                 conduction: cond,
                 air: ha * (t_air - t) * phi,
                 ground: hg * (t_ground - t) * phi,
-                conduction_rate: sf * rate,
+                conduction_rate,
                 newton_rate: sf * newton_rate,
             };
         });
@@ -314,6 +349,7 @@ impl HeatModel {
         }
         self.max_rates = m;
         self.rates_stale = false;
+        self.conduction_fresh = false;
         self.work = work;
     }
 

@@ -2,6 +2,7 @@
 
 mod bodies;
 mod checkpoint;
+mod equivalence;
 mod fluid;
 mod fuzz;
 mod geometry;

@@ -1,0 +1,318 @@
+//! The optimised paths against straightforward recomputations: the Verlet neighbour list
+//! (filtered by radius) against brute force after displacements, the simulation's list
+//! while its water moves, SPH densities against an O(n^2) sum, and the heat stage's cached
+//! conduction (skin list, reused powers, moved areas) against the formula evaluated over
+//! all pairs.
+
+use glam::DVec3;
+use proptest::prelude::*;
+use std::collections::HashMap;
+use std::path::Path;
+use thaw::kernels::{CubicSpline, ViscosityLaplacian};
+use thaw::neighbors::{NeighborList, brute_force_neighbors};
+use thaw::particles::flags;
+use thaw::scene::parse_scene_str;
+use thaw::thermal::diffusion::pair_conductivity;
+use thaw::thermal::exchange::exposed_areas;
+use thaw::{SetupOptions, Simulation};
+
+fn sim(src: &str) -> Simulation {
+    let scene = parse_scene_str(src, "test", Path::new(".")).unwrap_or_else(|e| panic!("{e}"));
+    Simulation::new(scene, &SetupOptions::default()).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// The rows of `nl` restricted to pairs closer than `radius` at `points`, ascending.
+fn filtered(nl: &NeighborList, points: &[DVec3], radius: f64) -> Vec<Vec<u32>> {
+    let r2 = radius * radius;
+    (0..points.len())
+        .map(|i| {
+            let mut row: Vec<u32> = nl
+                .of(i)
+                .iter()
+                .copied()
+                .filter(|&j| points[i].distance_squared(points[j as usize]) < r2)
+                .collect();
+            row.sort_unstable();
+            row
+        })
+        .collect()
+}
+
+/// A point set, a radius and a skin, then displacement steps of each point, all within
+/// half the skin of the point's start in total.
+fn moving_cloud() -> impl Strategy<Value = (Vec<DVec3>, f64, f64, Vec<Vec<DVec3>>)> {
+    (1usize..250, 0.05f64..0.4, 0.0f64..0.3, any::<bool>()).prop_flat_map(
+        |(n, radius, skin_frac, lattice)| {
+            let points = if lattice {
+                // A voxel lattice of spacing radius / 3 (the simulation's heat support).
+                let d = radius / 3.0;
+                let side = (n as f64).cbrt().ceil() as usize;
+                Just(
+                    (0..n)
+                        .map(|k| {
+                            let (x, y, z) = (k % side, k / side % side, k / (side * side));
+                            DVec3::new(x as f64 + 0.5, y as f64 + 0.5, z as f64 + 0.5) * d
+                        })
+                        .collect::<Vec<_>>(),
+                )
+                .boxed()
+            } else {
+                proptest::collection::vec(
+                    (0.0..1.0f64, 0.0..1.0f64, 0.0..1.0f64)
+                        .prop_map(|(x, y, z)| DVec3::new(x, y, z)),
+                    n,
+                )
+                .boxed()
+            };
+            let skin = skin_frac * radius;
+            let unit = (-1.0..1.0f64, -1.0..1.0f64, -1.0..1.0f64)
+                .prop_map(|(x, y, z)| DVec3::new(x, y, z).clamp_length_max(1.0));
+            let steps = proptest::collection::vec(proptest::collection::vec(unit, n), 1..6);
+            (points, Just(radius), Just(skin), steps)
+        },
+    )
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(48))]
+
+    /// A list built with `radius + skin`, filtered by `radius`, is exact as long as no
+    /// point has moved more than half the skin since the build.
+    #[test]
+    fn verlet_list_filtered_matches_brute_force_after_displacements(
+        (start, radius, skin, steps) in moving_cloud()
+    ) {
+        let nl = NeighborList::build(&start, radius + skin);
+        let mut points = start.clone();
+        for step in &steps {
+            for ((x, x0), u) in points.iter_mut().zip(&start).zip(step) {
+                // Move towards a new target, keeping within half the skin of the start.
+                *x = *x0 + (*x - *x0 + *u * (0.2 * skin)).clamp_length_max(0.49 * skin);
+            }
+            let got = filtered(&nl, &points, radius);
+            let want = brute_force_neighbors(&points, radius);
+            prop_assert_eq!(got, want);
+        }
+    }
+}
+
+/// A small dam break: the water moves fast at first and then slows, so the simulation's
+/// list is built with and without a skin.
+fn dam_break() -> Simulation {
+    sim(r#"format = 1
+[simulation]
+particle_spacing = 0.01
+duration = 1.0
+[air]
+temperature = 293.15
+[container]
+min = [0.0, 0.0, 0.0]
+max = [0.2, 0.2, 0.08]
+[[object]]
+shape = "box"
+min = [0.0, 0.0, 0.0]
+max = [0.06, 0.1, 0.08]
+material = "water"
+temperature = 293.15
+"#)
+}
+
+#[test]
+fn simulation_neighbors_hold_every_pair_within_the_search_radius() {
+    let mut s = dam_break();
+    let r = s.search_radius();
+    for k in 0..120 {
+        let dt = s.max_step();
+        s.step(dt).unwrap();
+        s.update_neighbors();
+        if k % 10 == 9 {
+            let x = &s.particles.position;
+            assert_eq!(
+                filtered(&s.neighbors, x, r),
+                brute_force_neighbors(x, r),
+                "after step {}",
+                k + 1
+            );
+        }
+    }
+    println!("{} builds in {} steps", s.neighbor_builds, s.steps);
+}
+
+/// Water at rest in a container: the list with a skin is built a few times, not at every
+/// step, and stays exact.
+#[test]
+fn resting_water_rebuilds_its_list_rarely() {
+    let mut s = sim(r#"format = 1
+[simulation]
+particle_spacing = 0.01
+duration = 1.0
+[air]
+temperature = 293.15
+[container]
+min = [0.0, 0.0, 0.0]
+max = [0.06, 0.1, 0.06]
+[[object]]
+shape = "box"
+min = [0.0, 0.0, 0.0]
+max = [0.06, 0.05, 0.06]
+material = "water"
+temperature = 293.15
+"#);
+    let r = s.search_radius();
+    let before = s.neighbor_builds;
+    for _ in 0..100 {
+        let dt = s.max_step();
+        s.step(dt).unwrap();
+    }
+    s.update_neighbors();
+    let builds = s.neighbor_builds - before;
+    println!("{builds} builds in 100 steps");
+    assert!(builds < 50, "{builds} builds in 100 steps of resting water");
+    let x = &s.particles.position;
+    assert_eq!(filtered(&s.neighbors, x, r), brute_force_neighbors(x, r));
+}
+
+/// `rho_i = m_i W(0) + sum_{j != i, r_ij < 2d} m_j W(r_ij)` over all pairs.
+fn brute_force_densities(x: &[DVec3], m: &[f64], w: CubicSpline) -> Vec<f64> {
+    let h2 = w.support().powi(2);
+    (0..x.len())
+        .map(|i| {
+            let mut s = m[i] * w.w(0.0);
+            for j in 0..x.len() {
+                let r2 = x[i].distance_squared(x[j]);
+                if j != i && r2 < h2 {
+                    s += m[j] * w.w(r2.sqrt());
+                }
+            }
+            s
+        })
+        .collect()
+}
+
+#[test]
+fn densities_equal_the_sum_over_all_pairs_at_the_start_of_the_frames_last_step() {
+    let mut s = dam_break();
+    let w = CubicSpline::new(2.0 * s.scene.file.simulation.particle_spacing);
+    let check = |s: &Simulation, by_id: &HashMap<u32, f64>, what: &str| {
+        let mut worst: f64 = 0.0;
+        for (i, &id) in s.particles.id.iter().enumerate() {
+            let want = by_id[&id];
+            let got = s.particles.density[i];
+            worst = worst.max(((got - want) / want).abs());
+        }
+        assert!(worst < 1e-12, "{what}: relative density error {worst:e}");
+    };
+    let x0 = s.particles.position.clone();
+    let rho = brute_force_densities(&x0, &s.particles.mass, w);
+    let by_id: HashMap<u32, f64> = s.particles.id.iter().copied().zip(rho).collect();
+    check(&s, &by_id, "initial");
+    for k in 0..40 {
+        // Positions (by id) at the start of the step.
+        let x = s.particles.position.clone();
+        let rho = brute_force_densities(&x, &s.particles.mass, w);
+        let by_id: HashMap<u32, f64> = s.particles.id.iter().copied().zip(rho).collect();
+        // A step that ends at its target (as the last step of a frame does).
+        let dt = s.max_step();
+        s.step(dt).unwrap();
+        if k % 8 == 7 {
+            check(&s, &by_id, &format!("step {}", k + 1));
+        }
+    }
+}
+
+/// Ice in a tank of warm water, no exchange with the air: the enthalpy change of a heat
+/// sub-step is the conduction power of the conservative formula over all pairs.
+#[test]
+fn heat_powers_equal_the_formula_over_all_pairs() {
+    let mut s = sim(r#"format = 1
+[simulation]
+particle_spacing = 0.01
+duration = 1.0
+thermal_time_scale = 100.0
+[air]
+temperature = 293.15
+heat_transfer_coefficient = 0.0
+[container]
+min = [0.0, 0.0, 0.0]
+max = [0.1, 0.1, 0.1]
+[[object]]
+name = "water"
+shape = "box"
+min = [0.0, 0.0, 0.0]
+max = [0.1, 0.05, 0.1]
+material = "water"
+temperature = 300.0
+[[object]]
+name = "ice"
+shape = "box"
+min = [0.03, 0.06, 0.03]
+max = [0.07, 0.1, 0.07]
+material = "ice"
+temperature = 260.0
+"#);
+    for _ in 0..30 {
+        let dt = s.max_step();
+        s.step(dt).unwrap();
+    }
+    s.update_neighbors();
+    let d = s.scene.file.simulation.particle_spacing;
+    let support = s.heat.params.support;
+    let lap = ViscosityLaplacian::new(support);
+    let gamma = lap.lattice_normalization(d);
+    let p = s.particles.clone();
+    let n = p.len();
+    let k: Vec<f64> = (0..n)
+        .map(|i| {
+            s.heat
+                .materials
+                .properties(p.phase[i], p.snow_content[i] as f64)
+                .conductivity
+        })
+        .collect();
+    let h2 = support * support;
+    let power: Vec<f64> = (0..n)
+        .map(|i| {
+            let mut sum = 0.0;
+            for j in 0..n {
+                let r2 = p.position[i].distance_squared(p.position[j]);
+                if j != i && r2 < h2 {
+                    sum += p.volume[i]
+                        * p.volume[j]
+                        * pair_conductivity(k[i], k[j])
+                        * gamma
+                        * lap.lap(r2.sqrt())
+                        * (p.temperature[j] - p.temperature[i]);
+                }
+            }
+            sum
+        })
+        .collect();
+    // Exposed areas against the exact list.
+    let exact = NeighborList::build(&p.position, support);
+    let areas = exposed_areas(&p.position, &exact, d, None);
+    assert_eq!(s.heat.exposed().air, areas.air);
+
+    let dt = 1e-4;
+    let mut q = p.clone();
+    s.heat.update_rates(&q, &s.neighbors);
+    s.heat.substep(&mut q, &s.neighbors, dt);
+    let sdt = s.heat.params.thermal_time_scale * dt;
+    let scale = power.iter().map(|x| x.abs()).fold(0.0, f64::max);
+    assert!(scale > 0.0, "no conduction at all");
+    let mut worst: f64 = 0.0;
+    let mut nonzero = 0;
+    for i in 0..n {
+        if p.has(i, flags::FIXED_TEMPERATURE) {
+            continue;
+        }
+        let got = (q.enthalpy[i] - p.enthalpy[i]) * p.mass[i] / sdt;
+        worst = worst.max((got - power[i]).abs() / scale);
+        nonzero += usize::from(power[i].abs() > 1e-6 * scale);
+    }
+    println!("worst relative power error {worst:e}, {nonzero} particles conducting");
+    assert!(nonzero > 100, "only {nonzero} particles conduct");
+    assert!(
+        worst < 1e-9,
+        "power differs from the formula by {worst:e} of the largest"
+    );
+}
