@@ -1,6 +1,7 @@
-//! Neighbour search: a uniform grid of cells of edge half the search radius (the search
-//! radius for sparse sets), filled by counting sort, queried over the 5^3 (3^3) cells
-//! around each particle, in parallel. Neighbour lists are stored compressed (CSR).
+//! Neighbour search: a uniform grid of cells of edge half the search radius, filled by
+//! counting sort, queried over the 5^3 cells around each particle (as 25 runs of adjacent
+//! cells along z), in parallel. Sparse sets hash the grid's columns instead of storing
+//! every cell. Neighbour lists are stored compressed (CSR).
 //! Rebuilding reuses every buffer. Also the
 //! Morton (Z-order) reordering that keeps particles that are close in space close in
 //! memory.
@@ -22,13 +23,21 @@ pub struct CellGrid {
     reach: i64,
     origin: DVec3,
     dims: [i64; 3],
-    /// Dense: `dims` product buckets. Hashed: a power of two.
+    /// Dense: `dims` product buckets, one per cell. Hashed: one per column `(x, y)` of
+    /// cells modulo `columns`, so that the 5 x 5 columns around any cell fall in distinct
+    /// buckets.
     buckets: usize,
+    columns: [i64; 2],
     hashed: bool,
     /// `start[b]..start[b + 1]` indexes `sorted` for bucket `b`.
     start: Vec<u32>,
-    /// Point indices, grouped by bucket (ascending within a bucket).
+    /// Point indices, grouped by bucket (dense: ascending within a bucket; hashed: by
+    /// z cell, then ascending).
     sorted: Vec<u32>,
+    /// Hashed: the z cell of each entry of `sorted`.
+    sorted_z: Vec<i64>,
+    /// Hashed scratch: (z cell, index) of a bucket's points while they are sorted.
+    pairs: Vec<(i64, u32)>,
     /// The points in the order of `sorted`, for contiguous scans.
     sorted_points: Vec<DVec3>,
     /// Scratch: each point's bucket.
@@ -38,14 +47,15 @@ pub struct CellGrid {
 impl CellGrid {
     /// Sort `points` into cells of edge `cell_size`, searched one cell around.
     pub fn build(points: &[DVec3], cell_size: f64) -> CellGrid {
+        debug_assert!(cell_size > 0.0);
         let mut grid = CellGrid::default();
         grid.rebuild(points, cell_size, 1);
         grid
     }
 
     /// Sort `points` into cells for a search `radius`, reusing this grid's buffers: cells
-    /// of edge `radius / reach` searched `reach` cells around, if that dense grid is small
-    /// enough; else cells of edge `radius` searched one cell around (dense or hashed).
+    /// of edge `radius / reach` searched `reach` cells around (`reach` is 1 or 2), stored
+    /// densely if there are few enough of them, else hashed by column.
     pub fn rebuild(&mut self, points: &[DVec3], radius: f64, reach: usize) {
         let mut lo = DVec3::splat(f64::INFINITY);
         let mut hi = DVec3::splat(f64::NEG_INFINITY);
@@ -63,17 +73,15 @@ impl CellGrid {
             let cells = dims.iter().map(|&d| d.max(1) as u128).product::<u128>();
             (dims, cells)
         };
-        let mut reach = reach.max(1) as i64;
-        let mut cell_size = radius / reach as f64;
-        let (mut dims, mut dense_cells) = dims_for(cell_size);
-        if reach > 1 && dense_cells > limit {
-            reach = 1;
-            cell_size = radius;
-            (dims, dense_cells) = dims_for(cell_size);
-        }
+        let reach = reach.clamp(1, 2) as i64;
+        let cell_size = radius / reach as f64;
+        let (dims, dense_cells) = dims_for(cell_size);
         let hashed = dense_cells > limit;
+        // Hashed: a periodic grid of columns, at least 5 (the widest search) each way.
+        let side = ((2 * points.len()) as f64).sqrt().ceil().max(5.0) as i64;
+        let columns = [side, side];
         let buckets = if hashed {
-            (2 * points.len()).next_power_of_two().max(1024)
+            (side * side) as usize
         } else {
             dense_cells as usize
         };
@@ -82,6 +90,7 @@ impl CellGrid {
         self.origin = lo;
         self.dims = dims;
         self.buckets = buckets;
+        self.columns = columns;
         self.hashed = hashed;
         let mut keys = std::mem::take(&mut self.keys);
         keys.clear();
@@ -114,6 +123,23 @@ impl CellGrid {
             start[b] = start[b - 1];
         }
         start[0] = 0;
+        self.sorted_z.clear();
+        if hashed {
+            // Within a column's bucket, order by z cell (then index) for range searches.
+            let (oz, cs) = (lo.z, cell_size);
+            let z_of = |i: u32| ((points[i as usize].z - oz) / cs).floor() as i64;
+            self.pairs.clear();
+            self.pairs.extend(self.sorted.iter().map(|&i| (z_of(i), i)));
+            for b in 0..buckets {
+                let (s, e) = (start[b] as usize, start[b + 1] as usize);
+                if e - s > 1 {
+                    self.pairs[s..e].sort_unstable();
+                }
+            }
+            self.sorted.clear();
+            self.sorted.extend(self.pairs.iter().map(|&(_, i)| i));
+            self.sorted_z.extend(self.pairs.iter().map(|&(z, _)| z));
+        }
         self.sorted_points.clear();
         self.sorted_points
             .extend(self.sorted.iter().map(|&i| points[i as usize]));
@@ -133,19 +159,16 @@ impl CellGrid {
 
     fn bucket(&self, c: [i64; 3]) -> usize {
         if self.hashed {
-            // Teschner et al. 2003 spatial hash.
-            let h = (c[0].wrapping_mul(73_856_093))
-                ^ (c[1].wrapping_mul(19_349_663))
-                ^ (c[2].wrapping_mul(83_492_791));
-            (h as u64 as usize) & (self.buckets - 1)
+            let [mx, my] = self.columns;
+            (c[0].rem_euclid(mx) * my + c[1].rem_euclid(my)) as usize
         } else {
             ((c[0] * self.dims[1] + c[1]) * self.dims[2] + c[2]) as usize
         }
     }
 
     /// Call `f(j)` for every point in the cells around `p` (27, or 125 for a grid of half
-    /// cells; no distance test). In hashed mode, buckets shared by several of those cells
-    /// are visited once.
+    /// cells; no distance test), each once. In hashed mode, points of far columns that
+    /// share a bucket come too.
     #[inline]
     pub fn for_each_candidate(&self, p: DVec3, mut f: impl FnMut(u32)) {
         self.for_each_range(p, |s, e| {
@@ -177,18 +200,18 @@ impl CellGrid {
             }
             return;
         }
-        let mut seen = [usize::MAX; 27];
-        let mut nseen = 0;
-        for dx in -1..=1 {
-            for dy in -1..=1 {
-                for dz in -1..=1 {
-                    let b = self.bucket([c[0] + dx, c[1] + dy, c[2] + dz]);
-                    if seen[..nseen].contains(&b) {
-                        continue;
-                    }
-                    seen[nseen] = b;
-                    nseen += 1;
-                    f(self.start[b] as usize, self.start[b + 1] as usize);
+        // Hashed: the columns around `p` (distinct buckets), and in each the run of points
+        // whose z cell is within reach.
+        let r = self.reach;
+        for x in c[0] - r..=c[0] + r {
+            for y in c[1] - r..=c[1] + r {
+                let b = self.bucket([x, y, 0]);
+                let (s, e) = (self.start[b] as usize, self.start[b + 1] as usize);
+                let z = &self.sorted_z[s..e];
+                let lo = z.partition_point(|&v| v < c[2] - r);
+                let hi = z.partition_point(|&v| v <= c[2] + r);
+                if lo < hi {
+                    f(s + lo, s + hi);
                 }
             }
         }

@@ -522,6 +522,13 @@ impl Simulation {
         self.heat.refresh(&self.particles, &self.neighbors);
     }
 
+    /// Compute [`Particles::density`] from the current positions now, whatever is stale
+    /// (the neighbour list must be current: see [`Simulation::update_neighbors`]).
+    pub fn refresh_densities(&mut self) {
+        self.densities_stale = true;
+        self.update_densities();
+    }
+
     /// Densities stage: SPH density `rho_i = sum_j m_j W(r_ij)` with the cubic spline of
     /// support `2 d` (Monaghan 1992), for every particle, if positions changed since the
     /// last time.
