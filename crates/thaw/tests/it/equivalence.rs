@@ -301,13 +301,13 @@ temperature = 260.0
     assert!(scale > 0.0, "no conduction at all");
     let mut worst: f64 = 0.0;
     let mut nonzero = 0;
-    for i in 0..n {
+    for (i, &want) in power.iter().enumerate() {
         if p.has(i, flags::FIXED_TEMPERATURE) {
             continue;
         }
         let got = (q.enthalpy[i] - p.enthalpy[i]) * p.mass[i] / sdt;
-        worst = worst.max((got - power[i]).abs() / scale);
-        nonzero += usize::from(power[i].abs() > 1e-6 * scale);
+        worst = worst.max((got - want).abs() / scale);
+        nonzero += usize::from(want.abs() > 1e-6 * scale);
     }
     println!("worst relative power error {worst:e}, {nonzero} particles conducting");
     assert!(nonzero > 100, "only {nonzero} particles conduct");
