@@ -43,9 +43,28 @@ pub enum RunEnd {
 }
 
 /// Run `sim` to the end of its scene's duration, writing every frame and the checkpoints
-/// `control` asks for. `on_frame` is called after each frame is written (for progress
-/// display). A writer resumed from a checkpoint continues at its next frame.
+/// `control` asks for. `on_frame` is called after each frame is handed to the writer (for
+/// progress display). A writer resumed from a checkpoint continues at its next frame.
+/// Every frame is on disk when this returns; if one could not be written, that error
+/// (naming the file) is returned, also in place of a failure of the simulation after it.
 pub fn run_to_end(
+    sim: &mut Simulation,
+    writer: &mut RunWriter,
+    control: &RunControl<'_>,
+    on_frame: impl FnMut(&FrameStats, u64),
+) -> Result<RunEnd, RunError> {
+    let result = run_frames(sim, writer, control, on_frame);
+    match writer.flush() {
+        Ok(()) => result,
+        // A failure of the simulation says which frames are complete: not so.
+        Err(e) => match result {
+            Err(RunError::Output(first)) => Err(RunError::Output(first)),
+            _ => Err(e.into()),
+        },
+    }
+}
+
+fn run_frames(
     sim: &mut Simulation,
     writer: &mut RunWriter,
     control: &RunControl<'_>,

@@ -1,6 +1,12 @@
 //! Everything thaw writes: particle frames (PLY, VTK), `stats.csv`, the resolved scene and
 //! `run.json`. All files are written atomically ([`atomic`]).
 //!
+//! Frames are written on a thread of their own while the simulation steps on towards the
+//! next frame (at most one frame in flight): [`RunWriter::write_frame`] encodes the files
+//! and hands them over; a failed write is reported, naming the file, by the writer's next
+//! call, and [`RunWriter::flush`], checkpoints and `run.json` wait for the frames before
+//! them, so a checkpoint never claims a frame that is not on disk.
+//!
 //! Output layout of `thaw run SCENE -o DIR`:
 //! - `DIR/frames/particles_NNNNN.ply` (and `.vtp` with `--vtk`), frame 0 the initial state;
 //! - `DIR/particles.pvd` (with `--vtk`): the frame series with simulated times;
@@ -20,6 +26,60 @@ use crate::stats::{FrameStats, STATS_COLUMNS};
 use atomic::{DiskSpace, create_dir, remove_stale_temps, write_atomic_in};
 use checkpoint::{CHECKPOINT_FILE, WriterState};
 use std::path::{Path, PathBuf};
+use std::sync::mpsc;
+use std::thread::JoinHandle;
+
+/// The files of one frame, written in this order.
+type FrameJob = Vec<(PathBuf, Vec<u8>)>;
+
+/// The thread that writes frames, and the frame it has not yet reported on.
+struct FrameThread {
+    jobs: Option<mpsc::SyncSender<FrameJob>>,
+    done: mpsc::Receiver<Result<(), OutputError>>,
+    handle: Option<JoinHandle<()>>,
+}
+
+impl FrameThread {
+    fn start(space: DiskSpace) -> FrameThread {
+        let (jobs, inbox) = mpsc::sync_channel::<FrameJob>(1);
+        let (report, done) = mpsc::channel();
+        let handle = std::thread::spawn(move || {
+            for job in inbox {
+                let r = job
+                    .iter()
+                    .try_for_each(|(path, bytes)| write_atomic_in(path, bytes, &space));
+                let failed = r.is_err();
+                // After a failure nothing more is written: the run stops at it.
+                if report.send(r).is_err() || failed {
+                    break;
+                }
+            }
+        });
+        FrameThread {
+            jobs: Some(jobs),
+            done,
+            handle: Some(handle),
+        }
+    }
+}
+
+impl Drop for FrameThread {
+    fn drop(&mut self) {
+        // Let a frame in flight finish (no temporary file is left behind), then stop.
+        self.jobs = None;
+        if let Some(h) = self.handle.take() {
+            let _ = h.join();
+        }
+    }
+}
+
+/// What the writer will hold once the frame in flight is on disk.
+struct InFlight {
+    csv: String,
+    pvd: Vec<(f64, String)>,
+    /// A file of the frame, to name if the writer thread is lost.
+    path: PathBuf,
+}
 
 /// Options of a run's output.
 #[derive(Clone, Debug, Default)]
@@ -89,6 +149,10 @@ pub struct RunWriter {
     frames: u64,
     /// Simulated time of the checkpoint this writer wrote last, s.
     checkpoint_time: Option<f64>,
+    /// The frame writer thread (started with the first frame).
+    thread: Option<FrameThread>,
+    /// The frame handed to the thread and not yet reported written.
+    in_flight: Option<InFlight>,
 }
 
 impl RunWriter {
@@ -119,6 +183,8 @@ impl RunWriter {
             pvd: Vec::new(),
             frames: 0,
             checkpoint_time: None,
+            thread: None,
+            in_flight: None,
         })
     }
 
@@ -140,10 +206,41 @@ impl RunWriter {
             pvd: state.pvd,
             frames: state.frames,
             checkpoint_time: None,
+            thread: None,
+            in_flight: None,
         })
     }
 
-    /// What the writer has accumulated, for a checkpoint.
+    /// Wait until the frame in flight is on disk; its error, naming the file, if its write
+    /// failed (the writer then stays as before that frame).
+    pub fn flush(&mut self) -> Result<(), OutputError> {
+        let Some(f) = self.in_flight.take() else {
+            return Ok(());
+        };
+        let report = self.thread.as_ref().map(|t| t.done.recv());
+        match report {
+            Some(Ok(Ok(()))) => {
+                self.csv = f.csv;
+                self.pvd = f.pvd;
+                self.frames += 1;
+                Ok(())
+            }
+            Some(Ok(Err(e))) => {
+                self.thread = None;
+                Err(e)
+            }
+            _ => {
+                self.thread = None;
+                Err(OutputError::Format {
+                    path: f.path,
+                    message: "the frame writer thread stopped before writing this frame"
+                        .to_string(),
+                })
+            }
+        }
+    }
+
+    /// What the writer has accumulated (frames on disk), for a checkpoint.
     pub fn state(&self) -> WriterState {
         WriterState {
             frames: self.frames,
@@ -159,6 +256,7 @@ impl RunWriter {
 
     /// Write `DIR/checkpoint.bin` atomically: the simulation's state and this writer's.
     pub fn write_checkpoint(&mut self, sim: &Simulation) -> Result<(), OutputError> {
+        self.flush()?;
         let path = self.dir.join(CHECKPOINT_FILE);
         let state = sim.checkpoint_state(self.state());
         let bytes =
@@ -176,12 +274,14 @@ impl RunWriter {
         &self.dir
     }
 
-    /// Frames written so far.
+    /// Frames written so far, or handed to the writer thread (see [`RunWriter::flush`]).
     pub fn frames(&self) -> u64 {
-        self.frames
+        self.frames + u64::from(self.in_flight.is_some())
     }
 
-    /// Write frame `n`: particle files, then the updated `stats.csv` (and `.pvd`).
+    /// Write frame `n`: particle files, then the updated `stats.csv` (and `.pvd`). The
+    /// files are encoded here and written by the writer thread once the frame before is
+    /// on disk; an error of that frame's write is returned here.
     pub fn write_frame(&mut self, sim: &Simulation, stats: &FrameStats) -> Result<(), OutputError> {
         let n = stats.frame;
         let frames = self.dir.join("frames");
@@ -191,41 +291,52 @@ impl RunWriter {
             stats.time,
             stats.thermal_time
         );
-        let space = &self.options.space;
-        write_atomic_in(
-            &frames.join(frame_file_name(n, "ply")),
-            &ply::encode_particles(&sim.particles, &comment),
-            space,
-        )?;
+        let ply_path = frames.join(frame_file_name(n, "ply"));
+        let mut job: FrameJob = vec![(
+            ply_path.clone(),
+            ply::encode_particles(&sim.particles, &comment),
+        )];
+        // The frame before must be on disk before this one's stats.csv and .pvd, which
+        // extend it, are made.
+        self.flush()?;
+        let mut pvd = self.pvd.clone();
         if self.options.vtk {
             let name = frame_file_name(n, "vtp");
-            write_atomic_in(
-                &frames.join(&name),
-                &vtk::encode_vtp(&sim.particles, stats.time),
-                space,
-            )?;
-            let mut pvd = self.pvd.clone();
+            job.push((
+                frames.join(&name),
+                vtk::encode_vtp(&sim.particles, stats.time),
+            ));
             pvd.push((stats.time, format!("frames/{name}")));
-            write_atomic_in(
-                &self.dir.join("particles.pvd"),
-                &vtk::encode_pvd(&pvd),
-                space,
-            )?;
-            self.pvd = pvd;
+            job.push((self.dir.join("particles.pvd"), vtk::encode_pvd(&pvd)));
         }
         // The row joins the in-memory table only once stats.csv holds it, so that a failed
         // write leaves the writer as it was.
         let mut csv = self.csv.clone();
         csv.push_str(&stats.values().join(","));
         csv.push('\n');
-        write_atomic_in(&self.dir.join("stats.csv"), csv.as_bytes(), space)?;
-        self.csv = csv;
-        self.frames += 1;
-        Ok(())
+        job.push((self.dir.join("stats.csv"), csv.clone().into_bytes()));
+        let space = self.options.space.clone();
+        let thread = self.thread.get_or_insert_with(|| FrameThread::start(space));
+        if let Some(jobs) = &thread.jobs
+            && jobs.send(job).is_ok()
+        {
+            self.in_flight = Some(InFlight {
+                csv,
+                pvd,
+                path: ply_path,
+            });
+            return Ok(());
+        }
+        self.thread = None;
+        Err(OutputError::Format {
+            path: ply_path,
+            message: "the frame writer thread stopped before writing this frame".to_string(),
+        })
     }
 
-    /// Write `run.json`.
-    pub fn finish(&self, info: &serde_json::Value) -> Result<(), OutputError> {
+    /// Write `run.json` (after the frames).
+    pub fn finish(&mut self, info: &serde_json::Value) -> Result<(), OutputError> {
+        self.flush()?;
         let text = serde_json::to_string_pretty(info).unwrap_or_default();
         write_atomic_in(
             &self.dir.join("run.json"),

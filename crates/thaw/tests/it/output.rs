@@ -195,3 +195,76 @@ fn broken_ply_files_are_rejected_with_a_message() {
     let missing = read_ply(&dir.join("missing.ply")).unwrap_err().to_string();
     assert!(missing.contains("missing.ply"), "{missing}");
 }
+
+/// Frames are written by the writer thread: each is whole on disk once the writer has been
+/// flushed, and a write that fails (a full disk) is reported by the writer's next call,
+/// naming the frame's file, with nothing more written after it.
+#[test]
+fn frames_written_in_the_background_are_whole_and_their_errors_name_the_file() {
+    use thaw::output::atomic::DiskSpace;
+    use thaw::output::{OutputOptions, RunWriter};
+    let src = r#"format = 1
+[simulation]
+particle_spacing = 0.01
+duration = 1.0
+[air]
+temperature = 293.15
+[[object]]
+shape = "box"
+min = [0.0, 0.0, 0.0]
+max = [0.04, 0.04, 0.04]
+material = "ice"
+temperature = 263.15
+"#;
+    let scene = thaw::scene::parse_scene_str(src, "bg.toml", std::path::Path::new("."))
+        .expect("the test scene is valid");
+    let s = thaw::Simulation::new(scene, &thaw::SetupOptions::default()).unwrap();
+    let dir = scratch("background");
+    let mut w = RunWriter::create(&dir, &s, OutputOptions::default()).unwrap();
+    for k in 0..3 {
+        w.write_frame(&s, &s.stats(k)).unwrap();
+    }
+    w.flush().unwrap();
+    assert_eq!(w.frames(), 3);
+    let want = encode_particles(&s.particles, "");
+    for k in 0..3 {
+        let path = dir.join("frames").join(format!("particles_{k:05}.ply"));
+        let t = read_ply(&path).unwrap();
+        assert_eq!(t.count, s.particles.len());
+        assert_eq!(t.get("x").map(|x| x.len()), Some(s.particles.len()));
+    }
+    let stats = std::fs::read_to_string(dir.join("stats.csv")).unwrap();
+    assert_eq!(stats.lines().count(), 4, "{stats}");
+
+    // A disk with room for scene.toml and one frame only.
+    let dir = scratch("background-full");
+    let scene_len = {
+        let w = RunWriter::create(&dir, &s, OutputOptions::default()).unwrap();
+        drop(w);
+        std::fs::metadata(dir.join("scene.toml")).unwrap().len()
+    };
+    // A frame's PLY: the encoding above and a comment line of under 200 bytes.
+    let frame_len = want.len() as u64 + 200;
+    let _ = std::fs::remove_dir_all(&dir);
+    let options = OutputOptions {
+        space: DiskSpace::bytes(scene_len + frame_len / 2),
+        ..OutputOptions::default()
+    };
+    let mut w = RunWriter::create(&dir, &s, options).unwrap();
+    // The first frame's write fails in the background: reported by the next call.
+    w.write_frame(&s, &s.stats(0)).unwrap();
+    let e = w
+        .write_frame(&s, &s.stats(1))
+        .expect_err("the disk is full")
+        .to_string();
+    assert!(e.contains("particles_00000.ply"), "{e}");
+    assert!(e.contains("no space left on device"), "{e}");
+    assert_eq!(w.frames(), 0);
+    let names: Vec<String> = std::fs::read_dir(dir.join("frames"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert!(names.is_empty(), "left in frames/: {names:?}");
+    assert!(!dir.join("stats.csv").exists());
+    let _ = std::fs::remove_dir_all(&dir);
+}
