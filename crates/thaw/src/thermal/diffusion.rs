@@ -45,7 +45,8 @@ fn inside(r2: f64, h2: f64) -> f64 {
 
 impl Diffusion {
     /// Power into particle `i` from its neighbours, W, and its conduction rate
-    /// `sum |dP/dT_i| / (m_i c_i)`, 1/s (for the stability limit).
+    /// `sum |dP/dT_i| / (m_i c_i)`, 1/s (for the stability limit). `conductivity[j]` is
+    /// `props[j].conductivity` (kept apart, compact, for the loop over neighbours).
     #[inline]
     pub fn power(
         &self,
@@ -53,6 +54,7 @@ impl Diffusion {
         p: &Particles,
         nl: &NeighborList,
         props: &[MaterialProperties],
+        conductivity: &[f64],
     ) -> (f64, f64) {
         let h = self.lap.support();
         let h2 = h * h;
@@ -63,12 +65,12 @@ impl Diffusion {
         let mut diag = 0.0;
         match self.formulation {
             HeatFormulation::Conservative => {
-                let ki = props[i].conductivity;
+                let ki = conductivity[i];
                 for &j in nl.of(i) {
                     let j = j as usize;
                     let r2 = xi.distance_squared(p.position[j]);
                     let w = self.gamma * self.lap.lap(r2.sqrt()) * inside(r2, h2);
-                    let g = (vi * p.volume[j]) * pair_conductivity(ki, props[j].conductivity) * w;
+                    let g = (vi * p.volume[j]) * pair_conductivity(ki, conductivity[j]) * w;
                     power += g * (p.temperature[j] - ti);
                     diag += g;
                 }

@@ -100,6 +100,8 @@ pub struct HeatModel {
     gamma: f64,
     // Per-particle caches, refreshed after reordering and phase changes.
     props: Vec<MaterialProperties>,
+    /// `props[i].conductivity`, compact for the conduction loop.
+    conductivity: Vec<f64>,
     h_ground: Vec<f64>,
     areas: ExposedAreas,
     /// Scratch: conduction, air and ground power (W), rates (1/s).
@@ -144,6 +146,7 @@ impl HeatModel {
             lap,
             gamma,
             props: Vec::new(),
+            conductivity: Vec::new(),
             h_ground: Vec::new(),
             areas: ExposedAreas::default(),
             work: Vec::new(),
@@ -185,6 +188,9 @@ impl HeatModel {
                 .properties(p.phase[i], p.snow_content[i] as f64)
         }));
         self.props = props;
+        self.conductivity.clear();
+        let k = self.props.iter().map(|pr| pr.conductivity);
+        self.conductivity.extend(k);
         let mut h_ground = std::mem::take(&mut self.h_ground);
         h_ground.clear();
         h_ground.extend(self.props.iter().map(|pr| self.ground_htc(pr)));
@@ -298,6 +304,7 @@ impl HeatModel {
             gamma: self.gamma,
         };
         let props = &self.props;
+        let conductivity = &self.conductivity;
         let h_ground = &self.h_ground;
         let areas = &self.areas;
         let mut work = std::mem::take(&mut self.work);
@@ -308,7 +315,7 @@ impl HeatModel {
             let (cond, conduction_rate) = if reuse {
                 (w.conduction, w.conduction_rate)
             } else {
-                let (cond, rate) = kernel.power(i, p, nl, props);
+                let (cond, rate) = kernel.power(i, p, nl, props, conductivity);
                 (cond, sf * rate)
             };
             let pr = &props[i];
@@ -406,6 +413,7 @@ impl HeatModel {
             }
             p.phase[i] = next;
             self.props[i] = self.materials.properties(next, p.snow_content[i] as f64);
+            self.conductivity[i] = self.props[i].conductivity;
             self.h_ground[i] = self.ground_htc(&self.props[i]);
         }
         report
