@@ -1,7 +1,10 @@
-//! Neighbour search: a uniform grid of cells of edge = search radius, filled by counting
-//! sort, queried over the 27 cells around each particle, in parallel. Neighbour lists are
-//! stored compressed (CSR). Also the Morton (Z-order) reordering that keeps particles
-//! that are close in space close in memory.
+//! Neighbour search: a uniform grid of cells of edge half the search radius, filled by
+//! counting sort, queried over the 5^3 cells around each particle (as 25 runs of adjacent
+//! cells along z), in parallel. Sparse sets hash the grid's columns instead of storing
+//! every cell. Neighbour lists are stored compressed (CSR).
+//! Rebuilding reuses every buffer. Also the
+//! Morton (Z-order) reordering that keeps particles that are close in space close in
+//! memory.
 
 use glam::DVec3;
 use rayon::prelude::*;
@@ -11,23 +14,49 @@ use rayon::prelude::*;
 const DENSE_CELLS_PER_PARTICLE: usize = 16;
 
 /// A uniform grid over a set of points, with the points sorted by cell (counting sort).
-#[derive(Clone, Debug)]
+/// [`CellGrid::rebuild`] reuses the grid's buffers, so rebuilding allocates nothing once
+/// they have grown to the point set's size.
+#[derive(Clone, Debug, Default)]
 pub struct CellGrid {
     cell_size: f64,
+    /// Cells searched on each side of a point's cell.
+    reach: i64,
     origin: DVec3,
     dims: [i64; 3],
-    /// Dense: `dims` product buckets. Hashed: a power of two.
+    /// Dense: `dims` product buckets, one per cell. Hashed: one per column `(x, y)` of
+    /// cells modulo `columns`, so that the 5 x 5 columns around any cell fall in distinct
+    /// buckets.
     buckets: usize,
+    columns: [i64; 2],
     hashed: bool,
     /// `start[b]..start[b + 1]` indexes `sorted` for bucket `b`.
     start: Vec<u32>,
-    /// Point indices, grouped by bucket.
+    /// Point indices, grouped by bucket (dense: ascending within a bucket; hashed: by
+    /// z cell, then ascending).
     sorted: Vec<u32>,
+    /// Hashed: the z cell of each entry of `sorted`.
+    sorted_z: Vec<i64>,
+    /// Hashed scratch: (z cell, index) of a bucket's points while they are sorted.
+    pairs: Vec<(i64, u32)>,
+    /// The points in the order of `sorted`, for contiguous scans.
+    sorted_points: Vec<DVec3>,
+    /// Scratch: each point's bucket.
+    keys: Vec<u32>,
 }
 
 impl CellGrid {
-    /// Sort `points` into cells of edge `cell_size`.
+    /// Sort `points` into cells of edge `cell_size`, searched one cell around.
     pub fn build(points: &[DVec3], cell_size: f64) -> CellGrid {
+        debug_assert!(cell_size > 0.0);
+        let mut grid = CellGrid::default();
+        grid.rebuild(points, cell_size, 1);
+        grid
+    }
+
+    /// Sort `points` into cells for a search `radius`, reusing this grid's buffers: cells
+    /// of edge `radius / reach` searched `reach` cells around (`reach` is 1 or 2), stored
+    /// densely if there are few enough of them, else hashed by column.
+    pub fn rebuild(&mut self, points: &[DVec3], radius: f64, reach: usize) {
         let mut lo = DVec3::splat(f64::INFINITY);
         let mut hi = DVec3::splat(f64::NEG_INFINITY);
         for p in points {
@@ -38,46 +67,83 @@ impl CellGrid {
             lo = DVec3::ZERO;
             hi = DVec3::ZERO;
         }
-        let dims = [0, 1, 2].map(|k| ((hi[k] - lo[k]) / cell_size).floor() as i64 + 1);
-        let dense_cells = dims.iter().map(|&d| d.max(1) as u128).product::<u128>();
         let limit = (DENSE_CELLS_PER_PARTICLE * points.len() + 4096) as u128;
+        let dims_for = |cell_size: f64| {
+            let dims = [0, 1, 2].map(|k| ((hi[k] - lo[k]) / cell_size).floor() as i64 + 1);
+            let cells = dims.iter().map(|&d| d.max(1) as u128).product::<u128>();
+            (dims, cells)
+        };
+        let reach = reach.clamp(1, 2) as i64;
+        let cell_size = radius / reach as f64;
+        let (dims, dense_cells) = dims_for(cell_size);
         let hashed = dense_cells > limit;
+        // Hashed: a periodic grid of columns, at least 5 (the widest search) each way.
+        let side = ((2 * points.len()) as f64).sqrt().ceil().max(5.0) as i64;
+        let columns = [side, side];
         let buckets = if hashed {
-            (2 * points.len()).next_power_of_two().max(1024)
+            (side * side) as usize
         } else {
             dense_cells as usize
         };
-        let mut grid = CellGrid {
-            cell_size,
-            origin: lo,
-            dims,
-            buckets,
-            hashed,
-            start: Vec::new(),
-            sorted: Vec::new(),
-        };
-        let keys: Vec<u32> = points
-            .par_iter()
-            .map(|p| grid.bucket(grid.cell_of(*p)) as u32)
-            .collect();
-        // Counting sort by bucket.
-        let mut start = vec![0u32; buckets + 1];
+        self.cell_size = cell_size;
+        self.reach = reach;
+        self.origin = lo;
+        self.dims = dims;
+        self.buckets = buckets;
+        self.columns = columns;
+        self.hashed = hashed;
+        let mut keys = std::mem::take(&mut self.keys);
+        keys.clear();
+        keys.resize(points.len(), 0);
+        {
+            let grid = &*self;
+            keys.par_iter_mut()
+                .zip(points.par_iter())
+                .for_each(|(k, p)| *k = grid.bucket(grid.cell_of(*p)) as u32);
+        }
+        // Counting sort by bucket (stable: ascending point index within a bucket).
+        let start = &mut self.start;
+        start.clear();
+        start.resize(buckets + 1, 0);
         for &k in &keys {
             start[k as usize + 1] += 1;
         }
         for b in 0..buckets {
             start[b + 1] += start[b];
         }
-        let mut fill = start.clone();
-        let mut sorted = vec![0u32; points.len()];
+        self.sorted.clear();
+        self.sorted.resize(points.len(), 0);
+        // `start[b]` is used as the fill cursor of bucket `b` and restored afterwards.
         for (i, &k) in keys.iter().enumerate() {
-            let slot = &mut fill[k as usize];
-            sorted[*slot as usize] = i as u32;
+            let slot = &mut start[k as usize];
+            self.sorted[*slot as usize] = i as u32;
             *slot += 1;
         }
-        grid.start = start;
-        grid.sorted = sorted;
-        grid
+        for b in (1..=buckets).rev() {
+            start[b] = start[b - 1];
+        }
+        start[0] = 0;
+        self.sorted_z.clear();
+        if hashed {
+            // Within a column's bucket, order by z cell (then index) for range searches.
+            let (oz, cs) = (lo.z, cell_size);
+            let z_of = |i: u32| ((points[i as usize].z - oz) / cs).floor() as i64;
+            self.pairs.clear();
+            self.pairs.extend(self.sorted.iter().map(|&i| (z_of(i), i)));
+            for b in 0..buckets {
+                let (s, e) = (start[b] as usize, start[b + 1] as usize);
+                if e - s > 1 {
+                    self.pairs[s..e].sort_unstable();
+                }
+            }
+            self.sorted.clear();
+            self.sorted.extend(self.pairs.iter().map(|&(_, i)| i));
+            self.sorted_z.extend(self.pairs.iter().map(|&(z, _)| z));
+        }
+        self.sorted_points.clear();
+        self.sorted_points
+            .extend(self.sorted.iter().map(|&i| points[i as usize]));
+        self.keys = keys;
     }
 
     /// True when the cells are kept in a hash table (sparse point sets) rather than a
@@ -93,106 +159,150 @@ impl CellGrid {
 
     fn bucket(&self, c: [i64; 3]) -> usize {
         if self.hashed {
-            // Teschner et al. 2003 spatial hash.
-            let h = (c[0].wrapping_mul(73_856_093))
-                ^ (c[1].wrapping_mul(19_349_663))
-                ^ (c[2].wrapping_mul(83_492_791));
-            (h as u64 as usize) & (self.buckets - 1)
+            let [mx, my] = self.columns;
+            (c[0].rem_euclid(mx) * my + c[1].rem_euclid(my)) as usize
         } else {
             ((c[0] * self.dims[1] + c[1]) * self.dims[2] + c[2]) as usize
         }
     }
 
-    /// Call `f(j)` for every point in the 27 cells around `p` (no distance test). In hashed
-    /// mode, buckets shared by several of those cells are visited once.
+    /// Call `f(j)` for every point in the cells around `p` (27, or 125 for a grid of half
+    /// cells; no distance test), each once. In hashed mode, points of far columns that
+    /// share a bucket come too.
     #[inline]
     pub fn for_each_candidate(&self, p: DVec3, mut f: impl FnMut(u32)) {
+        self.for_each_range(p, |s, e| {
+            for &j in &self.sorted[s..e] {
+                f(j);
+            }
+        });
+    }
+
+    /// Call `f(s, e)` for ranges `s..e` of `sorted` that together hold every point in the
+    /// cells around `p`, each once. Dense grids give one range per row of cells along z
+    /// (they are adjacent buckets).
+    #[inline]
+    fn for_each_range(&self, p: DVec3, mut f: impl FnMut(usize, usize)) {
         let c = self.cell_of(p);
-        let mut seen = [usize::MAX; 27];
-        let mut nseen = 0;
-        for dx in -1..=1 {
-            for dy in -1..=1 {
-                for dz in -1..=1 {
-                    let cc = [c[0] + dx, c[1] + dy, c[2] + dz];
-                    if !self.hashed && (0..3).any(|k| cc[k] < 0 || cc[k] >= self.dims[k]) {
-                        continue;
-                    }
-                    let b = self.bucket(cc);
-                    if self.hashed {
-                        if seen[..nseen].contains(&b) {
-                            continue;
-                        }
-                        seen[nseen] = b;
-                        nseen += 1;
-                    }
-                    let (s, e) = (self.start[b] as usize, self.start[b + 1] as usize);
-                    for &j in &self.sorted[s..e] {
-                        f(j);
-                    }
+        if !self.hashed {
+            let [nx, ny, nz] = self.dims;
+            let r = self.reach;
+            let (z0, z1) = ((c[2] - r).max(0), (c[2] + r).min(nz - 1));
+            if z0 > z1 {
+                return;
+            }
+            for x in (c[0] - r).max(0)..=(c[0] + r).min(nx - 1) {
+                for y in (c[1] - r).max(0)..=(c[1] + r).min(ny - 1) {
+                    let b0 = self.bucket([x, y, z0]);
+                    let b1 = self.bucket([x, y, z1]);
+                    f(self.start[b0] as usize, self.start[b1 + 1] as usize);
+                }
+            }
+            return;
+        }
+        // Hashed: the columns around `p` (distinct buckets), and in each the run of points
+        // whose z cell is within reach.
+        let r = self.reach;
+        for x in c[0] - r..=c[0] + r {
+            for y in c[1] - r..=c[1] + r {
+                let b = self.bucket([x, y, 0]);
+                let (s, e) = (self.start[b] as usize, self.start[b + 1] as usize);
+                let z = &self.sorted_z[s..e];
+                let lo = z.partition_point(|&v| v < c[2] - r);
+                let hi = z.partition_point(|&v| v <= c[2] + r);
+                if lo < hi {
+                    f(s + lo, s + hi);
                 }
             }
         }
     }
+
+    /// Append to `out` every point `j != i` of the grid strictly closer than `sqrt(r2)` to
+    /// `p` (point `i` of the set), in the grid's order.
+    #[inline]
+    fn gather_within(&self, i: u32, p: DVec3, r2: f64, out: &mut Vec<u32>) {
+        let mut n = out.len();
+        self.for_each_range(p, |s, e| {
+            // Branch-free: every candidate is written, and kept if it is a neighbour (the
+            // test is taken in a ragged pattern that branch prediction cannot follow).
+            if out.len() < n + (e - s) {
+                out.resize(n + (e - s), 0);
+            }
+            for (&j, q) in self.sorted[s..e].iter().zip(&self.sorted_points[s..e]) {
+                out[n] = j;
+                n += usize::from((q.distance_squared(p) < r2) & (j != i));
+            }
+        });
+        out.truncate(n);
+    }
 }
 
+/// Particles per parallel task of [`NeighborList::rebuild`].
+const BUILD_BLOCK: usize = 256;
+
 /// Neighbour lists of every particle within a radius (the particle itself excluded),
-/// compressed: the neighbours of `i` are `indices[offsets[i]..offsets[i + 1]]`.
+/// compressed: the neighbours of `i` are `indices[offsets[i]..offsets[i + 1]]`, in an
+/// order that is a function of the points the list was built from (grid cells in a fixed
+/// order, ascending index within a cell), whatever the number of threads.
+///
+/// A list built with a radius larger than a consumer's (a Verlet skin, see
+/// [`crate::simulation`]) holds extra pairs; every consumer tests its own radius.
 #[derive(Clone, Debug, Default)]
 pub struct NeighborList {
     /// Search radius, m.
     pub radius: f64,
     offsets: Vec<u32>,
     indices: Vec<u32>,
+    /// Scratch reused by [`NeighborList::rebuild`].
+    grid: CellGrid,
+    blocks: Vec<Vec<u32>>,
+    counts: Vec<u32>,
 }
 
 impl NeighborList {
     /// All pairs closer than `radius` (strictly), by a uniform grid of that cell size.
     pub fn build(points: &[DVec3], radius: f64) -> NeighborList {
-        let grid = CellGrid::build(points, radius);
+        let mut nl = NeighborList::default();
+        nl.rebuild(points, radius);
+        nl
+    }
+
+    /// Rebuild for `points` and `radius`, reusing this list's buffers (no allocation once
+    /// they have grown to size).
+    pub fn rebuild(&mut self, points: &[DVec3], radius: f64) {
+        self.radius = radius;
+        self.grid.rebuild(points, radius, 2);
         let r2 = radius * radius;
-        let counts: Vec<u32> = points
-            .par_iter()
+        let n = points.len();
+        let nblocks = n.div_ceil(BUILD_BLOCK);
+        self.blocks.resize_with(nblocks, Vec::new);
+        self.counts.clear();
+        self.counts.resize(n, 0);
+        let grid = &self.grid;
+        self.blocks
+            .par_iter_mut()
+            .zip(self.counts.par_chunks_mut(BUILD_BLOCK))
             .enumerate()
-            .map(|(i, &p)| {
-                let mut n = 0u32;
-                grid.for_each_candidate(p, |j| {
-                    if j as usize != i && points[j as usize].distance_squared(p) < r2 {
-                        n += 1;
-                    }
-                });
-                n
-            })
-            .collect();
-        let mut offsets = Vec::with_capacity(points.len() + 1);
-        offsets.push(0u32);
-        let mut acc = 0u32;
-        for c in &counts {
-            acc += c;
-            offsets.push(acc);
-        }
-        let mut indices = vec![0u32; acc as usize];
-        // Split the flat array into one slice per particle and fill them in parallel.
-        let mut slices: Vec<&mut [u32]> = Vec::with_capacity(points.len());
-        let mut rest: &mut [u32] = &mut indices;
-        for c in &counts {
-            let (head, tail) = rest.split_at_mut(*c as usize);
-            slices.push(head);
-            rest = tail;
-        }
-        slices.into_par_iter().enumerate().for_each(|(i, out)| {
-            let p = points[i];
-            let mut n = 0;
-            grid.for_each_candidate(p, |j| {
-                if j as usize != i && points[j as usize].distance_squared(p) < r2 {
-                    out[n] = j;
-                    n += 1;
+            .for_each(|(b, (out, counts))| {
+                out.clear();
+                for (k, c) in counts.iter_mut().enumerate() {
+                    let i = b * BUILD_BLOCK + k;
+                    let before = out.len();
+                    grid.gather_within(i as u32, points[i], r2, out);
+                    *c = (out.len() - before) as u32;
                 }
             });
-        });
-        NeighborList {
-            radius,
-            offsets,
-            indices,
+        self.offsets.clear();
+        self.offsets.reserve(n + 1);
+        self.offsets.push(0);
+        let mut acc = 0u32;
+        for &c in &self.counts {
+            acc += c;
+            self.offsets.push(acc);
+        }
+        self.indices.clear();
+        for blk in &self.blocks {
+            self.indices.extend_from_slice(blk);
         }
     }
 
