@@ -77,8 +77,11 @@ def run_thaw(exe, edge, duration, threads, work):
     if threads:
         cmd += ["--threads", str(threads)]
     t0 = time.perf_counter()
-    subprocess.run(cmd, check=True)
+    proc = subprocess.Popen(cmd)
+    _, status, usage = os.wait4(proc.pid, 0)
     wall = time.perf_counter() - t0
+    if os.waitstatus_to_exitcode(status) != 0:
+        sys.exit(f"thaw failed: {' '.join(cmd)}")
     info = json.loads((out / "run.json").read_text())
     rows = (out / "stats.csv").read_text().strip().splitlines()
     head = rows[0].split(",")
@@ -98,6 +101,8 @@ def run_thaw(exe, edge, duration, threads, work):
         "divergence_iterations": info.get("divergence_iterations", 0) / fsteps,
         "density_error": float(last["density_error"]),
         "stages": {k: v / total for k, v in stages.items()},
+        # ru_maxrss is in KiB on Linux.
+        "bytes_per_particle": usage.ru_maxrss * 1024 / max(info["particles"], 1),
     }
 
 
@@ -252,6 +257,9 @@ def main():
     ap.add_argument("--threads", type=int, default=0, help="threads (default: all cores)")
     ap.add_argument("--thaw", default=str(ROOT / "target" / "release" / "thaw"))
     ap.add_argument("--skip-splishsplash", action="store_true")
+    ap.add_argument(
+        "--scaling", action="store_true", help="also run thaw on 1 thread for the speed-up"
+    )
     a = ap.parse_args()
     if not Path(a.thaw).exists():
         subprocess.run(["cargo", "build", "--release", "-p", "thaw-cli"], cwd=ROOT, check=True)
@@ -260,6 +268,7 @@ def main():
         rows = []
         t = run_thaw(a.thaw, a.edge, a.duration, a.threads, work)
         rows.append(("thaw", t["particles"], t["wall"], t["steps"], t["iterations"], t["density_error"]))
+        t1 = run_thaw(a.thaw, a.edge, a.duration, 1, work) if a.scaling else None
         s = None
         if not a.skip_splishsplash:
             s = run_sph(a.edge, a.duration, a.threads, work)
@@ -273,6 +282,9 @@ def main():
         print(f"| {name} | {n} | {wall / a.duration:.1f} | {1000 * wall / max(steps, 1):.1f} | {steps} | {its} | {errs} |")
     if s:
         print(f"thaw / SPlisHSPlasH wall time: {t['wall'] / s['wall']:.2f}")
+    if t1:
+        print(f"thaw on 1 thread: {t1['wall'] / a.duration:.1f} s per simulated s; speed-up per step to {a.threads or 'all'} threads {(t1['wall'] / t1['steps']) / (t['wall'] / t['steps']):.2f}x")
+    print(f"thaw peak memory: {t['bytes_per_particle']:.0f} bytes per particle (peak RSS over particles)")
     print("thaw stage shares: " + ", ".join(f"{k} {100 * v:.0f} %" for k, v in sorted(t["stages"].items(), key=lambda kv: -kv[1])))
     print(f"thaw iterations per step: density {t['density_iterations']:.1f}, divergence {t['divergence_iterations']:.1f}")
 

@@ -828,7 +828,7 @@ impl Fluid {
             let i = self.water[k] as usize;
             let mut xn = self.x[k] + dt * v[k];
             let mut vn = v[k];
-            self.confine(&mut xn, &mut vn);
+            self.confine(self.x[k], &mut xn, &mut vn);
             // The momentum the confinement took is the walls' contact force.
             self.wall_force += (v[k] - vn) * (self.mass[k] / dt);
             p.position[i] = xn;
@@ -923,7 +923,10 @@ impl Fluid {
 
     /// Project a position back inside the ground and container (a safety net: their
     /// particles keep the water half a spacing away), removing the velocity into the wall.
-    fn confine(&self, x: &mut DVec3, v: &mut DVec3) {
+    /// The container holds what was inside its footprint (`from`, the position before the
+    /// step) below its rim, where its walls are; water outside it or above the rim is left
+    /// to the walls' particles (a container's walls have an outside too).
+    fn confine(&self, from: DVec3, x: &mut DVec3, v: &mut DVec3) {
         let r = CONFINE * self.spacing;
         if let Some(g) = self.ground
             && x.y < g + r
@@ -932,6 +935,11 @@ impl Fluid {
             v.y = v.y.max(0.0);
         }
         if let Some(c) = self.container {
+            let held =
+                |p: DVec3| p.x >= c.min.x && p.x <= c.max.x && p.z >= c.min.z && p.z <= c.max.z;
+            if !held(from) || x.y > c.max.y || from.y < c.min.y {
+                return;
+            }
             for a in 0..3 {
                 if x[a] < c.min[a] + r {
                     x[a] = c.min[a] + r;

@@ -184,8 +184,9 @@ fn permute_keeps_each_particles_attributes_together() {
         p.object.push(k as u32 * 3);
         p.flags.push((k % 4) as u8);
         p.id.push(k as u32);
-        p.warm_density.push(0.0);
-        p.warm_divergence.push(0.0);
+        p.warm_density.push(6.0 + f);
+        p.warm_divergence.push(7.0 + f);
+        p.rest_excess.push(0.5 * f);
     }
     let original = p.clone();
     let order = morton_order(&p.position, 0.01);
@@ -216,6 +217,9 @@ fn permute_keeps_each_particles_attributes_together() {
         assert_eq!(p.body[i], o.body[k]);
         assert_eq!(p.object[i], o.object[k]);
         assert_eq!(p.flags[i], o.flags[k]);
+        assert_eq!(p.warm_density[i], o.warm_density[k]);
+        assert_eq!(p.warm_divergence[i], o.warm_divergence[k]);
+        assert_eq!(p.rest_excess[i], o.rest_excess[k]);
     }
     // Sorted along the curve: Morton codes of consecutive particles never decrease.
     let again = morton_order(&p.position, 0.01);
