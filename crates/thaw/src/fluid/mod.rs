@@ -211,7 +211,7 @@ pub struct Fluid {
     /// `sum_b V_b v_b . grad W_kb`.
     bdiv: Vec<f64>,
     /// The previous step's pressure of each water particle as a coefficient of this step,
-    /// `dt p_k / rho_0`, m^2/s (for the moving bodies' hydrostatic correction).
+    /// `dt p_k / rho_0`, m^2/s (for the solids' hydrostatic correction, [`Fluid::hydrostatic`]).
     c_prev: Vec<f64>,
     /// Each water particle's [`Particles::rest_excess`] this step.
     excess: Vec<f64>,
