@@ -514,6 +514,13 @@ fn run(
         "simulated_seconds": sim.time,
         "thermal_seconds": sim.time * sim.scene.file.simulation.thermal_time_scale,
         "stage_seconds": stages,
+        "fluid_seconds": {
+            "gather": sim.fluid.times.neighbors,
+            "densities": sim.fluid.times.densities,
+            "forces": sim.fluid.times.forces,
+            "pressure": sim.fluid.times.pressure,
+            "integration": sim.fluid.times.integration,
+        },
         "fluid_steps": sim.solver_totals.fluid_steps,
         "density_iterations": sim.solver_totals.density_iterations,
         "divergence_iterations": sim.solver_totals.divergence_iterations,

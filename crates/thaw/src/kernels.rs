@@ -10,6 +10,9 @@ use std::f64::consts::PI;
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct CubicSpline {
     h: f64,
+    /// `1 / h`: the kernel multiplies rather than divides (divisions are the slow part of
+    /// its evaluation in the solver's loops).
+    inv_h: f64,
     k: f64,
     l: f64,
 }
@@ -19,6 +22,7 @@ impl CubicSpline {
     pub fn new(h: f64) -> CubicSpline {
         CubicSpline {
             h,
+            inv_h: 1.0 / h,
             k: 8.0 / (PI * h * h * h),
             l: 48.0 / (PI * h * h * h),
         }
@@ -32,7 +36,7 @@ impl CubicSpline {
     /// `W(r)`, 1/m^3.
     #[inline]
     pub fn w(&self, r: f64) -> f64 {
-        let q = r / self.h;
+        let q = r * self.inv_h;
         if q >= 1.0 {
             0.0
         } else if q <= 0.5 {
@@ -43,11 +47,34 @@ impl CubicSpline {
         }
     }
 
+    /// `(W(|r|), grad W(r))` at offset `r = x_i - x_j` with one square root: 1/m^3, 1/m^4.
+    #[inline]
+    pub fn w_grad(&self, r: DVec3) -> (f64, DVec3) {
+        let rl = r.length();
+        let q = rl * self.inv_h;
+        if q >= 1.0 {
+            return (0.0, DVec3::ZERO);
+        }
+        let (w, gq) = if q <= 0.5 {
+            (
+                self.k * (6.0 * q * q * (q - 1.0) + 1.0),
+                q * (3.0 * q - 2.0),
+            )
+        } else {
+            let a = 1.0 - q;
+            (self.k * 2.0 * a * a * a, -a * a)
+        };
+        if rl <= 1e-12 * self.h {
+            return (w, DVec3::ZERO);
+        }
+        (w, r * (self.l * self.inv_h * gq / rl))
+    }
+
     /// `grad W` at offset `r = x_i - x_j`, 1/m^4.
     #[inline]
     pub fn grad(&self, r: DVec3) -> DVec3 {
         let rl = r.length();
-        let q = rl / self.h;
+        let q = rl * self.inv_h;
         if q >= 1.0 || rl <= 1e-12 * self.h {
             return DVec3::ZERO;
         }
@@ -57,7 +84,7 @@ impl CubicSpline {
             let a = 1.0 - q;
             -a * a
         };
-        r * (self.l * gq / (rl * self.h))
+        r * (self.l * self.inv_h * gq / rl)
     }
 }
 

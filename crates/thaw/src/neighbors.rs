@@ -218,24 +218,76 @@ impl CellGrid {
     }
 
     /// Append to `out` every point `j != i` of the grid strictly closer than `sqrt(r2)` to
-    /// `p` (point `i` of the set), in the grid's order.
+    /// `p` (point `i` of the set): first, in the grid's order, those closer than
+    /// `sqrt(r2_in)` (`r2_in <= r2`), then the others in the grid's order. Returns how many
+    /// of the first kind there are. `scratch` is scratch.
     #[inline]
-    fn gather_within(&self, i: u32, p: DVec3, r2: f64, out: &mut Vec<u32>) {
-        let mut n = out.len();
+    fn gather_within(
+        &self,
+        i: u32,
+        p: DVec3,
+        r2_in: f64,
+        r2: f64,
+        out: &mut Vec<u32>,
+        scratch: &mut RowScratch,
+    ) -> usize {
+        let (outer, dist) = scratch;
+        // The runs of candidates (at most 5 x 5).
+        let mut runs = [(0usize, 0usize); 25];
+        let mut nruns = 0;
+        let mut total = 0;
         self.for_each_range(p, |s, e| {
-            // Branch-free: every candidate is written, and kept if it is a neighbour (the
-            // test is taken in a ragged pattern that branch prediction cannot follow).
-            if out.len() < n + (e - s) {
-                out.resize(n + (e - s), 0);
-            }
-            for (&j, q) in self.sorted[s..e].iter().zip(&self.sorted_points[s..e]) {
-                out[n] = j;
-                n += usize::from((q.distance_squared(p) < r2) & (j != i));
-            }
+            runs[nruns] = (s, e);
+            nruns += 1;
+            total += e - s;
         });
+        let start = out.len();
+        out.resize(start + total, 0);
+        let mut n = start;
+        // Branch-free: every candidate is written, and kept if it belongs (the test is
+        // taken in a ragged pattern that branch prediction cannot follow).
+        if r2_in >= r2 {
+            for &(s, e) in &runs[..nruns] {
+                for (&j, q) in self.sorted[s..e].iter().zip(&self.sorted_points[s..e]) {
+                    out[n] = j;
+                    n += usize::from((q.distance_squared(p) < r2) & (j != i));
+                }
+            }
+            out.truncate(n);
+            return n - start;
+        }
+        // With the distances of the kept ones, for the partition below.
+        dist.clear();
+        dist.resize(total, 0.0);
+        for &(s, e) in &runs[..nruns] {
+            for (&j, q) in self.sorted[s..e].iter().zip(&self.sorted_points[s..e]) {
+                let d2 = q.distance_squared(p);
+                out[n] = j;
+                dist[n - start] = d2;
+                n += usize::from((d2 < r2) & (j != i));
+            }
+        }
         out.truncate(n);
+        // Stable partition of the row, branch-free as above: those within the inner
+        // radius first.
+        outer.clear();
+        outer.resize(n - start, 0);
+        let (mut k, mut m) = (start, 0);
+        for e in start..n {
+            let j = out[e];
+            let near = dist[e - start] < r2_in;
+            out[k] = j;
+            outer[m] = j;
+            k += usize::from(near);
+            m += usize::from(!near);
+        }
+        out[k..n].copy_from_slice(&outer[..m]);
+        k - start
     }
 }
+
+/// Scratch of a row's partition: the outer neighbours and the candidates' distances.
+type RowScratch = (Vec<u32>, Vec<f64>);
 
 /// Particles per parallel task of [`NeighborList::rebuild`].
 const BUILD_BLOCK: usize = 256;
@@ -246,16 +298,23 @@ const BUILD_BLOCK: usize = 256;
 /// order, ascending index within a cell), whatever the number of threads.
 ///
 /// A list built with a radius larger than a consumer's (a Verlet skin, see
-/// [`crate::simulation`]) holds extra pairs; every consumer tests its own radius.
+/// [`crate::simulation`]) holds extra pairs; every consumer tests its own radius. Each row
+/// holds first the neighbours within an inner radius (the water's kernel support, where
+/// the heat's is larger), then the rest ([`NeighborList::within`]), so that a consumer of
+/// the shorter radius scans only its part.
 #[derive(Clone, Debug, Default)]
 pub struct NeighborList {
     /// Search radius, m.
     pub radius: f64,
+    /// Inner radius, m (at most `radius`).
+    pub inner_radius: f64,
     offsets: Vec<u32>,
+    /// Neighbours of each row within the inner radius (they come first).
+    inner: Vec<u32>,
     indices: Vec<u32>,
     /// Scratch reused by [`NeighborList::rebuild`].
     grid: CellGrid,
-    blocks: Vec<Vec<u32>>,
+    blocks: Vec<(Vec<u32>, RowScratch)>,
     counts: Vec<u32>,
 }
 
@@ -270,26 +329,39 @@ impl NeighborList {
     /// Rebuild for `points` and `radius`, reusing this list's buffers (no allocation once
     /// they have grown to size).
     pub fn rebuild(&mut self, points: &[DVec3], radius: f64) {
+        self.rebuild_split(points, radius, radius);
+    }
+
+    /// [`NeighborList::rebuild`] with each row's neighbours within `inner_radius` (at most
+    /// `radius`) first.
+    pub fn rebuild_split(&mut self, points: &[DVec3], radius: f64, inner_radius: f64) {
+        let inner_radius = inner_radius.min(radius);
         self.radius = radius;
+        self.inner_radius = inner_radius;
         self.grid.rebuild(points, radius, 2);
         let r2 = radius * radius;
+        let r2_in = inner_radius * inner_radius;
         let n = points.len();
         let nblocks = n.div_ceil(BUILD_BLOCK);
-        self.blocks.resize_with(nblocks, Vec::new);
+        self.blocks.resize_with(nblocks, Default::default);
         self.counts.clear();
         self.counts.resize(n, 0);
+        self.inner.clear();
+        self.inner.resize(n, 0);
         let grid = &self.grid;
         self.blocks
             .par_iter_mut()
             .zip(self.counts.par_chunks_mut(BUILD_BLOCK))
+            .zip(self.inner.par_chunks_mut(BUILD_BLOCK))
             .enumerate()
-            .for_each(|(b, (out, counts))| {
+            .for_each(|(b, (((out, scratch), counts), inner))| {
                 out.clear();
-                for (k, c) in counts.iter_mut().enumerate() {
+                for (k, (c, ci)) in counts.iter_mut().zip(inner.iter_mut()).enumerate() {
                     let i = b * BUILD_BLOCK + k;
                     let before = out.len();
-                    grid.gather_within(i as u32, points[i], r2, out);
+                    let m = grid.gather_within(i as u32, points[i], r2_in, r2, out, scratch);
                     *c = (out.len() - before) as u32;
+                    *ci = m as u32;
                 }
             });
         self.offsets.clear();
@@ -301,7 +373,7 @@ impl NeighborList {
             self.offsets.push(acc);
         }
         self.indices.clear();
-        for blk in &self.blocks {
+        for (blk, _) in &self.blocks {
             self.indices.extend_from_slice(blk);
         }
     }
@@ -310,6 +382,14 @@ impl NeighborList {
     #[inline]
     pub fn of(&self, i: usize) -> &[u32] {
         &self.indices[self.offsets[i] as usize..self.offsets[i + 1] as usize]
+    }
+
+    /// Neighbours of particle `i` within [`NeighborList::inner_radius`] (at the positions
+    /// the list was built from), the first of [`NeighborList::of`].
+    #[inline]
+    pub fn within(&self, i: usize) -> &[u32] {
+        let s = self.offsets[i] as usize;
+        &self.indices[s..s + self.inner[i] as usize]
     }
 
     /// Number of particles.

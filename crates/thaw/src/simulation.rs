@@ -11,13 +11,18 @@
 //! ([`crate::bodies`]): solids fall, collide, rest, float and split as they melt, pushed by
 //! the water's forces on their particles.
 //!
+//! The heat stage runs every [`HEAT_EVERY`] steps and in the step that ends at the
+//! caller's target time, over the time since its last run.
+//!
 //! Neighbours are a Verlet list (Verlet 1967): built with the search radius plus a skin,
 //! and rebuilt (with the Morton reordering) only once some particle has moved more than
 //! half the skin since the build, so the list still holds every pair within the search
 //! radius; each consumer tests its own radius. The skin is [`NEIGHBOR_SKIN`] spacings
 //! while particles move slowly enough for such a list to last [`SKIN_MIN_STEPS`] steps,
 //! and zero otherwise (fast water, where a list with a skin would be rebuilt almost every
-//! step anyway and only make every pass over it longer). The list is a function of the
+//! step anyway and only make every pass over it longer); a list without a skin holds only
+//! the water's support, and conduction gets its own list at each heat stage
+//! ([`Simulation::split_heat_list`]), and reorders every [`REORDER_EVERY`] steps. The list is a function of the
 //! positions it was built from, and those are part of a checkpoint ([`VerletState`]), so a
 //! resumed run has the same list and rebuilds exactly when the interrupted one would have. In a step after particles moved, only what depends on
 //! positions is updated (the heat model's exposed areas and rates); nothing is updated
@@ -163,10 +168,31 @@ pub struct Simulation {
     pub neighbor_builds: u64,
     /// True when positions changed after `particles.density` was computed.
     densities_stale: bool,
+    /// Pairs within the heat support at the last heat stage's positions, for conduction,
+    /// while the main list is built without a skin and so only to the water's support
+    /// ([`Simulation::split_heat_list`]); empty otherwise.
+    heat_neighbors: NeighborList,
+    /// True when positions changed after the heat model's exposed areas were computed.
+    heat_areas_stale: bool,
+    /// Mechanical time since the last heat stage, s: the next one covers it.
+    heat_pending: f64,
 }
+
+/// The heat stage runs every this many steps (and in every step that ends at the caller's
+/// target time, a frame), over the time since its last run, sub-stepped to its own
+/// stability limit: heat and phase change evolve far more slowly than the water, whose
+/// CFL step is typically 100 times shorter than the thermal limit. A particle's phase
+/// change (and its hand-over to the water) comes at most `HEAT_EVERY - 1` steps late;
+/// the energy it receives is the same.
+pub const HEAT_EVERY: u64 = 4;
 
 /// Verlet skin of the neighbour list while particles move slowly, in particle spacings.
 pub const NEIGHBOR_SKIN: f64 = 0.5;
+
+/// Steps between Morton reorderings while the list is rebuilt every step (no skin):
+/// measured on the reference dam break, reordering costs 1.5 ms a step, and particles that
+/// moved less than a spacing since are still nearly in order.
+pub const REORDER_EVERY: u64 = 8;
 
 /// A list with a skin is built only if, at the speed particles moved since the last
 /// build, it would last at least this many steps (measured on `ice-cube`: a build costs
@@ -456,6 +482,9 @@ impl Simulation {
             verlet: VerletState::default(),
             neighbor_builds: 0,
             densities_stale: true,
+            heat_neighbors: NeighborList::default(),
+            heat_areas_stale: false,
+            heat_pending: 0.0,
         };
         sim.update_neighbors();
         sim.update_densities();
@@ -469,9 +498,59 @@ impl Simulation {
         (s.heat_support * s.particle_spacing).max(self.density_kernel.support())
     }
 
-    /// Radius the neighbour list is built with, m: the search radius plus the skin.
+    /// Radius the neighbour list is built with, m: the search radius plus the skin, or,
+    /// for a list without a skin when the heat's support is the larger
+    /// ([`Simulation::split_heat_list`]), the water's and densities' kernel support.
     pub fn list_radius(&self) -> f64 {
-        self.search_radius() + self.verlet.skin
+        if self.split_heat_list() {
+            self.density_kernel.support()
+        } else {
+            self.search_radius() + self.verlet.skin
+        }
+    }
+
+    /// True when conduction has a list of its own: when the main list has no skin (fast
+    /// motion, rebuilt every step) and the heat's support is larger than the water's. Then
+    /// the list rebuilt every step holds only the water's pairs (a third of the heat's at
+    /// the default support of 3 spacings), and the heat's is built at each heat stage.
+    pub fn split_heat_list(&self) -> bool {
+        self.verlet.skin == 0.0 && self.search_radius() > self.density_kernel.support()
+    }
+
+    /// Bring what the heat stage reads up to the current positions (after
+    /// [`Simulation::update_neighbors`]): the exposed areas, and with a split list the
+    /// conduction list ([`Simulation::heat_neighbors`]). The heat stage does this itself.
+    pub fn update_heat_inputs(&mut self) {
+        if self.heat_areas_stale {
+            self.heat.moved(&self.particles, &self.neighbors);
+            self.heat_areas_stale = false;
+        }
+        if self.split_heat_list() {
+            self.heat_neighbors
+                .rebuild(&self.particles.position, self.search_radius());
+        }
+    }
+
+    /// Radius within which [`Simulation::neighbors`] holds every pair at the current
+    /// positions (after [`Simulation::update_neighbors`]), m: the search radius, or the
+    /// water's kernel support with a split list.
+    pub fn list_search_radius(&self) -> f64 {
+        if self.split_heat_list() {
+            self.density_kernel.support()
+        } else {
+            self.search_radius()
+        }
+    }
+
+    /// The list conduction uses: [`Simulation::neighbors`], or with a split list the one
+    /// built at the last heat stage (then it holds every pair within the heat support at
+    /// that stage's positions).
+    pub fn heat_neighbors(&self) -> &NeighborList {
+        if self.split_heat_list() {
+            &self.heat_neighbors
+        } else {
+            &self.neighbors
+        }
     }
 
     /// Neighbours stage (only when positions moved): rebuild the Verlet list, with the
@@ -515,14 +594,25 @@ impl Simulation {
                 0.0
             };
             self.verlet.built_at_step = self.steps;
-            let order = morton_order(&self.particles.position, self.list_radius());
-            if order.iter().enumerate().any(|(k, &i)| i as usize != k) {
-                self.particles.permute(&order);
+            // A list without a skin is rebuilt every step; particles drift out of Morton
+            // order only slowly, so such lists reorder every `REORDER_EVERY` steps.
+            let reorder =
+                !valid || self.verlet.skin > 0.0 || self.steps.is_multiple_of(REORDER_EVERY);
+            if reorder {
+                let order = morton_order(&self.particles.position, self.list_radius());
+                if order.iter().enumerate().any(|(k, &i)| i as usize != k) {
+                    self.particles.permute(&order);
+                }
             }
             self.verlet.reference.clone_from(&self.particles.position);
-            self.rebuild_neighbors_from_reference();
+            if reorder {
+                self.rebuild_neighbors_from_reference();
+            } else {
+                self.rebuild_list();
+                self.heat_areas_stale = true;
+            }
         } else {
-            self.heat.moved(&self.particles, &self.neighbors);
+            self.heat_areas_stale = true;
         }
         self.positions_changed = false;
         self.densities_stale = true;
@@ -533,10 +623,20 @@ impl Simulation {
     /// caches for the current positions. The list is a function of the reference positions
     /// and the skin alone, so this gives back the very list the run had (after a restore).
     fn rebuild_neighbors_from_reference(&mut self) {
-        let r = self.list_radius();
-        self.neighbors.rebuild(&self.verlet.reference, r);
-        self.neighbor_builds += 1;
+        self.rebuild_list();
         self.heat.refresh(&self.particles, &self.neighbors);
+        self.heat_areas_stale = false;
+    }
+
+    /// Build the neighbour list from the reference positions (the heat model's caches are
+    /// left alone: the particles kept their order).
+    fn rebuild_list(&mut self) {
+        let r = self.list_radius();
+        // The water's and the densities' kernel support (plus the skin) first in each row.
+        let inner = self.density_kernel.support() + self.verlet.skin;
+        self.neighbors
+            .rebuild_split(&self.verlet.reference, r, inner);
+        self.neighbor_builds += 1;
     }
 
     /// Compute [`Particles::density`] from the current positions now, whatever is stale
@@ -563,7 +663,7 @@ impl Simulation {
         p.density.par_iter_mut().enumerate().for_each(|(i, rho)| {
             let xi = position[i];
             let mut s = mass[i] * w.w(0.0);
-            for &j in nl.of(i) {
+            for &j in nl.within(i) {
                 let r2 = xi.distance_squared(position[j as usize]);
                 if r2 < h2 {
                     s += mass[j as usize] * w.w(r2.sqrt());
@@ -650,19 +750,38 @@ impl Simulation {
             self.update_densities();
         }
 
-        let t0 = Instant::now();
-        self.heat.update_rates(&self.particles, &self.neighbors);
-        let dt_th = self.check_time_step()?;
-        let n_sub = (dt / dt_th).ceil().max(1.0) as usize;
-        let sub = dt / n_sub as f64;
+        // Heat stage (every `HEAT_EVERY` steps and at the caller's target time), over the
+        // time since the last one, from the positions at this step's start.
+        self.heat_pending += dt;
         let mut changes = PhaseChanges::default();
-        for _ in 0..n_sub {
-            let c = self.heat.substep(&mut self.particles, &self.neighbors, sub);
-            changes.melted += c.melted;
-            changes.frozen += c.frozen;
+        let mut n_sub = 0;
+        if dt == max_dt || (self.steps + 1).is_multiple_of(HEAT_EVERY) {
+            let t0 = Instant::now();
+            let interval = std::mem::take(&mut self.heat_pending);
+            self.update_heat_inputs();
+            let split = self.split_heat_list();
+            let nl = if split {
+                &self.heat_neighbors
+            } else {
+                &self.neighbors
+            };
+            self.heat.update_rates(&self.particles, nl);
+            let dt_th = self.check_time_step()?;
+            n_sub = (interval / dt_th).ceil().max(1.0) as usize;
+            let sub = interval / n_sub as f64;
+            let nl = if split {
+                &self.heat_neighbors
+            } else {
+                &self.neighbors
+            };
+            for _ in 0..n_sub {
+                let c = self.heat.substep(&mut self.particles, nl, sub);
+                changes.melted += c.melted;
+                changes.frozen += c.frozen;
+            }
+            self.stage_times.add(Stage::Heat, t0);
+            self.check_thermal_state(sub, dt_th, changes)?;
         }
-        self.stage_times.add(Stage::Heat, t0);
-        self.check_thermal_state(sub, dt_th, changes)?;
 
         // Melting hand-over before the water moves: a particle that melted leaves its body
         // with the body's velocity at its place and joins this step's fluid solve with it
@@ -885,6 +1004,7 @@ impl Simulation {
             time: self.time,
             steps: self.steps,
             thermal_substeps: self.thermal_substeps,
+            heat_pending: self.heat_pending,
             heat_totals: self.heat.totals,
             fluid_dt_prev: self.fluid.dt_prev,
             fluid_max_acceleration: self.fluid.max_acceleration,
@@ -930,6 +1050,7 @@ impl Simulation {
             || p.body.iter().any(|&b| b >= 0 && b as usize >= bodies)
             || (state.verlet.reference.len() != n && !state.verlet.reference.is_empty())
             || !(state.verlet.skin >= 0.0 && state.verlet.skin.is_finite())
+            || !(state.heat_pending >= 0.0 && state.heat_pending.is_finite())
         {
             return Err(CheckpointError::Inconsistent(format!(
                 "it holds {n} particles (or arrays of other lengths), {} makes {}",
@@ -941,6 +1062,7 @@ impl Simulation {
         self.time = state.time;
         self.steps = state.steps;
         self.thermal_substeps = state.thermal_substeps;
+        self.heat_pending = state.heat_pending;
         self.heat.totals = state.heat_totals;
         self.fluid.dt_prev = state.fluid_dt_prev;
         self.fluid.max_acceleration = state.fluid_max_acceleration;

@@ -20,6 +20,10 @@ use glam::DVec3;
 /// Layers of wall particles: enough to fill a kernel support of `2 d`.
 pub const WALL_LAYERS: i64 = 2;
 
+/// Largest search radius of [`Walls::for_each_near`], in spacings (the water's kernel
+/// support is 2).
+const MAX_REACH: i64 = 3;
+
 /// The volume every boundary particle (wall or solid) has for the water, m^3: `d^3`.
 pub fn boundary_volume(spacing: f64) -> f64 {
     spacing * spacing * spacing
@@ -78,6 +82,11 @@ impl Walls {
         let d = self.spacing;
         let r2 = radius * radius;
         let reach = (radius / d).ceil() as i64;
+        assert!(
+            reach <= MAX_REACH,
+            "wall search radius {radius} m beyond {MAX_REACH} spacings"
+        );
+        let wall = WALL_LAYERS as f64 * d;
         if let Some(c) = self.container {
             let m = WALL_LAYERS as f64 * d + radius;
             let near_box = x.x > c.min.x - m
@@ -93,13 +102,35 @@ impl Walls {
                 && x.z < c.max.z - radius
                 && x.y > c.min.y + radius;
             if near_box && !inner {
+                // `is_wall` is a test per axis (inside the band and not inside the box), so
+                // the 5^3 lattice points around `x` are tested from per-axis tables.
                 let k = (x / d).floor();
-                for i in -reach..=reach {
-                    for j in -reach..=reach {
-                        for l in -reach..=reach {
-                            let p = (k + DVec3::new(i as f64, j as f64, l as f64) + 0.5) * d;
-                            let r = x - p;
-                            if r.length_squared() < r2 && self.is_wall(p) {
+                let span = (2 * reach + 1) as usize;
+                let mut off = [[0.0; 2 * MAX_REACH as usize + 1]; 3];
+                let mut band = [[false; 2 * MAX_REACH as usize + 1]; 3];
+                let mut inside = [[false; 2 * MAX_REACH as usize + 1]; 3];
+                for a in 0..3 {
+                    for (t, o) in (-reach..=reach).enumerate() {
+                        let q = (k[a] + o as f64 + 0.5) * d;
+                        off[a][t] = x[a] - q;
+                        let top = if a == 1 { c.max[a] } else { c.max[a] + wall };
+                        band[a][t] = q > c.min[a] - wall && q < top;
+                        inside[a][t] = q > c.min[a] && (a == 1 || q < c.max[a]);
+                    }
+                }
+                for i in 0..span {
+                    if !band[0][i] {
+                        continue;
+                    }
+                    for j in 0..span {
+                        let rxy = off[0][i] * off[0][i] + off[1][j] * off[1][j];
+                        if !band[1][j] || rxy >= r2 {
+                            continue;
+                        }
+                        let in_xy = inside[0][i] && inside[1][j];
+                        for l in 0..span {
+                            let r = DVec3::new(off[0][i], off[1][j], off[2][l]);
+                            if band[2][l] && !(in_xy && inside[2][l]) && r.length_squared() < r2 {
                                 f(r);
                             }
                         }

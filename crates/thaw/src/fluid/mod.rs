@@ -45,6 +45,7 @@
 
 pub mod boundary;
 pub mod forces;
+mod pairs;
 
 use crate::geometry::Aabb;
 use crate::kernels::CubicSpline;
@@ -56,6 +57,7 @@ use crate::sum::deterministic_sum;
 use boundary::{Walls, boundary_volume};
 use forces::{AdhesionKernel, CohesionKernel, InterfacialWeight};
 use glam::DVec3;
+use pairs::{Rows3, SolidPair, WaterPair};
 use rayon::prelude::*;
 use std::time::Instant;
 
@@ -138,38 +140,11 @@ pub struct FluidTimes {
     pub integration: f64,
 }
 
-/// Compressed neighbour lists with one cached value per pair.
+/// Scratch of [`Fluid::solve`]: each iteration's coefficients and errors.
 #[derive(Clone, Debug, Default)]
-struct PairList<T> {
-    offset: Vec<u32>,
-    index: Vec<u32>,
-    value: Vec<T>,
-}
-
-impl<T: Copy + Send + Sync> PairList<T> {
-    fn fill(&mut self, rows: Vec<Vec<(u32, T)>>) {
-        self.offset.clear();
-        self.index.clear();
-        self.value.clear();
-        self.offset.push(0);
-        for row in rows {
-            for (j, v) in row {
-                self.index.push(j);
-                self.value.push(v);
-            }
-            self.offset.push(self.index.len() as u32);
-        }
-    }
-
-    #[inline]
-    fn range(&self, k: usize) -> std::ops::Range<usize> {
-        self.offset[k] as usize..self.offset[k + 1] as usize
-    }
-
-    #[inline]
-    fn count(&self, k: usize) -> usize {
-        (self.offset[k + 1] - self.offset[k]) as usize
-    }
+struct SolveScratch {
+    c: Vec<f64>,
+    err: Vec<f64>,
 }
 
 /// The water solver and its per-step data.
@@ -191,12 +166,10 @@ pub struct Fluid {
     water: Vec<u32>,
     /// Particle index -> local water index, `u32::MAX` for solids.
     local: Vec<u32>,
-    /// Water neighbours (local indices) with `V_j grad W_kj`.
-    pairs: PairList<DVec3>,
-    /// Solid neighbours (particle indices) with `grad W_kb` (times nothing: `V_b = d^3`).
-    solid_pairs: PairList<DVec3>,
-    /// Wall neighbours with the offset `x_k - x_b` (the index is unused).
-    wall_pairs: PairList<DVec3>,
+    /// Each water particle's neighbours: `a`, water (local indices) with `V_j grad W_kj`;
+    /// `b`, solids (particle indices) with `grad W_kb` (times nothing: `V_b = d^3`); `c`,
+    /// walls, the offsets `x_k - x_b`.
+    rows: Rows3<WaterPair, SolidPair, DVec3>,
     x: Vec<DVec3>,
     v: Vec<DVec3>,
     vol: Vec<f64>,
@@ -215,6 +188,8 @@ pub struct Fluid {
     c_prev: Vec<f64>,
     /// Each water particle's [`Particles::rest_excess`] this step.
     excess: Vec<f64>,
+    /// Scratch of the solves.
+    work: SolveScratch,
     /// Step length of the previous fluid step, s (warm starts scale by `dt / dt_prev`).
     pub dt_prev: f64,
     /// Largest non-pressure acceleration of a water particle in the last step, m/s^2.
@@ -257,9 +232,7 @@ impl Fluid {
             walls,
             water: Vec::new(),
             local: Vec::new(),
-            pairs: PairList::default(),
-            solid_pairs: PairList::default(),
-            wall_pairs: PairList::default(),
+            rows: Rows3::default(),
             x: Vec::new(),
             v: Vec::new(),
             vol: Vec::new(),
@@ -270,6 +243,7 @@ impl Fluid {
             bgrad_p: Vec::new(),
             c_prev: Vec::new(),
             excess: Vec::new(),
+            work: SolveScratch::default(),
             bdiv: Vec::new(),
             dt_prev: 0.0,
             max_acceleration: 0.0,
@@ -329,7 +303,7 @@ impl Fluid {
     }
 
     /// Gather this step's water, solid and wall neighbours and cache the kernel gradients.
-    /// `nl` must hold every pair within at least the kernel support.
+    /// `nl.within` must hold every pair within at least the kernel support.
     fn gather(&mut self, p: &Particles, nl: &NeighborList) {
         let h = self.kernel.support();
         let h2 = h * h;
@@ -356,42 +330,31 @@ impl Fluid {
         self.v
             .extend(self.water.iter().map(|&i| p.velocity[i as usize]));
 
-        let (water, local, vol) = (&self.water, &self.local, &self.vol);
-        type Rows = (Vec<(u32, DVec3)>, Vec<(u32, DVec3)>, Vec<(u32, DVec3)>);
-        let rows: Vec<Rows> = water
-            .par_iter()
-            .map(|&i| {
-                let xi = p.position[i as usize];
-                let mut f = Vec::new();
-                let mut s = Vec::new();
-                for &j in nl.of(i as usize) {
-                    let r = xi - p.position[j as usize];
-                    if r.length_squared() >= h2 {
-                        continue;
-                    }
-                    let l = local[j as usize];
-                    if l != u32::MAX {
-                        f.push((l, w.grad(r) * vol[l as usize]));
-                    } else {
-                        s.push((j, w.grad(r)));
-                    }
+        let (local, vol, walls) = (&self.local, &self.vol, &self.walls);
+        let x = &self.x;
+        let water = &self.water;
+        self.rows.build(water.len(), |k, fr, sr, wr| {
+            let (xi, i) = (x[k], water[k] as usize);
+            for &j in nl.within(i) {
+                let r = xi - p.position[j as usize];
+                if r.length_squared() >= h2 {
+                    continue;
                 }
-                let mut b = Vec::new();
-                self.walls.for_each_near(xi, h, |r| b.push((0, r)));
-                (f, s, b)
-            })
-            .collect();
-        let mut fr = Vec::with_capacity(rows.len());
-        let mut sr = Vec::with_capacity(rows.len());
-        let mut br = Vec::with_capacity(rows.len());
-        for (f, s, b) in rows {
-            fr.push(f);
-            sr.push(s);
-            br.push(b);
-        }
-        self.pairs.fill(fr);
-        self.solid_pairs.fill(sr);
-        self.wall_pairs.fill(br);
+                let l = local[j as usize];
+                let (wk, g) = w.w_grad(r);
+                if l != u32::MAX {
+                    let vj = vol[l as usize];
+                    fr.push(WaterPair::new(l, vj * wk, g * vj));
+                } else {
+                    sr.push(SolidPair {
+                        b: j,
+                        w: wk as f32,
+                        g,
+                    });
+                }
+            }
+            walls.for_each_near(xi, h, |r| wr.push(r));
+        });
     }
 
     /// Densities `rho^`, DFSPH factors `alpha` and the boundary sums of each water particle.
@@ -403,14 +366,13 @@ impl Fluid {
         let rows: Vec<(f64, f64, DVec3, DVec3, f64)> = (0..n)
             .into_par_iter()
             .map(|k| {
-                let xk = self.x[k];
                 let mut rho = self.vol[k] * w.w(0.0);
                 let mut g = DVec3::ZERO;
                 let mut s2 = 0.0;
-                for e in self.pairs.range(k) {
-                    let j = self.pairs.index[e] as usize;
-                    rho += self.vol[j] * w.w(xk.distance(self.x[j]));
-                    let gv = self.pairs.value[e];
+                for q in self.rows.a.row(k) {
+                    let j = q.j as usize;
+                    rho += q.w();
+                    let gv = q.grad();
                     g += gv;
                     s2 += gv.length_squared() / self.vol[j];
                 }
@@ -418,17 +380,16 @@ impl Fluid {
                 let mut bgp = DVec3::ZERO;
                 let mut bd = 0.0;
                 let mut sb2 = 0.0;
-                for e in self.solid_pairs.range(k) {
-                    let b = self.solid_pairs.index[e] as usize;
-                    rho += vb * w.w(xk.distance(p.position[b]));
-                    let gv = self.solid_pairs.value[e] * vb;
+                for q in self.rows.b.row(k) {
+                    let b = q.b as usize;
+                    rho += vb * f64::from(q.w);
+                    let gv = q.g * vb;
                     bg += gv;
                     bgp += gv * SOLID_BOUNDARY_PRESSURE;
                     sb2 += gv.length_squared() / vb;
                     bd += p.velocity[b].dot(gv);
                 }
-                for e in self.wall_pairs.range(k) {
-                    let r = self.wall_pairs.value[e];
+                for &r in self.rows.c.row(k) {
                     rho += vb * w.w(r.length());
                     let gv = w.grad(r) * vb;
                     bg += gv;
@@ -468,36 +429,33 @@ impl Fluid {
     #[inline]
     fn divergence(&self, k: usize, v: &[DVec3]) -> f64 {
         let mut div = v[k].dot(self.bgrad[k]) - self.bdiv[k];
-        for e in self.pairs.range(k) {
-            let j = self.pairs.index[e] as usize;
-            div += (v[k] - v[j]).dot(self.pairs.value[e]);
+        let vk = v[k];
+        for q in self.rows.a.row(k) {
+            div += (vk - v[q.j as usize]).dot(q.grad());
         }
         div
     }
 
-    /// Apply coefficients `c`: `dv_k = -sum_j V_j (c_k + c_j) grad W_kj - c_k sum_b V_b grad W_kb`.
-    fn apply(&self, v: &mut [DVec3], c: &[f64], scratch: &mut Vec<DVec3>) {
-        (0..v.len())
-            .into_par_iter()
-            .map(|k| {
-                let mut d = -self.bgrad_p[k] * c[k];
-                for e in self.pairs.range(k) {
-                    let j = self.pairs.index[e] as usize;
-                    d -= self.pairs.value[e] * (c[k] + c[j]);
-                }
-                d
-            })
-            .collect_into_vec(scratch);
-        for (vk, d) in v.iter_mut().zip(scratch.iter()) {
-            *vk += *d;
-        }
+    /// Apply coefficients `c`, in place (the change of `v_k` depends on `c` alone):
+    /// `dv_k = -sum_j V_j (c_k + c_j) grad W_kj - c_k sum_b V_b grad W_kb`.
+    fn apply(&self, v: &mut [DVec3], c: &[f64]) {
+        v.par_iter_mut().enumerate().for_each(|(k, vk)| {
+            let ck = c[k];
+            let mut d = -self.bgrad_p[k] * ck;
+            for q in self.rows.a.row(k) {
+                d -= q.grad() * (ck + c[q.j as usize]);
+            }
+            *vk += d;
+        });
     }
 
     /// The Jacobi iteration shared by both solves. `coef(k, div_k)` returns particle `k`'s
     /// coefficient increment and error. `total` holds the warm start on entry and the
-    /// accumulated coefficients on return. Returns the iterations and the final mean error.
+    /// accumulated coefficients on return; `work` is scratch. Returns the iterations and
+    /// the final mean error.
     fn solve(
         &self,
+        work: &mut SolveScratch,
         v: &mut [DVec3],
         total: &mut [f64],
         coef: impl Fn(usize, f64) -> (f64, f64) + Sync,
@@ -505,29 +463,29 @@ impl Fluid {
         min_iterations: u32,
     ) -> (u32, f64) {
         let n = v.len();
-        let mut scratch = Vec::with_capacity(n);
         if total.iter().any(|&c| c != 0.0) {
-            self.apply(v, total, &mut scratch);
+            self.apply(v, total);
         }
-        let mut step: Vec<(f64, f64)> = Vec::with_capacity(n);
-        let mut c: Vec<f64> = vec![0.0; n];
+        let SolveScratch { c, err } = work;
+        c.clear();
+        c.resize(n, 0.0);
+        err.clear();
+        err.resize(n, 0.0);
         let mut iters = 0;
         loop {
-            (0..n)
-                .into_par_iter()
-                .map(|k| coef(k, self.divergence(k, v)))
-                .collect_into_vec(&mut step);
-            let err = deterministic_sum(n, |k| step[k].1) / n as f64;
-            if (err <= tolerance && iters >= min_iterations) || iters >= self.spec.max_iterations {
-                return (iters, err);
+            c.par_iter_mut()
+                .zip(err.par_iter_mut())
+                .enumerate()
+                .for_each(|(k, (ck, ek))| (*ck, *ek) = coef(k, self.divergence(k, v)));
+            let mean = deterministic_sum(n, |k| err[k]) / n as f64;
+            if (mean <= tolerance && iters >= min_iterations) || iters >= self.spec.max_iterations {
+                return (iters, mean);
             }
-            for (ck, s) in c.iter_mut().zip(&step) {
-                *ck = s.0;
-            }
-            self.apply(v, &c, &mut scratch);
-            for (t, ci) in total.iter_mut().zip(&c) {
-                *t += ci;
-            }
+            self.apply(v, c);
+            total
+                .par_iter_mut()
+                .zip(c.par_iter())
+                .for_each(|(t, ci)| *t += ci);
             iters += 1;
         }
     }
@@ -561,8 +519,8 @@ impl Fluid {
                 .into_par_iter()
                 .map(|k| {
                     let mut s = DVec3::ZERO;
-                    for e in self.pairs.range(k) {
-                        s += self.pairs.value[e];
+                    for q in self.rows.a.row(k) {
+                        s += q.grad();
                     }
                     -h * s
                 })
@@ -576,11 +534,11 @@ impl Fluid {
                 let (xk, vk, mk) = (self.x[k], self.v[k], self.mass[k]);
                 let mut visc = DVec3::ZERO;
                 let mut f = DVec3::ZERO;
-                for e in self.pairs.range(k) {
-                    let j = self.pairs.index[e] as usize;
+                for q in self.rows.a.row(k) {
+                    let j = q.j as usize;
                     let r = xk - self.x[j];
                     let r2 = r.length_squared();
-                    visc += self.pairs.value[e] * ((vk - self.v[j]).dot(r) / (r2 + reg));
+                    visc += q.grad() * ((vk - self.v[j]).dot(r) / (r2 + reg));
                     if gamma != 0.0 && r2 > 0.0 {
                         let rl = r2.sqrt();
                         let kij = 2.0 / (self.rho[k] + self.rho[j]);
@@ -594,23 +552,21 @@ impl Fluid {
                 }
                 let mut fric = DVec3::ZERO;
                 let (mut wsum, mut wvel) = (0.0, DVec3::ZERO);
-                for e in self.solid_pairs.range(k) {
-                    let b = self.solid_pairs.index[e] as usize;
+                for q in self.rows.b.row(k) {
+                    let b = q.b as usize;
                     let r = xk - p.position[b];
                     let r2 = r.length_squared();
-                    let wb = vb * w.w(r2.sqrt());
+                    let wb = vb * f64::from(q.w);
                     wsum += wb;
                     wvel += p.velocity[b] * wb;
-                    fric +=
-                        self.solid_pairs.value[e] * (vb * (vk - p.velocity[b]).dot(r) / (r2 + reg));
+                    fric += q.g * (vb * (vk - p.velocity[b]).dot(r) / (r2 + reg));
                     f += self.boundary_pull(r, r2, mk, beta, vb, rho0);
                     if kice != 0.0 && p.phase[b].melts() {
                         f -= r * (kice * self.interfacial.w(r2));
                     }
-                    f -= self.solid_pairs.value[e] * (mk * vb * self.hydrostatic(p, k, b) / dt);
+                    f -= q.g * (mk * vb * self.hydrostatic(p, k, b) / dt);
                 }
-                for e in self.wall_pairs.range(k) {
-                    let r = self.wall_pairs.value[e];
+                for &r in self.rows.c.row(k) {
                     let r2 = r.length_squared();
                     wsum += vb * w.w(r2.sqrt());
                     fric += w.grad(r) * (vb * vk.dot(r) / (r2 + reg));
@@ -720,7 +676,7 @@ impl Fluid {
         let t0 = Instant::now();
         let ok: Vec<bool> = (0..n)
             .map(|k| {
-                self.pairs.count(k) + self.solid_pairs.count(k) + self.wall_pairs.count(k)
+                self.rows.a.count(k) + self.rows.b.count(k) + self.rows.c.count(k)
                     >= MIN_NEIGHBORS_FOR_DIVERGENCE
             })
             .collect();
@@ -736,7 +692,9 @@ impl Fluid {
                 }
             })
             .collect();
+        let mut work = std::mem::take(&mut self.work);
         let (div_iters, _) = self.solve(
+            &mut work,
             &mut v,
             &mut div_c,
             |k, div| {
@@ -762,16 +720,13 @@ impl Fluid {
         }
         if self.spec.xsph > 0.0 {
             let eps = self.spec.xsph;
-            let w = self.kernel;
             let smoothed: Vec<DVec3> = (0..n)
                 .into_par_iter()
                 .map(|k| {
                     let mut dv = DVec3::ZERO;
-                    for e in self.pairs.range(k) {
-                        let j = self.pairs.index[e] as usize;
-                        let wkj = w.w(self.x[k].distance(self.x[j]));
-                        dv +=
-                            (v[j] - v[k]) * (2.0 * self.vol[j] * wkj / (self.rho[k] + self.rho[j]));
+                    for q in self.rows.a.row(k) {
+                        let j = q.j as usize;
+                        dv += (v[j] - v[k]) * (2.0 * q.w() / (self.rho[k] + self.rho[j]));
                     }
                     v[k] + eps * dv
                 })
@@ -796,6 +751,7 @@ impl Fluid {
             .collect();
         let (rho, excess) = (&self.rho, &self.excess);
         let (den_iters, den_err) = self.solve(
+            &mut work,
             &mut v,
             &mut den_c,
             |k, div| {
@@ -805,6 +761,7 @@ impl Fluid {
             self.spec.max_density_error,
             MIN_DENSITY_ITERATIONS,
         );
+        self.work = work;
         self.times.pressure += t0.elapsed().as_secs_f64();
 
         // Reactions on the solids, integration, confinement.
@@ -815,9 +772,11 @@ impl Fluid {
             .into_par_iter()
             .map(|k| {
                 let g: DVec3 = self
-                    .wall_pairs
-                    .range(k)
-                    .map(|e| self.kernel.grad(self.wall_pairs.value[e]))
+                    .rows
+                    .c
+                    .row(k)
+                    .iter()
+                    .map(|&r| self.kernel.grad(r))
                     .sum();
                 g * (BOUNDARY_PRESSURE * self.mass[k] * vb * (div_c[k] + den_c[k]) / dt)
             })
@@ -873,8 +832,8 @@ impl Fluid {
         let me = &*self;
         // Only solids with water within the support feel it: those in the solid pairs.
         let mut touched = vec![false; p.len()];
-        for &b in &me.solid_pairs.index {
-            touched[b as usize] = true;
+        for q in me.rows.b.items() {
+            touched[q.b as usize] = true;
         }
         let mut out = Vec::with_capacity(p.len());
         (0..p.len())
@@ -885,7 +844,7 @@ impl Fluid {
                 }
                 let xb = p.position[b];
                 let mut f = DVec3::ZERO;
-                for &i in nl.of(b) {
+                for &i in nl.within(b) {
                     let k = local[i as usize];
                     if k == u32::MAX {
                         continue;

@@ -27,7 +27,7 @@ use std::path::{Path, PathBuf};
 /// File name of the checkpoint inside a run's output directory.
 pub const CHECKPOINT_FILE: &str = "checkpoint.bin";
 /// Version of the checkpoint layout; a different one is refused.
-pub const FORMAT_VERSION: u32 = 5;
+pub const FORMAT_VERSION: u32 = 6;
 const MAGIC: &[u8; 16] = b"THAW-CHECKPOINT\n";
 
 /// Everything a run needs to continue from a frame.
@@ -41,6 +41,8 @@ pub struct CheckpointState {
     pub steps: u64,
     /// Thermal sub-steps taken since t = 0.
     pub thermal_substeps: u64,
+    /// Mechanical time since the last heat stage, s (the next one covers it).
+    pub heat_pending: f64,
     /// Cumulative heat from air, ground and sources, J.
     pub heat_totals: HeatTotals,
     /// Length of the water's previous step, s (its warm starts scale by `dt / dt_prev`).

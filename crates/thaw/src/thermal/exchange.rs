@@ -54,8 +54,13 @@ pub fn exposed_areas_into(
         .enumerate()
         .for_each(|(i, (air, gr))| {
             let p = positions[i];
-            let n = neighbors
-                .of(i)
+            // The contact radius is inside the list's inner radius unless that is shorter.
+            let row = if neighbors.inner_radius * neighbors.inner_radius >= rc2 {
+                neighbors.within(i)
+            } else {
+                neighbors.of(i)
+            };
+            let n = row
                 .iter()
                 .filter(|&&j| positions[j as usize].distance_squared(p) < rc2)
                 .count();

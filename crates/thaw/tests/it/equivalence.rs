@@ -120,22 +120,35 @@ temperature = 293.15
 #[test]
 fn simulation_neighbors_hold_every_pair_within_the_search_radius() {
     let mut s = dam_break();
-    let r = s.search_radius();
+    let mut split = 0;
     for k in 0..120 {
         let dt = s.max_step();
         s.step(dt).unwrap();
         s.update_neighbors();
         if k % 10 == 9 {
-            let x = &s.particles.position;
+            let x = &s.particles.position.clone();
+            let r = s.list_search_radius();
             assert_eq!(
                 filtered(&s.neighbors, x, r),
                 brute_force_neighbors(x, r),
                 "after step {}",
                 k + 1
             );
+            // The conduction list, split off while the water moves fast, holds every pair
+            // within the heat support at the heat stage's positions.
+            s.update_heat_inputs();
+            let r = s.search_radius();
+            assert_eq!(
+                filtered(s.heat_neighbors(), x, r),
+                brute_force_neighbors(x, r),
+                "conduction list after step {}",
+                k + 1
+            );
+            split += usize::from(s.split_heat_list());
         }
     }
     println!("{} builds in {} steps", s.neighbor_builds, s.steps);
+    assert!(split > 0, "the lists were never split");
 }
 
 /// Water at rest in a container: the list with a skin is built a few times, not at every
@@ -255,6 +268,7 @@ temperature = 260.0
         s.step(dt).unwrap();
     }
     s.update_neighbors();
+    s.update_heat_inputs();
     let d = s.scene.file.simulation.particle_spacing;
     let support = s.heat.params.support;
     let lap = ViscosityLaplacian::new(support);
@@ -294,8 +308,9 @@ temperature = 260.0
 
     let dt = 1e-4;
     let mut q = p.clone();
-    s.heat.update_rates(&q, &s.neighbors);
-    s.heat.substep(&mut q, &s.neighbors, dt);
+    let nl = s.heat_neighbors().clone();
+    s.heat.update_rates(&q, &nl);
+    s.heat.substep(&mut q, &nl, dt);
     let sdt = s.heat.params.thermal_time_scale * dt;
     let scale = power.iter().map(|x| x.abs()).fold(0.0, f64::max);
     assert!(scale > 0.0, "no conduction at all");

@@ -1,0 +1,189 @@
+//! The water's per-step neighbour pairs: compressed rows with one cached value per pair,
+//! built in parallel by blocks of rows into buffers that are kept from step to step, so a
+//! step allocates nothing once they have grown.
+
+use glam::DVec3;
+use rayon::prelude::*;
+
+/// Rows per parallel task of [`Rows3::build`].
+const BLOCK: usize = 512;
+
+/// A water neighbour `j` (local index) of a water particle `k` with `V_j grad W_kj`, 1/m,
+/// and `V_j W_kj` (no unit), stored in single precision: 20 bytes a pair, one stream for
+/// the solver's loops. The
+/// rounding is symmetric (`grad W_jk = -grad W_kj` exactly, so the pair `(j, k)` stores
+/// the negated value scaled by `V_k`), which keeps the pressure forces between water
+/// particles equal and opposite; its relative size, 6e-8, is far below every tolerance.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[repr(C)]
+pub struct WaterPair {
+    /// Local water index of the neighbour.
+    pub j: u32,
+    g: [f32; 3],
+    w: f32,
+}
+
+impl WaterPair {
+    /// The pair with neighbour `j`, `V_j W_kj = w` and `V_j grad W_kj = g`.
+    #[inline]
+    pub fn new(j: u32, w: f64, g: DVec3) -> WaterPair {
+        WaterPair {
+            j,
+            g: [g.x as f32, g.y as f32, g.z as f32],
+            w: w as f32,
+        }
+    }
+
+    /// `V_j W_kj`.
+    #[inline]
+    pub fn w(&self) -> f64 {
+        f64::from(self.w)
+    }
+
+    /// `V_j grad W_kj`, 1/m.
+    #[inline]
+    pub fn grad(&self) -> DVec3 {
+        DVec3::new(
+            f64::from(self.g[0]),
+            f64::from(self.g[1]),
+            f64::from(self.g[2]),
+        )
+    }
+}
+
+/// A solid neighbour `b` (particle index) of a water particle with `W_kb` (1/m^3, single
+/// precision) and `grad W_kb` (1/m^4, double precision: the bodies' buoyancy is a small
+/// difference of these).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct SolidPair {
+    /// Particle index of the solid.
+    pub b: u32,
+    /// `W_kb`, 1/m^3.
+    pub w: f32,
+    /// `grad W_kb`, 1/m^4.
+    pub g: DVec3,
+}
+
+/// Rows of values, stored by blocks of [`BLOCK`] consecutive rows: row `k` is
+/// `blocks[k / BLOCK][start..start + len]` with `(start, len) = span[k]`.
+#[derive(Clone, Debug, Default)]
+pub struct PairList<T> {
+    blocks: Vec<Vec<T>>,
+    span: Vec<(u32, u32)>,
+}
+
+impl<T> PairList<T> {
+    /// Row `k`.
+    #[inline]
+    pub fn row(&self, k: usize) -> &[T] {
+        let (s, l) = self.span[k];
+        &self.blocks[k / BLOCK][s as usize..(s + l) as usize]
+    }
+
+    /// Length of row `k`.
+    #[inline]
+    pub fn count(&self, k: usize) -> usize {
+        self.span[k].1 as usize
+    }
+
+    /// Every row's items, in row order.
+    pub fn items(&self) -> impl Iterator<Item = &T> {
+        self.blocks.iter().flatten()
+    }
+}
+
+/// Three row lists built together (the water's water, solid and wall neighbours).
+#[derive(Clone, Debug, Default)]
+pub struct Rows3<A, B, C> {
+    pub a: PairList<A>,
+    pub b: PairList<B>,
+    pub c: PairList<C>,
+}
+
+impl<A, B, C> Rows3<A, B, C>
+where
+    A: Send + Sync,
+    B: Send + Sync,
+    C: Send + Sync,
+{
+    /// Rebuild `n` rows: `fill(k, a, b, c)` pushes row `k`'s items onto the three lists.
+    /// Blocks of rows are filled in parallel into buffers kept from the last build; the
+    /// result does not depend on the number of threads.
+    pub fn build(
+        &mut self,
+        n: usize,
+        fill: impl Fn(usize, &mut Vec<A>, &mut Vec<B>, &mut Vec<C>) + Sync,
+    ) {
+        let nblocks = n.div_ceil(BLOCK);
+        for list in [&mut self.a.span, &mut self.b.span, &mut self.c.span] {
+            list.clear();
+            list.resize(n, (0, 0));
+        }
+        self.a.blocks.resize_with(nblocks, Vec::new);
+        self.b.blocks.resize_with(nblocks, Vec::new);
+        self.c.blocks.resize_with(nblocks, Vec::new);
+        let spans = self
+            .a
+            .span
+            .par_chunks_mut(BLOCK)
+            .zip(self.b.span.par_chunks_mut(BLOCK))
+            .zip(self.c.span.par_chunks_mut(BLOCK));
+        self.a
+            .blocks
+            .par_iter_mut()
+            .zip(self.b.blocks.par_iter_mut())
+            .zip(self.c.blocks.par_iter_mut())
+            .zip(spans)
+            .enumerate()
+            .for_each(|(blk, (((va, vb), vc), ((sa, sb), sc)))| {
+                va.clear();
+                vb.clear();
+                vc.clear();
+                for r in 0..sa.len() {
+                    let (a0, b0, c0) = (va.len(), vb.len(), vc.len());
+                    fill(blk * BLOCK + r, va, vb, vc);
+                    sa[r] = (a0 as u32, (va.len() - a0) as u32);
+                    sb[r] = (b0 as u32, (vb.len() - b0) as u32);
+                    sc[r] = (c0 as u32, (vc.len() - c0) as u32);
+                }
+            });
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rows_hold_what_fill_wrote() {
+        let mut r: Rows3<u32, u64, u8> = Rows3::default();
+        for n in [0, 1, 7, 2 * BLOCK + 3] {
+            r.build(n, |k, a, b, c| {
+                a.extend((0..k % 3).map(|e| (k * 10 + e) as u32));
+                b.extend(std::iter::repeat_n(k as u64, k % 5));
+                c.extend(std::iter::repeat_n(1, k % 2));
+            });
+            for k in 0..n {
+                let want: Vec<u32> = (0..k % 3).map(|e| (k * 10 + e) as u32).collect();
+                assert_eq!(r.a.row(k), want.as_slice());
+                assert_eq!(r.b.row(k), vec![k as u64; k % 5].as_slice());
+                assert_eq!(r.c.count(k), k % 2);
+            }
+            let all: Vec<u64> = r.b.items().copied().collect();
+            let want: Vec<u64> = (0..n)
+                .flat_map(|k| std::iter::repeat_n(k as u64, k % 5))
+                .collect();
+            assert_eq!(all, want);
+        }
+    }
+
+    #[test]
+    fn water_pair_negation_is_exact() {
+        let g = DVec3::new(0.123456789, -7.5e3, 1.0 / 3.0);
+        assert_eq!(
+            WaterPair::new(0, 1.0, -g).grad(),
+            -WaterPair::new(0, 1.0, g).grad()
+        );
+        assert!((WaterPair::new(0, 1.0, g).grad() - g).length() <= 1e-7 * g.length());
+    }
+}
