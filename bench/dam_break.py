@@ -145,8 +145,11 @@ def sph_scene(edge, duration):
             "simulationMethod": 4,
             "gravitation": [0, -9.81, 0],
             "timeStepSize": 0.001,
+            # SPlisHSPlasH's CFL step is cflFactor * 0.4 * (2 r) / v_max, thaw's
+            # cfl_factor * d / v_max with cfl_factor = 0.4 and d = 2 r: a cflFactor of 1 is
+            # the same condition (its default, 0.5, takes steps half as long).
             "cflMethod": 1,
-            "cflFactor": 0.5,
+            "cflFactor": 1.0,
             "cflMaxTimeStepSize": 0.005,
             "maxIterations": 100,
             "maxError": 0.05,

@@ -333,7 +333,7 @@ impl Fluid {
         let (local, vol, walls) = (&self.local, &self.vol, &self.walls);
         let x = &self.x;
         let water = &self.water;
-        self.rows.build(water.len(), |k, fr, sr, wr| {
+        self.rows.build(water.len(), |k, fr, fw, sr, wr| {
             let (xi, i) = (x[k], water[k] as usize);
             for &j in nl.within(i) {
                 let r = xi - p.position[j as usize];
@@ -344,7 +344,8 @@ impl Fluid {
                 let (wk, g) = w.w_grad(r);
                 if l != u32::MAX {
                     let vj = vol[l as usize];
-                    fr.push(WaterPair::new(l, vj * wk, g * vj));
+                    fr.push(WaterPair::new(l, g * vj));
+                    fw.push((vj * wk) as f32);
                 } else {
                     sr.push(SolidPair {
                         b: j,
@@ -369,9 +370,9 @@ impl Fluid {
                 let mut rho = self.vol[k] * w.w(0.0);
                 let mut g = DVec3::ZERO;
                 let mut s2 = 0.0;
-                for q in self.rows.a.row(k) {
+                for (q, &vw) in self.rows.a.row(k).iter().zip(self.rows.aw_row(k)) {
                     let j = q.j as usize;
-                    rho += q.w();
+                    rho += f64::from(vw);
                     let gv = q.grad();
                     g += gv;
                     s2 += gv.length_squared() / self.vol[j];
@@ -724,9 +725,9 @@ impl Fluid {
                 .into_par_iter()
                 .map(|k| {
                     let mut dv = DVec3::ZERO;
-                    for q in self.rows.a.row(k) {
+                    for (q, &vw) in self.rows.a.row(k).iter().zip(self.rows.aw_row(k)) {
                         let j = q.j as usize;
-                        dv += (v[j] - v[k]) * (2.0 * q.w() / (self.rho[k] + self.rho[j]));
+                        dv += (v[j] - v[k]) * (2.0 * f64::from(vw) / (self.rho[k] + self.rho[j]));
                     }
                     v[k] + eps * dv
                 })

@@ -9,8 +9,8 @@ use rayon::prelude::*;
 const BLOCK: usize = 512;
 
 /// A water neighbour `j` (local index) of a water particle `k` with `V_j grad W_kj`, 1/m,
-/// and `V_j W_kj` (no unit), stored in single precision: 20 bytes a pair, one stream for
-/// the solver's loops. The
+/// stored in single precision: 16 bytes a pair, one stream for the solver's loops (its
+/// companion `V_j W_kj` is kept apart, [`Rows3::aw_row`]). The
 /// rounding is symmetric (`grad W_jk = -grad W_kj` exactly, so the pair `(j, k)` stores
 /// the negated value scaled by `V_k`), which keeps the pressure forces between water
 /// particles equal and opposite; its relative size, 6e-8, is far below every tolerance.
@@ -20,24 +20,16 @@ pub struct WaterPair {
     /// Local water index of the neighbour.
     pub j: u32,
     g: [f32; 3],
-    w: f32,
 }
 
 impl WaterPair {
-    /// The pair with neighbour `j`, `V_j W_kj = w` and `V_j grad W_kj = g`.
+    /// The pair with neighbour `j` and `V_j grad W_kj = g`.
     #[inline]
-    pub fn new(j: u32, w: f64, g: DVec3) -> WaterPair {
+    pub fn new(j: u32, g: DVec3) -> WaterPair {
         WaterPair {
             j,
             g: [g.x as f32, g.y as f32, g.z as f32],
-            w: w as f32,
         }
-    }
-
-    /// `V_j W_kj`.
-    #[inline]
-    pub fn w(&self) -> f64 {
-        f64::from(self.w)
     }
 
     /// `V_j grad W_kj`, 1/m.
@@ -92,10 +84,12 @@ impl<T> PairList<T> {
     }
 }
 
-/// Three row lists built together (the water's water, solid and wall neighbours).
+/// Three row lists built together (the water's water, solid and wall neighbours), the
+/// first with a companion value per item kept apart (`aw`, read by fewer passes than `a`).
 #[derive(Clone, Debug, Default)]
 pub struct Rows3<A, B, C> {
     pub a: PairList<A>,
+    aw: Vec<Vec<f32>>,
     pub b: PairList<B>,
     pub c: PairList<C>,
 }
@@ -106,13 +100,21 @@ where
     B: Send + Sync,
     C: Send + Sync,
 {
-    /// Rebuild `n` rows: `fill(k, a, b, c)` pushes row `k`'s items onto the three lists.
+    /// The companions of row `k` of `a`.
+    #[inline]
+    pub fn aw_row(&self, k: usize) -> &[f32] {
+        let (s, l) = self.a.span[k];
+        &self.aw[k / BLOCK][s as usize..(s + l) as usize]
+    }
+
+    /// Rebuild `n` rows: `fill(k, a, aw, b, c)` pushes row `k`'s items onto the three
+    /// lists, and as many companions onto `aw` as items onto `a`.
     /// Blocks of rows are filled in parallel into buffers kept from the last build; the
     /// result does not depend on the number of threads.
     pub fn build(
         &mut self,
         n: usize,
-        fill: impl Fn(usize, &mut Vec<A>, &mut Vec<B>, &mut Vec<C>) + Sync,
+        fill: impl Fn(usize, &mut Vec<A>, &mut Vec<f32>, &mut Vec<B>, &mut Vec<C>) + Sync,
     ) {
         let nblocks = n.div_ceil(BLOCK);
         for list in [&mut self.a.span, &mut self.b.span, &mut self.c.span] {
@@ -120,6 +122,7 @@ where
             list.resize(n, (0, 0));
         }
         self.a.blocks.resize_with(nblocks, Vec::new);
+        self.aw.resize_with(nblocks, Vec::new);
         self.b.blocks.resize_with(nblocks, Vec::new);
         self.c.blocks.resize_with(nblocks, Vec::new);
         let spans = self
@@ -131,17 +134,20 @@ where
         self.a
             .blocks
             .par_iter_mut()
+            .zip(self.aw.par_iter_mut())
             .zip(self.b.blocks.par_iter_mut())
             .zip(self.c.blocks.par_iter_mut())
             .zip(spans)
             .enumerate()
-            .for_each(|(blk, (((va, vb), vc), ((sa, sb), sc)))| {
+            .for_each(|(blk, ((((va, vw), vb), vc), ((sa, sb), sc)))| {
                 va.clear();
+                vw.clear();
                 vb.clear();
                 vc.clear();
                 for r in 0..sa.len() {
                     let (a0, b0, c0) = (va.len(), vb.len(), vc.len());
-                    fill(blk * BLOCK + r, va, vb, vc);
+                    fill(blk * BLOCK + r, va, vw, vb, vc);
+                    debug_assert_eq!(va.len(), vw.len());
                     sa[r] = (a0 as u32, (va.len() - a0) as u32);
                     sb[r] = (b0 as u32, (vb.len() - b0) as u32);
                     sc[r] = (c0 as u32, (vc.len() - c0) as u32);
@@ -158,14 +164,17 @@ mod tests {
     fn rows_hold_what_fill_wrote() {
         let mut r: Rows3<u32, u64, u8> = Rows3::default();
         for n in [0, 1, 7, 2 * BLOCK + 3] {
-            r.build(n, |k, a, b, c| {
+            r.build(n, |k, a, aw, b, c| {
                 a.extend((0..k % 3).map(|e| (k * 10 + e) as u32));
+                aw.extend((0..k % 3).map(|e| e as f32));
                 b.extend(std::iter::repeat_n(k as u64, k % 5));
                 c.extend(std::iter::repeat_n(1, k % 2));
             });
             for k in 0..n {
                 let want: Vec<u32> = (0..k % 3).map(|e| (k * 10 + e) as u32).collect();
                 assert_eq!(r.a.row(k), want.as_slice());
+                let want: Vec<f32> = (0..k % 3).map(|e| e as f32).collect();
+                assert_eq!(r.aw_row(k), want.as_slice());
                 assert_eq!(r.b.row(k), vec![k as u64; k % 5].as_slice());
                 assert_eq!(r.c.count(k), k % 2);
             }
@@ -180,10 +189,7 @@ mod tests {
     #[test]
     fn water_pair_negation_is_exact() {
         let g = DVec3::new(0.123456789, -7.5e3, 1.0 / 3.0);
-        assert_eq!(
-            WaterPair::new(0, 1.0, -g).grad(),
-            -WaterPair::new(0, 1.0, g).grad()
-        );
-        assert!((WaterPair::new(0, 1.0, g).grad() - g).length() <= 1e-7 * g.length());
+        assert_eq!(WaterPair::new(0, -g).grad(), -WaterPair::new(0, g).grad());
+        assert!((WaterPair::new(0, g).grad() - g).length() <= 1e-7 * g.length());
     }
 }
