@@ -1,7 +1,7 @@
 //! Neighbour search: a uniform grid of cells of edge half the search radius, filled by
 //! counting sort, queried over the 5^3 cells around each particle (as 25 runs of adjacent
 //! cells along z), in parallel. Sparse sets hash the grid's columns instead of storing
-//! every cell. Neighbour lists are stored compressed (CSR).
+//! every cell. Neighbour lists are stored compressed, by blocks of rows as built.
 //! Rebuilding reuses every buffer. Also the
 //! Morton (Z-order) reordering that keeps particles that are close in space close in
 //! memory.
@@ -144,6 +144,14 @@ impl CellGrid {
         self.sorted_points
             .extend(self.sorted.iter().map(|&i| points[i as usize]));
         self.keys = keys;
+    }
+
+    /// Bytes the grid holds (capacity).
+    pub fn bytes(&self) -> usize {
+        4 * (self.start.capacity() + self.sorted.capacity() + self.keys.capacity())
+            + 8 * self.sorted_z.capacity()
+            + 12 * self.pairs.capacity()
+            + 24 * self.sorted_points.capacity()
     }
 
     /// True when the cells are kept in a hash table (sparse point sets) rather than a
@@ -293,8 +301,7 @@ type RowScratch = (Vec<u32>, Vec<f64>);
 const BUILD_BLOCK: usize = 256;
 
 /// Neighbour lists of every particle within a radius (the particle itself excluded),
-/// compressed: the neighbours of `i` are `indices[offsets[i]..offsets[i + 1]]`, in an
-/// order that is a function of the points the list was built from (grid cells in a fixed
+/// compressed ([`NeighborList::of`]), in an order that is a function of the points the list was built from (grid cells in a fixed
 /// order, ascending index within a cell), whatever the number of threads.
 ///
 /// A list built with a radius larger than a consumer's (a Verlet skin, see
@@ -308,14 +315,17 @@ pub struct NeighborList {
     pub radius: f64,
     /// Inner radius, m (at most `radius`).
     pub inner_radius: f64,
-    offsets: Vec<u32>,
+    /// Rows are stored by blocks of [`BUILD_BLOCK`] particles, as built (no copy into one
+    /// array, which would hold the list twice): row `i` is
+    /// `blocks[i / BUILD_BLOCK].0[start[i]..start[i] + counts[i]]`.
+    blocks: Vec<(Vec<u32>, RowScratch)>,
+    start: Vec<u32>,
+    counts: Vec<u32>,
     /// Neighbours of each row within the inner radius (they come first).
     inner: Vec<u32>,
-    indices: Vec<u32>,
+    total: usize,
     /// Scratch reused by [`NeighborList::rebuild`].
     grid: CellGrid,
-    blocks: Vec<(Vec<u32>, RowScratch)>,
-    counts: Vec<u32>,
 }
 
 impl NeighborList {
@@ -344,57 +354,50 @@ impl NeighborList {
         let n = points.len();
         let nblocks = n.div_ceil(BUILD_BLOCK);
         self.blocks.resize_with(nblocks, Default::default);
-        self.counts.clear();
-        self.counts.resize(n, 0);
-        self.inner.clear();
-        self.inner.resize(n, 0);
+        self.blocks.truncate(nblocks);
+        for v in [&mut self.start, &mut self.counts, &mut self.inner] {
+            v.clear();
+            v.resize(n, 0);
+        }
         let grid = &self.grid;
         self.blocks
             .par_iter_mut()
+            .zip(self.start.par_chunks_mut(BUILD_BLOCK))
             .zip(self.counts.par_chunks_mut(BUILD_BLOCK))
             .zip(self.inner.par_chunks_mut(BUILD_BLOCK))
             .enumerate()
-            .for_each(|(b, (((out, scratch), counts), inner))| {
+            .for_each(|(b, ((((out, scratch), start), counts), inner))| {
                 out.clear();
-                for (k, (c, ci)) in counts.iter_mut().zip(inner.iter_mut()).enumerate() {
+                for k in 0..counts.len() {
                     let i = b * BUILD_BLOCK + k;
                     let before = out.len();
                     let m = grid.gather_within(i as u32, points[i], r2_in, r2, out, scratch);
-                    *c = (out.len() - before) as u32;
-                    *ci = m as u32;
+                    start[k] = before as u32;
+                    counts[k] = (out.len() - before) as u32;
+                    inner[k] = m as u32;
                 }
             });
-        self.offsets.clear();
-        self.offsets.reserve(n + 1);
-        self.offsets.push(0);
-        let mut acc = 0u32;
-        for &c in &self.counts {
-            acc += c;
-            self.offsets.push(acc);
-        }
-        self.indices.clear();
-        for (blk, _) in &self.blocks {
-            self.indices.extend_from_slice(blk);
-        }
+        self.total = self.blocks.iter().map(|(b, _)| b.len()).sum();
     }
 
     /// Neighbours of particle `i`.
     #[inline]
     pub fn of(&self, i: usize) -> &[u32] {
-        &self.indices[self.offsets[i] as usize..self.offsets[i + 1] as usize]
+        let s = self.start[i] as usize;
+        &self.blocks[i / BUILD_BLOCK].0[s..s + self.counts[i] as usize]
     }
 
     /// Neighbours of particle `i` within [`NeighborList::inner_radius`] (at the positions
     /// the list was built from), the first of [`NeighborList::of`].
     #[inline]
     pub fn within(&self, i: usize) -> &[u32] {
-        let s = self.offsets[i] as usize;
-        &self.indices[s..s + self.inner[i] as usize]
+        let s = self.start[i] as usize;
+        &self.blocks[i / BUILD_BLOCK].0[s..s + self.inner[i] as usize]
     }
 
     /// Number of particles.
     pub fn len(&self) -> usize {
-        self.offsets.len().saturating_sub(1)
+        self.counts.len()
     }
 
     /// True for no particles.
@@ -404,7 +407,18 @@ impl NeighborList {
 
     /// Total number of (directed) neighbour entries.
     pub fn total(&self) -> usize {
-        self.indices.len()
+        self.total
+    }
+
+    /// Bytes the list holds (capacity, the search grid included), for memory accounting.
+    pub fn bytes(&self) -> usize {
+        let rows: usize = self
+            .blocks
+            .iter()
+            .map(|(b, (o, d))| 4 * (b.capacity() + o.capacity()) + 8 * d.capacity())
+            .sum();
+        rows + 4 * (self.start.capacity() + self.counts.capacity() + self.inner.capacity())
+            + self.grid.bytes()
     }
 }
 

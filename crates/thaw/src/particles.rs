@@ -60,6 +60,28 @@ pub struct Particles {
 }
 
 impl Particles {
+    /// Make room for `n` more particles in every array, exactly (a large scene's arrays are
+    /// not left up to twice their length by growing).
+    pub fn reserve_exact(&mut self, n: usize) {
+        self.position.reserve_exact(n);
+        self.velocity.reserve_exact(n);
+        self.mass.reserve_exact(n);
+        self.volume.reserve_exact(n);
+        self.density.reserve_exact(n);
+        self.enthalpy.reserve_exact(n);
+        self.temperature.reserve_exact(n);
+        self.beta.reserve_exact(n);
+        self.phase.reserve_exact(n);
+        self.snow_content.reserve_exact(n);
+        self.body.reserve_exact(n);
+        self.object.reserve_exact(n);
+        self.flags.reserve_exact(n);
+        self.id.reserve_exact(n);
+        self.warm_density.reserve_exact(n);
+        self.warm_divergence.reserve_exact(n);
+        self.rest_excess.reserve_exact(n);
+    }
+
     /// Number of particles.
     pub fn len(&self) -> usize {
         self.position.len()

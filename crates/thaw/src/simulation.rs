@@ -17,8 +17,10 @@
 //! Neighbours are a Verlet list (Verlet 1967): built with the search radius plus a skin,
 //! and rebuilt (with the Morton reordering) only once some particle has moved more than
 //! half the skin since the build, so the list still holds every pair within the search
-//! radius; each consumer tests its own radius. The skin is [`NEIGHBOR_SKIN`] spacings
-//! while particles move slowly enough for such a list to last [`SKIN_MIN_STEPS`] steps,
+//! radius; each consumer tests its own radius. The skin is sized to last
+//! [`SKIN_LIFETIME_STEPS`] steps at the speed particles moved since the last build, from
+//! [`NEIGHBOR_SKIN_MIN`] to [`NEIGHBOR_SKIN`] spacings, while particles move slowly enough
+//! for the largest to last [`SKIN_MIN_STEPS`] steps,
 //! and zero otherwise (fast water, where a list with a skin would be rebuilt almost every
 //! step anyway and only make every pass over it longer); a list without a skin holds only
 //! the water's support, and conduction gets its own list at each heat stage
@@ -36,7 +38,7 @@ use crate::geometry::{Shape, TriMesh, VoxelGrid, voxelize_scene};
 use crate::kernels::CubicSpline;
 use crate::materials::Phase;
 use crate::neighbors::{NeighborList, morton_order};
-use crate::output::checkpoint::{CheckpointError, CheckpointState, WriterState};
+use crate::output::checkpoint::{CheckpointError, CheckpointState, CheckpointView, WriterState};
 use crate::particles::{Particles, flags};
 use crate::scene::{Scene, ShapeKind};
 use crate::stats::FrameStats;
@@ -186,8 +188,20 @@ pub struct Simulation {
 /// the energy it receives is the same.
 pub const HEAT_EVERY: u64 = 4;
 
-/// Verlet skin of the neighbour list while particles move slowly, in particle spacings.
+/// Largest Verlet skin of the neighbour list, in particle spacings.
 pub const NEIGHBOR_SKIN: f64 = 0.5;
+
+/// Smallest Verlet skin, in particle spacings: that of a list built while nothing moves
+/// (the first build, solids at rest). Each 0.1 spacing of skin adds about 15 % to the
+/// list at the default heat support of 3 spacings (4 bytes a neighbour): a 0.5 spacing
+/// skin made the neighbour list 684 of a million-particle ice cube's 1,169 bytes a
+/// particle, 0.1 makes it 500.
+pub const NEIGHBOR_SKIN_MIN: f64 = 0.1;
+
+/// A list with a skin is sized to last this many steps at the speed particles moved
+/// since the last build (its half-skin covers that many steps of the fastest motion),
+/// between [`NEIGHBOR_SKIN_MIN`] and [`NEIGHBOR_SKIN`].
+pub const SKIN_LIFETIME_STEPS: f64 = 20.0;
 
 /// Steps between Morton reorderings while the list is rebuilt every step (no skin):
 /// measured on the reference dam break, reordering costs 1.5 ms a step, and particles that
@@ -412,6 +426,7 @@ impl Simulation {
 
         let n = vox.cells.len();
         let mut p = Particles::default();
+        p.reserve_exact(n);
         let mats = &scene.materials;
         for (k, (&cell, &obj)) in vox.cells.iter().zip(&vox.object).enumerate() {
             let o = &scene.file.objects[obj as usize];
@@ -450,6 +465,8 @@ impl Simulation {
             p.rest_excess.push(0.0);
         }
         debug_assert_eq!(p.len(), n);
+        let per_object = vox.per_object.clone();
+        drop(vox);
 
         let params = HeatParams::from_scene(&scene);
         let heat = HeatModel::new(params, scene.materials.clone());
@@ -466,7 +483,7 @@ impl Simulation {
             fluid,
             speed_bound,
             density_kernel: CubicSpline::new(2.0 * d),
-            per_object: vox.per_object.clone(),
+            per_object,
             scene,
             particles: p,
             neighbors: NeighborList::default(),
@@ -582,14 +599,16 @@ impl Simulation {
         let limit = 0.5 * v.skin * (1.0 - 1e-9);
         if moved2 > limit * limit {
             let d = self.scene.file.simulation.particle_spacing;
-            let skin = NEIGHBOR_SKIN * d;
             let per_step = if valid {
                 moved2.sqrt() / self.steps.saturating_sub(v.built_at_step).max(1) as f64
             } else {
                 0.0
             };
-            self.verlet.skin = if per_step * SKIN_MIN_STEPS <= 0.5 * skin {
-                skin
+            // Just enough skin to last `SKIN_LIFETIME_STEPS` at that speed; if even the
+            // largest lasts fewer than `SKIN_MIN_STEPS`, none.
+            let max = NEIGHBOR_SKIN * d;
+            self.verlet.skin = if per_step * SKIN_MIN_STEPS <= 0.5 * max {
+                (2.0 * per_step * SKIN_LIFETIME_STEPS).clamp(NEIGHBOR_SKIN_MIN * d, max)
             } else {
                 0.0
             };
@@ -998,6 +1017,24 @@ impl Simulation {
     }
 
     /// The state a checkpoint stores, with the writer's `writer` state.
+    /// The state a checkpoint holds, borrowed (see [`CheckpointView`]).
+    pub fn checkpoint_view<'a>(&'a self, writer: &'a WriterState) -> CheckpointView<'a> {
+        CheckpointView {
+            particles: &self.particles,
+            time: self.time,
+            steps: self.steps,
+            thermal_substeps: self.thermal_substeps,
+            heat_pending: self.heat_pending,
+            heat_totals: self.heat.totals,
+            fluid_dt_prev: self.fluid.dt_prev,
+            fluid_max_acceleration: self.fluid.max_acceleration,
+            bodies: self.bodies.state(),
+            verlet: &self.verlet,
+            writer,
+        }
+    }
+
+    /// The state a checkpoint holds, as an owned copy.
     pub fn checkpoint_state(&self, writer: WriterState) -> CheckpointState {
         CheckpointState {
             particles: self.particles.clone(),

@@ -93,14 +93,30 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), OutputError> {
 /// Write `bytes` to `path` atomically, taking the space from `space`. On any failure the
 /// temporary file is removed and nothing is left under `path` but what was there before.
 pub fn write_atomic_in(path: &Path, bytes: &[u8], space: &DiskSpace) -> Result<(), OutputError> {
+    write_atomic_with(path, space, |w| w.write_all(bytes))
+}
+
+/// [`write_atomic_in`] for contents that `write` produces into a (buffered) writer, so
+/// they need not be held in memory first.
+pub fn write_atomic_with(
+    path: &Path,
+    space: &DiskSpace,
+    write: impl FnOnce(&mut dyn Write) -> std::io::Result<()>,
+) -> Result<(), OutputError> {
     let tmp = temp_path(path);
     let result = (|| {
         let mut f = std::fs::File::create(&tmp)?;
-        Limited {
-            inner: &mut f,
-            space,
+        {
+            let mut w = std::io::BufWriter::with_capacity(
+                1 << 20,
+                Limited {
+                    inner: &mut f,
+                    space,
+                },
+            );
+            write(&mut w)?;
+            w.flush()?;
         }
-        .write_all(bytes)?;
         f.sync_all()?;
         drop(f);
         std::fs::rename(&tmp, path)

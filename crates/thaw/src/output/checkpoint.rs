@@ -58,6 +58,23 @@ pub struct CheckpointState {
     pub writer: WriterState,
 }
 
+/// [`CheckpointState`] borrowed from a running simulation, serialised exactly as it is
+/// (the same fields in the same order), so writing a checkpoint copies no particle array.
+#[derive(Serialize)]
+pub struct CheckpointView<'a> {
+    pub particles: &'a Particles,
+    pub time: f64,
+    pub steps: u64,
+    pub thermal_substeps: u64,
+    pub heat_pending: f64,
+    pub heat_totals: HeatTotals,
+    pub fluid_dt_prev: f64,
+    pub fluid_max_acceleration: f64,
+    pub bodies: &'a BodiesState,
+    pub verlet: &'a crate::simulation::VerletState,
+    pub writer: &'a WriterState,
+}
+
 /// What [`super::RunWriter`] has accumulated: frames written, the text of `stats.csv` and
 /// the entries of `particles.pvd`.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -125,19 +142,99 @@ pub fn scene_hash(scene: &Scene) -> u64 {
     fnv1a64(format!("thaw {}\n{text}", crate::VERSION).as_bytes())
 }
 
-/// Encode a checkpoint of `state` for `scene`.
-pub fn encode(scene: &Scene, state: &CheckpointState) -> Result<Vec<u8>, String> {
-    let payload = postcard::to_stdvec(state).map_err(|e| e.to_string())?;
+/// FNV-1a 64 and length of what is written into it.
+struct HashSink {
+    hash: u64,
+    len: u64,
+}
+
+impl std::io::Write for HashSink {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        for &b in buf {
+            self.hash ^= u64::from(b);
+            self.hash = self.hash.wrapping_mul(0x0000_0100_0000_01b3);
+        }
+        self.len += buf.len() as u64;
+        Ok(buf.len())
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        Ok(())
+    }
+}
+
+/// Write a checkpoint of `state` ([`CheckpointState`] or [`CheckpointView`]) for `scene`
+/// into `w`. The payload is serialised twice, once for its length and checksum (which
+/// come first) and once into `w`, so it is never held in memory.
+pub fn write_to<T: Serialize>(
+    scene: &Scene,
+    state: &T,
+    w: &mut dyn std::io::Write,
+) -> std::io::Result<()> {
+    let sink = HashSink {
+        hash: 0xcbf2_9ce4_8422_2325,
+        len: 0,
+    };
+    let sink = postcard::to_io(state, sink).map_err(std::io::Error::other)?;
     let version = format!("thaw {}", crate::VERSION);
-    let mut out = Vec::with_capacity(payload.len() + 64);
-    out.extend_from_slice(MAGIC);
-    out.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
-    out.extend_from_slice(&scene_hash(scene).to_le_bytes());
-    out.extend_from_slice(&(version.len() as u32).to_le_bytes());
-    out.extend_from_slice(version.as_bytes());
-    out.extend_from_slice(&(payload.len() as u64).to_le_bytes());
-    out.extend_from_slice(&fnv1a64(&payload).to_le_bytes());
-    out.extend_from_slice(&payload);
+    w.write_all(MAGIC)?;
+    w.write_all(&FORMAT_VERSION.to_le_bytes())?;
+    w.write_all(&scene_hash(scene).to_le_bytes())?;
+    w.write_all(&(version.len() as u32).to_le_bytes())?;
+    w.write_all(version.as_bytes())?;
+    w.write_all(&sink.len.to_le_bytes())?;
+    w.write_all(&sink.hash.to_le_bytes())?;
+    // postcard reports a failed write as its own error: keep the writer's (a full disk,
+    // say) to report instead.
+    let mut keep = KeepError {
+        inner: w,
+        error: None,
+    };
+    match postcard::to_io(state, &mut keep) {
+        Ok(_) => Ok(()),
+        Err(e) => Err(keep
+            .error
+            .take()
+            .unwrap_or_else(|| std::io::Error::other(e))),
+    }
+}
+
+/// A writer that remembers the first error of the one it wraps.
+struct KeepError<'a> {
+    inner: &'a mut dyn std::io::Write,
+    error: Option<std::io::Error>,
+}
+
+impl std::io::Write for KeepError<'_> {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        self.inner.write(buf).inspect_err(|e| {
+            if self.error.is_none() {
+                self.error = Some(std::io::Error::new(e.kind(), e.to_string()));
+            }
+        })
+    }
+
+    fn write_all(&mut self, buf: &[u8]) -> std::io::Result<()> {
+        self.inner.write_all(buf).inspect_err(|e| {
+            if self.error.is_none() {
+                self.error = Some(std::io::Error::new(e.kind(), e.to_string()));
+            }
+        })
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.inner.flush().inspect_err(|e| {
+            if self.error.is_none() {
+                self.error = Some(std::io::Error::new(e.kind(), e.to_string()));
+            }
+        })
+    }
+}
+
+/// Encode a checkpoint of `state` for `scene` ([`write_to`] into memory).
+pub fn encode<T: Serialize>(scene: &Scene, state: &T) -> Result<Vec<u8>, String> {
+    let mut out = Vec::new();
+    write_to(scene, state, &mut out).map_err(|e| e.to_string())?;
     Ok(out)
 }
 
@@ -234,4 +331,44 @@ pub fn read(dir: &Path, scene: &Scene) -> Result<CheckpointState, CheckpointErro
         Err(source) => return Err(CheckpointError::Read { path, source }),
     };
     decode(&path, scene, &bytes)
+}
+
+#[cfg(test)]
+mod tests {
+    /// Accepts `left` bytes, then fails as a full disk.
+    struct Full {
+        left: usize,
+    }
+
+    impl std::io::Write for Full {
+        fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+            if self.left == 0 {
+                return Err(std::io::Error::new(
+                    std::io::ErrorKind::StorageFull,
+                    "no space left on device",
+                ));
+            }
+            let n = buf.len().min(self.left);
+            self.left -= n;
+            Ok(n)
+        }
+
+        fn flush(&mut self) -> std::io::Result<()> {
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn a_failed_write_reports_the_writers_error() {
+        let scene = crate::scene::builtin_scene("ice-cube").unwrap();
+        let state: Vec<u64> = (0..10_000).collect();
+        for left in [0, 10, 100, 5000] {
+            let e = super::write_to(&scene, &state, &mut Full { left }).unwrap_err();
+            assert_eq!(e.kind(), std::io::ErrorKind::StorageFull, "{e}");
+            // Buffered, the failure may come only at postcard's final flush.
+            let mut w = std::io::BufWriter::with_capacity(1 << 20, Full { left });
+            let e = super::write_to(&scene, &state, &mut w).unwrap_err();
+            assert_eq!(e.kind(), std::io::ErrorKind::StorageFull, "{e}");
+        }
+    }
 }

@@ -23,7 +23,7 @@ pub mod vtk;
 use crate::error::OutputError;
 use crate::simulation::Simulation;
 use crate::stats::{FrameStats, STATS_COLUMNS};
-use atomic::{DiskSpace, create_dir, remove_stale_temps, write_atomic_in};
+use atomic::{DiskSpace, create_dir, remove_stale_temps, write_atomic_in, write_atomic_with};
 use checkpoint::{CHECKPOINT_FILE, WriterState};
 use std::path::{Path, PathBuf};
 use std::sync::mpsc;
@@ -258,13 +258,11 @@ impl RunWriter {
     pub fn write_checkpoint(&mut self, sim: &Simulation) -> Result<(), OutputError> {
         self.flush()?;
         let path = self.dir.join(CHECKPOINT_FILE);
-        let state = sim.checkpoint_state(self.state());
-        let bytes =
-            checkpoint::encode(&sim.scene, &state).map_err(|message| OutputError::Format {
-                path: path.clone(),
-                message,
-            })?;
-        write_atomic_in(&path, &bytes, &self.options.space)?;
+        let writer = self.state();
+        let view = sim.checkpoint_view(&writer);
+        write_atomic_with(&path, &self.options.space, |w| {
+            checkpoint::write_to(&sim.scene, &view, w)
+        })?;
         self.checkpoint_time = Some(sim.time);
         Ok(())
     }

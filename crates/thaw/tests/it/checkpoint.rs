@@ -36,6 +36,24 @@ fn state_bytes(sim: &Simulation) -> Vec<u8> {
 }
 
 #[test]
+fn the_borrowed_view_encodes_exactly_as_the_owned_state() {
+    let mut sim = Simulation::new(melt_scene(330.0), &SetupOptions::default()).unwrap();
+    for _ in 0..5 {
+        sim.step(5e-3).unwrap();
+    }
+    let writer = WriterState {
+        frames: 3,
+        csv: "time\n0\n".into(),
+        pvd: vec![(0.1, "frames/particles_00001.ply".into())],
+    };
+    let view = checkpoint::encode(&sim.scene, &sim.checkpoint_view(&writer)).unwrap();
+    let owned = checkpoint::encode(&sim.scene, &sim.checkpoint_state(writer.clone())).unwrap();
+    assert_eq!(view, owned);
+    let back = checkpoint::decode(Path::new("x"), &sim.scene, &view).unwrap();
+    assert_eq!(back, sim.checkpoint_state(writer));
+}
+
+#[test]
 fn a_restored_simulation_continues_bitwise_identically() {
     let scene = melt_scene(330.0);
     let mut a = Simulation::new(scene.clone(), &SetupOptions::default()).unwrap();
