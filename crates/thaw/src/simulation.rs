@@ -775,9 +775,12 @@ impl Simulation {
         let mut changes = PhaseChanges::default();
         let mut n_sub = 0;
         if dt == max_dt || (self.steps + 1).is_multiple_of(HEAT_EVERY) {
+            // The conduction list and exposed areas are neighbour work, booked as such.
+            let t0 = Instant::now();
+            self.update_heat_inputs();
+            self.stage_times.add(Stage::Neighbors, t0);
             let t0 = Instant::now();
             let interval = std::mem::take(&mut self.heat_pending);
-            self.update_heat_inputs();
             let split = self.split_heat_list();
             let nl = if split {
                 &self.heat_neighbors
