@@ -183,6 +183,9 @@ pub struct Fluid {
     bgrad_p: Vec<DVec3>,
     /// `sum_b V_b v_b . grad W_kb`.
     bdiv: Vec<f64>,
+    /// `sum_j V_j grad W_kj` over the water neighbours (`-1/h` times the Akinci et al.
+    /// 2013 surface normal).
+    wgrad: Vec<DVec3>,
     /// The previous step's pressure of each water particle as a coefficient of this step,
     /// `dt p_k / rho_0`, m^2/s (for the solids' hydrostatic correction, [`Fluid::hydrostatic`]).
     c_prev: Vec<f64>,
@@ -245,6 +248,7 @@ impl Fluid {
             excess: Vec::new(),
             work: SolveScratch::default(),
             bdiv: Vec::new(),
+            wgrad: Vec::new(),
             dt_prev: 0.0,
             max_acceleration: 0.0,
             solid_force: Vec::new(),
@@ -364,7 +368,7 @@ impl Fluid {
         let vb = boundary_volume(self.spacing);
         let n = self.water.len();
         let eps = 1e-9 / (self.spacing * self.spacing);
-        let rows: Vec<(f64, f64, DVec3, DVec3, f64)> = (0..n)
+        let rows: Vec<(f64, f64, DVec3, DVec3, f64, DVec3)> = (0..n)
             .into_par_iter()
             .map(|k| {
                 let mut rho = self.vol[k] * w.w(0.0);
@@ -409,7 +413,7 @@ impl Fluid {
                 // nearly cancel (a melted voxel in a notch of ice).
                 let denom = gt.length_squared() + cross.max(0.0) + self.vol[k] * (s2 + sb2);
                 let alpha = if denom > eps { 1.0 / denom } else { 0.0 };
-                (rho, alpha, bg, bgp, bd)
+                (rho, alpha, bg, bgp, bd, g)
             })
             .collect();
         self.rho.clear();
@@ -417,12 +421,14 @@ impl Fluid {
         self.bgrad.clear();
         self.bgrad_p.clear();
         self.bdiv.clear();
-        for (r, a, g, gp, d) in rows {
+        self.wgrad.clear();
+        for (r, a, g, gp, d, wg) in rows {
             self.rho.push(r);
             self.alpha.push(a);
             self.bgrad.push(g);
             self.bgrad_p.push(gp);
             self.bdiv.push(d);
+            self.wgrad.push(wg);
         }
     }
 
@@ -515,20 +521,8 @@ impl Fluid {
         let n = self.water.len();
         // Akinci et al. (2013, eq. 3) surface normals, only needed with surface tension,
         // pointing out of the water (`grad W_kj` points from `k` towards `j`).
-        let normals: Vec<DVec3> = if gamma != 0.0 {
-            (0..n)
-                .into_par_iter()
-                .map(|k| {
-                    let mut s = DVec3::ZERO;
-                    for q in self.rows.a.row(k) {
-                        s += q.grad();
-                    }
-                    -h * s
-                })
-                .collect()
-        } else {
-            Vec::new()
-        };
+        // `n_k = -h sum_j V_j grad W_kj`, the sum the densities pass kept.
+        let normals = &self.wgrad;
         (0..n)
             .into_par_iter()
             .map(|k| {
@@ -544,7 +538,7 @@ impl Fluid {
                         let rl = r2.sqrt();
                         let kij = 2.0 / (self.rho[k] + self.rho[j]);
                         let coh = r * (-gamma * mk * self.mass[j] * self.cohesion.c(rl) / rl);
-                        let curv = (normals[k] - normals[j]) * (-gamma * mk);
+                        let curv = (-h * normals[k] - -h * normals[j]) * (-gamma * mk);
                         f += (coh + curv) * kij;
                     }
                     if kw != 0.0 {
