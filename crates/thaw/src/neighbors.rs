@@ -146,14 +146,6 @@ impl CellGrid {
         self.keys = keys;
     }
 
-    /// Bytes the grid holds (capacity).
-    pub fn bytes(&self) -> usize {
-        4 * (self.start.capacity() + self.sorted.capacity() + self.keys.capacity())
-            + 8 * self.sorted_z.capacity()
-            + 12 * self.pairs.capacity()
-            + 24 * self.sorted_points.capacity()
-    }
-
     /// True when the cells are kept in a hash table (sparse point sets) rather than a
     /// dense array.
     pub fn is_hashed(&self) -> bool {
@@ -408,17 +400,6 @@ impl NeighborList {
     /// Total number of (directed) neighbour entries.
     pub fn total(&self) -> usize {
         self.total
-    }
-
-    /// Bytes the list holds (capacity, the search grid included), for memory accounting.
-    pub fn bytes(&self) -> usize {
-        let rows: usize = self
-            .blocks
-            .iter()
-            .map(|(b, (o, d))| 4 * (b.capacity() + o.capacity()) + 8 * d.capacity())
-            .sum();
-        rows + 4 * (self.start.capacity() + self.counts.capacity() + self.inner.capacity())
-            + self.grid.bytes()
     }
 }
 

@@ -1037,23 +1037,6 @@ impl Simulation {
         }
     }
 
-    /// The state a checkpoint holds, as an owned copy.
-    pub fn checkpoint_state(&self, writer: WriterState) -> CheckpointState {
-        CheckpointState {
-            particles: self.particles.clone(),
-            time: self.time,
-            steps: self.steps,
-            thermal_substeps: self.thermal_substeps,
-            heat_pending: self.heat_pending,
-            heat_totals: self.heat.totals,
-            fluid_dt_prev: self.fluid.dt_prev,
-            fluid_max_acceleration: self.fluid.max_acceleration,
-            bodies: self.bodies.state().clone(),
-            verlet: self.verlet.clone(),
-            writer,
-        }
-    }
-
     /// Continue from a checkpoint of this scene: take its particles, clocks and heat totals,
     /// and rebuild the neighbour list from the positions of its last build (it holds them)
     /// and the caches from the particles, so the list is the one the interrupted run had

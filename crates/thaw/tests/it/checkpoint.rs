@@ -31,12 +31,12 @@ temperature = 271.0
 }
 
 fn state_bytes(sim: &Simulation) -> Vec<u8> {
-    checkpoint::encode(&sim.scene, &sim.checkpoint_state(WriterState::default()))
+    checkpoint::encode(&sim.scene, &sim.checkpoint_view(&WriterState::default()))
         .expect("encode a checkpoint")
 }
 
 #[test]
-fn the_borrowed_view_encodes_exactly_as_the_owned_state() {
+fn the_borrowed_view_decodes_into_the_owned_state_and_back() {
     let mut sim = Simulation::new(melt_scene(330.0), &SetupOptions::default()).unwrap();
     for _ in 0..5 {
         sim.step(5e-3).unwrap();
@@ -47,10 +47,13 @@ fn the_borrowed_view_encodes_exactly_as_the_owned_state() {
         pvd: vec![(0.1, "frames/particles_00001.ply".into())],
     };
     let view = checkpoint::encode(&sim.scene, &sim.checkpoint_view(&writer)).unwrap();
-    let owned = checkpoint::encode(&sim.scene, &sim.checkpoint_state(writer.clone())).unwrap();
-    assert_eq!(view, owned);
     let back = checkpoint::decode(Path::new("x"), &sim.scene, &view).unwrap();
-    assert_eq!(back, sim.checkpoint_state(writer));
+    // The owned state has the view's layout: it encodes to the very same bytes.
+    assert_eq!(checkpoint::encode(&sim.scene, &back).unwrap(), view);
+    assert_eq!(back.particles, sim.particles);
+    assert_eq!((back.time, back.steps), (sim.time, sim.steps));
+    assert_eq!(&back.bodies, sim.bodies.state());
+    assert_eq!(back.writer, writer);
 }
 
 #[test]
@@ -65,9 +68,9 @@ fn a_restored_simulation_continues_bitwise_identically() {
         csv: "frame\n0\n".into(),
         pvd: vec![(0.0, "frames/particles_00000.vtp".into())],
     };
-    let bytes = checkpoint::encode(&a.scene, &a.checkpoint_state(writer.clone())).unwrap();
+    let bytes = checkpoint::encode(&a.scene, &a.checkpoint_view(&writer)).unwrap();
     let state = checkpoint::decode(Path::new("c.bin"), &scene, &bytes).unwrap();
-    assert_eq!(state, a.checkpoint_state(writer.clone()), "round trip");
+    assert_eq!(state.particles, a.particles, "round trip");
 
     let mut b = Simulation::new(scene, &SetupOptions::default()).unwrap();
     let ids = state.particles.id.clone();
