@@ -25,6 +25,8 @@
 //!   `rho^*_i = rho^_i + dt D rho^_i/Dt`, until the mean error is below `max_density_error`.
 //!   Both are warm-started with the previous step's coefficients scaled by `dt / dt_prev`,
 //!   kept per particle in [`Particles::warm_divergence`] and [`Particles::warm_density`].
+//!   The first [`FULL_STEP_ITERATIONS`] updates of each solve are full Jacobi steps, the
+//!   later ones relaxed by [`RELAX`].
 //!
 //! # Non-pressure forces
 //! - viscosity, Monaghan (1992, eq. 4.8) in the form of Akinci et al. (2012, eq. 13):
@@ -92,11 +94,19 @@ const SOLID_BOUNDARY_PRESSURE: f64 = 2.0;
 /// spacing away).
 const CONFINE: f64 = 0.5;
 
-/// Relaxation of the Jacobi updates of both solves. Measured in a resting column: with 1
-/// (Bender & Koschier's choice) the over-shooting updates, which the positive-only pressure
-/// cannot take back, leave 1.5 cm/s of velocity noise after 3 s; with 0.5, 0.75 cm/s, at
-/// about twice the iterations.
+/// Relaxation of the Jacobi updates of both solves after their first
+/// [`FULL_STEP_ITERATIONS`]. Measured in a resting column: with 1 throughout (Bender &
+/// Koschier's choice) the over-shooting updates, which the positive-only pressure cannot
+/// take back, leave 1.4 cm/s of velocity noise after 3 s; with 0.5, 0.2 cm/s, at about
+/// twice the iterations.
 const RELAX: f64 = 0.5;
+
+/// Iterations of each solve that take full Jacobi steps (relaxation 1) before [`RELAX`]:
+/// they remove most of a large error (the dam break's collapse), and the under-relaxed
+/// ones after them damp what they over-shot. Measured: the reference dam break takes 5.2
+/// iterations per step rather than 7.0 with 0.5 throughout, the resting column keeps
+/// 0.2 cm/s of noise and the Martin & Moyce front is unchanged (mean error 11.2 %).
+const FULL_STEP_ITERATIONS: u32 = 2;
 
 /// Share of the previous step's solver coefficients a step starts from.
 const WARM_START: f64 = 0.5;
@@ -456,7 +466,7 @@ impl Fluid {
         });
     }
 
-    /// The Jacobi iteration shared by both solves. `coef(k, div_k)` returns particle `k`'s
+    /// The Jacobi iteration shared by both solves. `coef(k, div_k, relaxation)` returns particle `k`'s
     /// coefficient increment and error. `total` holds the warm start on entry and the
     /// accumulated coefficients on return; `work` is scratch. Returns the iterations and
     /// the final mean error.
@@ -465,7 +475,7 @@ impl Fluid {
         work: &mut SolveScratch,
         v: &mut [DVec3],
         total: &mut [f64],
-        coef: impl Fn(usize, f64) -> (f64, f64) + Sync,
+        coef: impl Fn(usize, f64, f64) -> (f64, f64) + Sync,
         tolerance: f64,
         min_iterations: u32,
     ) -> (u32, f64) {
@@ -480,10 +490,15 @@ impl Fluid {
         err.resize(n, 0.0);
         let mut iters = 0;
         loop {
+            let relax = if iters < FULL_STEP_ITERATIONS {
+                1.0
+            } else {
+                RELAX
+            };
             c.par_iter_mut()
                 .zip(err.par_iter_mut())
                 .enumerate()
-                .for_each(|(k, (ck, ek))| (*ck, *ek) = coef(k, self.divergence(k, v)));
+                .for_each(|(k, (ck, ek))| (*ck, *ek) = coef(k, self.divergence(k, v), relax));
             let mean = deterministic_sum(n, |k| err[k]) / n as f64;
             if (mean <= tolerance && iters >= min_iterations) || iters >= self.spec.max_iterations {
                 return (iters, mean);
@@ -692,12 +707,12 @@ impl Fluid {
             &mut work,
             &mut v,
             &mut div_c,
-            |k, div| {
+            |k, div, relax| {
                 if !ok[k] {
                     return (0.0, 0.0);
                 }
                 let d = div.max(0.0);
-                (RELAX * self.alpha[k] * d, d * dt)
+                (relax * self.alpha[k] * d, d * dt)
             },
             self.spec.max_divergence_error,
             0,
@@ -749,9 +764,9 @@ impl Fluid {
             &mut work,
             &mut v,
             &mut den_c,
-            |k, div| {
+            |k, div, relax| {
                 let err = (rho[k] + dt * div - 1.0 - excess[k]).max(0.0);
-                (RELAX * self.alpha[k] * err / dt, err)
+                (relax * self.alpha[k] * err / dt, err)
             },
             self.spec.max_density_error,
             MIN_DENSITY_ITERATIONS,
