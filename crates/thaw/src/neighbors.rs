@@ -286,6 +286,17 @@ impl CellGrid {
     }
 }
 
+/// Give back a buffer's spare capacity when it is more than twice its length (it was grown
+/// for a larger list, such as a wider Verlet skin), keeping a quarter spare so that a list
+/// that grows a little does not reallocate at once: kept buffers stay within twice their
+/// contents, and a list that only fluctuates is never reallocated.
+pub(crate) fn release_slack<T>(v: &mut Vec<T>) {
+    let len = v.len();
+    if v.capacity() > 2 * len + 64 {
+        v.shrink_to(len + len / 4 + 16);
+    }
+}
+
 /// Scratch of a row's partition: the outer neighbours and the candidates' distances.
 type RowScratch = (Vec<u32>, Vec<f64>);
 
@@ -368,6 +379,7 @@ impl NeighborList {
                     counts[k] = (out.len() - before) as u32;
                     inner[k] = m as u32;
                 }
+                release_slack(out);
             });
         self.total = self.blocks.iter().map(|(b, _)| b.len()).sum();
     }

@@ -157,6 +157,25 @@ struct SolveScratch {
     err: Vec<f64>,
 }
 
+/// Per-step arrays of [`Fluid::step`], kept from step to step.
+#[derive(Clone, Debug, Default)]
+struct StepBuffers {
+    /// The velocities being solved for.
+    v: Vec<DVec3>,
+    /// Whether each water particle takes part in the divergence solve.
+    ok: Vec<bool>,
+    /// Accumulated coefficients of the divergence and density solves.
+    div_c: Vec<f64>,
+    den_c: Vec<f64>,
+    /// Non-pressure accelerations; skin-friction force and boundary share.
+    acc: Vec<DVec3>,
+    shear: Vec<(DVec3, f64)>,
+    /// XSPH-smoothed velocities, and the walls' pressure force on each water particle.
+    scratch: Vec<DVec3>,
+    /// Solids with water within the support.
+    touched: Vec<bool>,
+}
+
 /// The water solver and its per-step data.
 #[derive(Clone, Debug)]
 pub struct Fluid {
@@ -203,6 +222,8 @@ pub struct Fluid {
     excess: Vec<f64>,
     /// Scratch of the solves.
     work: SolveScratch,
+    /// Buffers of one step, kept so that a step allocates nothing once they have grown.
+    buf: StepBuffers,
     /// Step length of the previous fluid step, s (warm starts scale by `dt / dt_prev`).
     pub dt_prev: f64,
     /// Largest non-pressure acceleration of a water particle in the last step, m/s^2.
@@ -257,6 +278,7 @@ impl Fluid {
             c_prev: Vec::new(),
             excess: Vec::new(),
             work: SolveScratch::default(),
+            buf: StepBuffers::default(),
             bdiv: Vec::new(),
             wgrad: Vec::new(),
             dt_prev: 0.0,
@@ -378,9 +400,31 @@ impl Fluid {
         let vb = boundary_volume(self.spacing);
         let n = self.water.len();
         let eps = 1e-9 / (self.spacing * self.spacing);
-        let rows: Vec<(f64, f64, DVec3, DVec3, f64, DVec3)> = (0..n)
+        let mut cols = (
+            std::mem::take(&mut self.rho),
+            std::mem::take(&mut self.alpha),
+            std::mem::take(&mut self.bgrad),
+            std::mem::take(&mut self.bgrad_p),
+            std::mem::take(&mut self.bdiv),
+            std::mem::take(&mut self.wgrad),
+        );
+        cols.0.resize(n, 0.0);
+        cols.1.resize(n, 0.0);
+        cols.2.resize(n, DVec3::ZERO);
+        cols.3.resize(n, DVec3::ZERO);
+        cols.4.resize(n, 0.0);
+        cols.5.resize(n, DVec3::ZERO);
+        (
+            cols.0.par_iter_mut(),
+            cols.1.par_iter_mut(),
+            cols.2.par_iter_mut(),
+            cols.3.par_iter_mut(),
+            cols.4.par_iter_mut(),
+            cols.5.par_iter_mut(),
+        )
             .into_par_iter()
-            .map(|k| {
+            .enumerate()
+            .for_each(|(k, out)| {
                 let mut rho = self.vol[k] * w.w(0.0);
                 let mut g = DVec3::ZERO;
                 let mut s2 = 0.0;
@@ -423,23 +467,16 @@ impl Fluid {
                 // nearly cancel (a melted voxel in a notch of ice).
                 let denom = gt.length_squared() + cross.max(0.0) + self.vol[k] * (s2 + sb2);
                 let alpha = if denom > eps { 1.0 / denom } else { 0.0 };
-                (rho, alpha, bg, bgp, bd, g)
-            })
-            .collect();
-        self.rho.clear();
-        self.alpha.clear();
-        self.bgrad.clear();
-        self.bgrad_p.clear();
-        self.bdiv.clear();
-        self.wgrad.clear();
-        for (r, a, g, gp, d, wg) in rows {
-            self.rho.push(r);
-            self.alpha.push(a);
-            self.bgrad.push(g);
-            self.bgrad_p.push(gp);
-            self.bdiv.push(d);
-            self.wgrad.push(wg);
-        }
+                (*out.0, *out.1, *out.2, *out.3, *out.4, *out.5) = (rho, alpha, bg, bgp, bd, g);
+            });
+        (
+            self.rho,
+            self.alpha,
+            self.bgrad,
+            self.bgrad_p,
+            self.bdiv,
+            self.wgrad,
+        ) = cols;
     }
 
     /// `D rho^_k / Dt = sum_j V_j (v_k - v_j) . grad W_kj + sum_b V_b (v_k - v_b) . grad W_kb`.
@@ -516,7 +553,13 @@ impl Fluid {
     /// tension, adhesion and interfacial tension, m/s^2.
     /// Also returns, per water particle, its skin-friction force (N) and boundary share
     /// `sum_b V_b W_kb`, for the reaction on the solids.
-    fn accelerations(&self, p: &Particles, dt: f64) -> (Vec<DVec3>, Vec<(DVec3, f64)>) {
+    fn accelerations(
+        &self,
+        p: &Particles,
+        dt: f64,
+        acc: &mut Vec<DVec3>,
+        shear_out: &mut Vec<(DVec3, f64)>,
+    ) {
         let w = self.kernel;
         let cf = self.spec.wall_friction;
         let d = self.spacing;
@@ -538,9 +581,14 @@ impl Fluid {
         // pointing out of the water (`grad W_kj` points from `k` towards `j`).
         // `n_k = -h sum_j V_j grad W_kj`, the sum the densities pass kept.
         let normals = &self.wgrad;
-        (0..n)
-            .into_par_iter()
-            .map(|k| {
+        acc.clear();
+        acc.resize(n, DVec3::ZERO);
+        shear_out.clear();
+        shear_out.resize(n, (DVec3::ZERO, 0.0));
+        acc.par_iter_mut()
+            .zip(shear_out.par_iter_mut())
+            .enumerate()
+            .for_each(|(k, (acc_k, shear_k))| {
                 let (xk, vk, mk) = (self.x[k], self.v[k], self.mass[k]);
                 let mut visc = DVec3::ZERO;
                 let mut f = DVec3::ZERO;
@@ -595,10 +643,9 @@ impl Fluid {
                     let f_t = (dt * cf * vt.length() * wsum / d).min(1.0);
                     shear = -vt * (f_t / dt);
                 }
-                let a = self.gravity + 10.0 * nu * visc + 10.0 * nub * fric + shear + f / mk;
-                (a, (shear * mk, wsum))
-            })
-            .unzip()
+                *acc_k = self.gravity + 10.0 * nu * visc + 10.0 * nub * fric + shear + f / mk;
+                *shear_k = (shear * mk, wsum);
+            });
     }
 
     /// Hydrostatic part `delta_kb` of the mirrored pressure of solid particle `b` seen by
@@ -680,33 +727,43 @@ impl Fluid {
             scale * (p.warm_density[i] + p.warm_divergence[i])
         }));
         self.dt_prev = dt;
-        let mut v = self.v.clone();
+        let mut buf = std::mem::take(&mut self.buf);
+        let StepBuffers {
+            v,
+            ok,
+            div_c,
+            den_c,
+            acc,
+            shear,
+            scratch,
+            touched,
+        } = &mut buf;
+        v.clone_from(&self.v);
 
         // Divergence-free solve on the current velocities, warm-started.
         let t0 = Instant::now();
-        let ok: Vec<bool> = (0..n)
-            .map(|k| {
-                self.rows.a.count(k) + self.rows.b.count(k) + self.rows.c.count(k)
-                    >= MIN_NEIGHBORS_FOR_DIVERGENCE
-            })
-            .collect();
-        let mut div_c: Vec<f64> = self
-            .water
-            .iter()
-            .zip(&ok)
-            .map(|(&i, &ok)| {
-                if ok {
-                    ratio * p.warm_divergence[i as usize]
-                } else {
-                    0.0
-                }
-            })
-            .collect();
+        ok.clear();
+        ok.extend((0..n).map(|k| {
+            self.rows.a.count(k) + self.rows.b.count(k) + self.rows.c.count(k)
+                >= MIN_NEIGHBORS_FOR_DIVERGENCE
+        }));
+        let warm = |c: &mut Vec<f64>, of: &[f64]| {
+            c.clear();
+            c.extend(
+                self.water.iter().zip(ok.iter()).map(
+                    |(&i, &ok)| {
+                        if ok { ratio * of[i as usize] } else { 0.0 }
+                    },
+                ),
+            );
+        };
+        warm(div_c, &p.warm_divergence);
         let mut work = std::mem::take(&mut self.work);
+        let ok = &*ok;
         let (div_iters, _) = self.solve(
             &mut work,
-            &mut v,
-            &mut div_c,
+            v,
+            div_c,
             |k, div, relax| {
                 if !ok[k] {
                     return (0.0, 0.0);
@@ -722,48 +779,37 @@ impl Fluid {
         // Non-pressure forces.
         let t0 = Instant::now();
         // `self.v` keeps the velocities the forces saw, for the solids' friction reaction.
-        self.v.clone_from(&v);
-        let (acc, shear) = self.accelerations(p, dt);
+        self.v.clone_from(v);
+        self.accelerations(p, dt, acc, shear);
         self.max_acceleration = acc.iter().map(|a| a.length()).fold(0.0, f64::max);
-        for (vk, a) in v.iter_mut().zip(&acc) {
+        for (vk, a) in v.iter_mut().zip(acc.iter()) {
             *vk += dt * *a;
         }
         if self.spec.xsph > 0.0 {
             let eps = self.spec.xsph;
-            let smoothed: Vec<DVec3> = (0..n)
-                .into_par_iter()
-                .map(|k| {
-                    let mut dv = DVec3::ZERO;
-                    for (q, &vw) in self.rows.a.row(k).iter().zip(self.rows.aw_row(k)) {
-                        let j = q.j as usize;
-                        dv += (v[j] - v[k]) * (2.0 * f64::from(vw) / (self.rho[k] + self.rho[j]));
-                    }
-                    v[k] + eps * dv
-                })
-                .collect();
-            v = smoothed;
+            scratch.clear();
+            scratch.resize(n, DVec3::ZERO);
+            let vs = &*v;
+            scratch.par_iter_mut().enumerate().for_each(|(k, out)| {
+                let mut dv = DVec3::ZERO;
+                for (q, &vw) in self.rows.a.row(k).iter().zip(self.rows.aw_row(k)) {
+                    let j = q.j as usize;
+                    dv += (vs[j] - vs[k]) * (2.0 * f64::from(vw) / (self.rho[k] + self.rho[j]));
+                }
+                *out = vs[k] + eps * dv;
+            });
+            std::mem::swap(v, scratch);
         }
         self.times.forces += t0.elapsed().as_secs_f64();
 
         // Density solve on the predicted velocities, warm-started.
         let t0 = Instant::now();
-        let mut den_c: Vec<f64> = self
-            .water
-            .iter()
-            .zip(&ok)
-            .map(|(&i, &ok)| {
-                if ok {
-                    ratio * p.warm_density[i as usize]
-                } else {
-                    0.0
-                }
-            })
-            .collect();
+        warm(den_c, &p.warm_density);
         let (rho, excess) = (&self.rho, &self.excess);
         let (den_iters, den_err) = self.solve(
             &mut work,
-            &mut v,
-            &mut den_c,
+            v,
+            den_c,
             |k, div, relax| {
                 let err = (rho[k] + dt * div - 1.0 - excess[k]).max(0.0);
                 (relax * self.alpha[k] * err / dt, err)
@@ -776,22 +822,21 @@ impl Fluid {
 
         // Reactions on the solids, integration, confinement.
         let t0 = Instant::now();
-        self.solid_reactions(p, nl, &div_c, &den_c, &shear, dt);
+        self.solid_reactions(p, nl, div_c, den_c, shear, touched, dt);
         let vb = boundary_volume(self.spacing);
-        let wall: Vec<DVec3> = (0..n)
-            .into_par_iter()
-            .map(|k| {
-                let g: DVec3 = self
-                    .rows
-                    .c
-                    .row(k)
-                    .iter()
-                    .map(|&r| self.kernel.grad(r))
-                    .sum();
-                g * (BOUNDARY_PRESSURE * self.mass[k] * vb * (div_c[k] + den_c[k]) / dt)
-            })
-            .collect();
-        self.wall_force = wall.iter().copied().sum();
+        scratch.clear();
+        scratch.resize(n, DVec3::ZERO);
+        scratch.par_iter_mut().enumerate().for_each(|(k, out)| {
+            let g: DVec3 = self
+                .rows
+                .c
+                .row(k)
+                .iter()
+                .map(|&r| self.kernel.grad(r))
+                .sum();
+            *out = g * (BOUNDARY_PRESSURE * self.mass[k] * vb * (div_c[k] + den_c[k]) / dt);
+        });
+        self.wall_force = scratch.iter().copied().sum();
         let mut vmax: f64 = 0.0;
         for k in 0..n {
             let i = self.water[k] as usize;
@@ -806,6 +851,7 @@ impl Fluid {
             p.warm_density[i] = den_c[k];
             vmax = vmax.max(vn.length());
         }
+        self.buf = buf;
         self.times.integration += t0.elapsed().as_secs_f64();
         self.last = FluidReport {
             particles: n,
@@ -827,8 +873,10 @@ impl Fluid {
         div_c: &[f64],
         den_c: &[f64],
         shear: &[(DVec3, f64)],
+        touched: &mut Vec<bool>,
         dt: f64,
     ) {
+        let mut out = std::mem::take(&mut self.solid_force);
         let w = self.kernel;
         let h = w.support();
         let h2 = h * h;
@@ -841,11 +889,12 @@ impl Fluid {
         let local = &self.local;
         let me = &*self;
         // Only solids with water within the support feel it: those in the solid pairs.
-        let mut touched = vec![false; p.len()];
+        touched.clear();
+        touched.resize(p.len(), false);
         for q in me.rows.b.items() {
             touched[q.b as usize] = true;
         }
-        let mut out = Vec::with_capacity(p.len());
+        let touched = &*touched;
         (0..p.len())
             .into_par_iter()
             .map(|b| {

@@ -5,6 +5,8 @@
 use glam::DVec3;
 use rayon::prelude::*;
 
+use crate::neighbors::release_slack;
+
 /// Rows per parallel task of [`Rows3::build`].
 const BLOCK: usize = 512;
 
@@ -152,6 +154,10 @@ where
                     sb[r] = (b0 as u32, (vb.len() - b0) as u32);
                     sc[r] = (c0 as u32, (vc.len() - c0) as u32);
                 }
+                release_slack(va);
+                release_slack(vw);
+                release_slack(vb);
+                release_slack(vc);
             });
     }
 }
