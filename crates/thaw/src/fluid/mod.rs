@@ -172,8 +172,6 @@ struct StepBuffers {
     shear: Vec<(DVec3, f64)>,
     /// XSPH-smoothed velocities, and the walls' pressure force on each water particle.
     scratch: Vec<DVec3>,
-    /// Solids with water within the support.
-    touched: Vec<bool>,
 }
 
 /// The water solver and its per-step data.
@@ -222,6 +220,8 @@ pub struct Fluid {
     excess: Vec<f64>,
     /// Scratch of the solves.
     work: SolveScratch,
+    /// Scratch of the solids' reactions: solids with water within the support.
+    touched: Vec<bool>,
     /// Buffers of one step, kept so that a step allocates nothing once they have grown.
     buf: StepBuffers,
     /// Step length of the previous fluid step, s (warm starts scale by `dt / dt_prev`).
@@ -279,6 +279,7 @@ impl Fluid {
             excess: Vec::new(),
             work: SolveScratch::default(),
             buf: StepBuffers::default(),
+            touched: Vec::new(),
             bdiv: Vec::new(),
             wgrad: Vec::new(),
             dt_prev: 0.0,
@@ -736,7 +737,6 @@ impl Fluid {
             acc,
             shear,
             scratch,
-            touched,
         } = &mut buf;
         v.clone_from(&self.v);
 
@@ -822,7 +822,7 @@ impl Fluid {
 
         // Reactions on the solids, integration, confinement.
         let t0 = Instant::now();
-        self.solid_reactions(p, nl, div_c, den_c, shear, touched, dt);
+        self.solid_reactions(p, nl, div_c, den_c, shear, dt);
         let vb = boundary_volume(self.spacing);
         scratch.clear();
         scratch.resize(n, DVec3::ZERO);
@@ -873,10 +873,10 @@ impl Fluid {
         div_c: &[f64],
         den_c: &[f64],
         shear: &[(DVec3, f64)],
-        touched: &mut Vec<bool>,
         dt: f64,
     ) {
         let mut out = std::mem::take(&mut self.solid_force);
+        let mut touched = std::mem::take(&mut self.touched);
         let w = self.kernel;
         let h = w.support();
         let h2 = h * h;
@@ -894,11 +894,11 @@ impl Fluid {
         for q in me.rows.b.items() {
             touched[q.b as usize] = true;
         }
-        let touched = &*touched;
+        let seen = &*touched;
         (0..p.len())
             .into_par_iter()
             .map(|b| {
-                if !touched[b] {
+                if !seen[b] {
                     return DVec3::ZERO;
                 }
                 let xb = p.position[b];
@@ -937,6 +937,7 @@ impl Fluid {
             })
             .collect_into_vec(&mut out);
         self.solid_force = out;
+        self.touched = touched;
     }
 
     /// Project a position back inside the ground and container (a safety net: their
