@@ -157,6 +157,30 @@ struct SolveScratch {
     err: Vec<f64>,
 }
 
+/// `sum_q f(q)` over a row with four running sums, so that consecutive terms do not wait
+/// on each other's addition (a single sum makes the solver's passes latency-bound: one
+/// floating-point add, 4 cycles, per pair).
+#[inline(always)]
+fn sum4<T>(row: &[T], f: impl Fn(&T) -> DVec3) -> DVec3 {
+    sum4_indexed(row.len(), |e| f(&row[e]))
+}
+
+/// `sum_{e < n} f(e)` with four running sums (see [`sum4`]).
+#[inline(always)]
+fn sum4_indexed(n: usize, f: impl Fn(usize) -> DVec3) -> DVec3 {
+    let mut acc = [DVec3::ZERO; 4];
+    let full = n - n % 4;
+    for e in (0..full).step_by(4) {
+        for (l, a) in acc.iter_mut().enumerate() {
+            *a += f(e + l);
+        }
+    }
+    for (a, e) in acc.iter_mut().zip(full..n) {
+        *a += f(e);
+    }
+    (acc[0] + acc[1]) + (acc[2] + acc[3])
+}
+
 /// Per-step arrays of [`Fluid::step`], kept from step to step.
 #[derive(Clone, Debug, Default)]
 struct StepBuffers {
@@ -483,12 +507,9 @@ impl Fluid {
     /// `D rho^_k / Dt = sum_j V_j (v_k - v_j) . grad W_kj + sum_b V_b (v_k - v_b) . grad W_kb`.
     #[inline]
     fn divergence(&self, k: usize, v: &[DVec3]) -> f64 {
-        let mut div = v[k].dot(self.bgrad[k]) - self.bdiv[k];
         let vk = v[k];
-        for q in self.rows.a.row(k) {
-            div += (vk - v[q.j as usize]).dot(q.grad());
-        }
-        div
+        let s = sum4(self.rows.a.row(k), |q| (vk - v[q.j as usize]) * q.grad());
+        vk.dot(self.bgrad[k]) - self.bdiv[k] + s.x + s.y + s.z
     }
 
     /// Apply coefficients `c`, in place (the change of `v_k` depends on `c` alone):
@@ -496,11 +517,8 @@ impl Fluid {
     fn apply(&self, v: &mut [DVec3], c: &[f64]) {
         v.par_iter_mut().enumerate().for_each(|(k, vk)| {
             let ck = c[k];
-            let mut d = -self.bgrad_p[k] * ck;
-            for q in self.rows.a.row(k) {
-                d -= q.grad() * (ck + c[q.j as usize]);
-            }
-            *vk += d;
+            let s = sum4(self.rows.a.row(k), |q| q.grad() * (ck + c[q.j as usize]));
+            *vk -= self.bgrad_p[k] * ck + s;
         });
     }
 
