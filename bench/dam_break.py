@@ -263,7 +263,18 @@ def main():
     ap.add_argument(
         "--scaling", action="store_true", help="also run thaw on 1 thread for the speed-up"
     )
+    ap.add_argument(
+        "--native",
+        action="store_true",
+        help="also build thaw for this machine's CPU (RUSTFLAGS=-C target-cpu=native, into "
+        "target/native; the default build stays portable) and run it",
+    )
     a = ap.parse_args()
+    native = None
+    if a.native:
+        env = dict(os.environ, RUSTFLAGS="-C target-cpu=native", CARGO_TARGET_DIR=str(ROOT / "target" / "native"))
+        subprocess.run(["cargo", "build", "--release", "-p", "thaw-cli"], cwd=ROOT, env=env, check=True)
+        native = ROOT / "target" / "native" / "release" / "thaw"
     if not Path(a.thaw).exists():
         subprocess.run(["cargo", "build", "--release", "-p", "thaw-cli"], cwd=ROOT, check=True)
     with tempfile.TemporaryDirectory() as tmp:
@@ -272,6 +283,10 @@ def main():
         t = run_thaw(a.thaw, a.edge, a.duration, a.threads, work)
         rows.append(("thaw", t["particles"], t["wall"], t["steps"], t["iterations"], t["density_error"]))
         t1 = run_thaw(a.thaw, a.edge, a.duration, 1, work) if a.scaling else None
+        tn = None
+        if native:
+            tn = run_thaw(native, a.edge, a.duration, a.threads, work)
+            rows.append(("thaw, target-cpu=native", tn["particles"], tn["wall"], tn["steps"], tn["iterations"], tn["density_error"]))
         s = None
         if not a.skip_splishsplash:
             s = run_sph(a.edge, a.duration, a.threads, work)
@@ -285,6 +300,8 @@ def main():
         print(f"| {name} | {n} | {wall / a.duration:.1f} | {1000 * wall / max(steps, 1):.1f} | {steps} | {its} | {errs} |")
     if s:
         print(f"thaw / SPlisHSPlasH wall time: {t['wall'] / s['wall']:.2f}")
+        if tn:
+            print(f"thaw (target-cpu=native) / SPlisHSPlasH wall time: {tn['wall'] / s['wall']:.2f}")
     if t1:
         print(f"thaw on 1 thread: {t1['wall'] / a.duration:.1f} s per simulated s; speed-up per step to {a.threads or 'all'} threads {(t1['wall'] / t1['steps']) / (t['wall'] / t['steps']):.2f}x")
     print(f"thaw peak memory: {t['bytes_per_particle']:.0f} bytes per particle (peak RSS over particles)")

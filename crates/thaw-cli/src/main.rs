@@ -171,7 +171,25 @@ fn shell_word(s: &str) -> String {
     }
 }
 
+/// Large buffers (at least this many bytes) are mapped from the system and given back when
+/// freed. glibc's default threshold rises to the size of each large buffer freed, after
+/// which such buffers come from the heap, whose freed pages it keeps: fixing it measured
+/// 98.1 -> 93.4 MB of peak memory for the 97,336-particle melt (`bench/melt.py`), within
+/// the run-to-run noise in time.
+#[cfg(all(target_os = "linux", target_env = "gnu"))]
+const MMAP_THRESHOLD: libc::c_int = 256 * 1024;
+
+/// Keep large freed buffers from staying in the process (see [`MMAP_THRESHOLD`]).
+fn tune_allocator() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: mallopt only sets an allocator parameter; called before any thread starts.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, MMAP_THRESHOLD);
+    }
+}
+
 fn main() -> ExitCode {
+    tune_allocator();
     tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()

@@ -242,6 +242,7 @@ impl CellGrid {
             total += e - s;
         });
         let start = out.len();
+        reserve_growing_by_eighths(out, total);
         out.resize(start + total, 0);
         let mut n = start;
         // Branch-free: every candidate is written, and kept if it belongs (the test is
@@ -286,14 +287,24 @@ impl CellGrid {
     }
 }
 
-/// Give back a buffer's spare capacity when it is more than twice its length (it was grown
-/// for a larger list, such as a wider Verlet skin), keeping a quarter spare so that a list
-/// that grows a little does not reallocate at once: kept buffers stay within twice their
-/// contents, and a list that only fluctuates is never reallocated.
+/// Make room for `extra` more items, growing by at least an eighth rather than doubling:
+/// a buffer filled row by row then ends within about 1.125 times its contents (doubling
+/// leaves it anywhere up to twice; the neighbour list is most of a large scene's memory).
+#[inline]
+pub(crate) fn reserve_growing_by_eighths<T>(v: &mut Vec<T>, extra: usize) {
+    if v.len() + extra > v.capacity() {
+        v.reserve_exact(extra.max(v.len() / 8));
+    }
+}
+
+/// Give back a buffer's spare capacity when it is more than half as much again as its
+/// length (it was grown for a larger list, such as a wider Verlet skin), keeping an eighth
+/// spare so that a list that grows a little does not reallocate at once: kept buffers stay
+/// within 1.5 times their contents.
 pub(crate) fn release_slack<T>(v: &mut Vec<T>) {
     let len = v.len();
-    if v.capacity() > 2 * len + 64 {
-        v.shrink_to(len + len / 4 + 16);
+    if v.capacity() > len + len / 2 + 64 {
+        v.shrink_to(len + len / 8 + 16);
     }
 }
 

@@ -52,7 +52,7 @@ mod pairs;
 use crate::geometry::Aabb;
 use crate::kernels::CubicSpline;
 use crate::materials::Phase;
-use crate::neighbors::NeighborList;
+use crate::neighbors::{NeighborList, reserve_growing_by_eighths};
 use crate::particles::Particles;
 use crate::scene::{FluidSpec, Scene};
 use crate::sum::deterministic_sum;
@@ -396,7 +396,11 @@ impl Fluid {
         let water = &self.water;
         self.rows.build(water.len(), |k, fr, fw, sr, wr| {
             let (xi, i) = (x[k], water[k] as usize);
-            for &j in nl.within(i) {
+            let row = nl.within(i);
+            reserve_growing_by_eighths(fr, row.len());
+            reserve_growing_by_eighths(fw, row.len());
+            reserve_growing_by_eighths(sr, row.len());
+            for &j in row {
                 let r = xi - p.position[j as usize];
                 if r.length_squared() >= h2 {
                     continue;
