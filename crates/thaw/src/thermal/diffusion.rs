@@ -28,9 +28,14 @@ pub struct Diffusion {
 }
 
 /// Harmonic-mean pair conductivity `2 k_i k_j / (k_i + k_j)`, symmetric in its arguments
-/// bit for bit (0 when both are 0).
+/// bit for bit (0 when both are 0). Equal conductivities (most pairs: one material) give
+/// their common value without a division, which was the slowest operation of the
+/// conduction loop.
 #[inline]
 pub fn pair_conductivity(ki: f64, kj: f64) -> f64 {
+    if ki == kj {
+        return ki;
+    }
     let s = ki + kj;
     if s > 0.0 { 2.0 * (ki * kj) / s } else { 0.0 }
 }
