@@ -66,7 +66,7 @@ temperature = 293.15
 /// rest, started straight from the voxelised column, with water's viscosity; the surge
 /// front `Z = x/a` against `T = t sqrt(2 g / a)` for `1 <= T <= 3`.
 ///
-/// Measured at d = a/20: mean error 11.0 %, worst 16.2 % at T = 1.19, within 10 % from
+/// Measured at d = a/20: mean error 11.2 %, worst 16.8 % at T = 1.19, within 10 % from
 /// T = 2.32 on (the issue asks 10 % throughout: not met). The surge's speed dZ/dT over
 /// 1.19 <= T <= 2.98 is the experiment's to within 1 % (1.271 against 1.261): the
 /// simulated front is ahead by a constant 0.24 a, set before T = 1. The front runs ahead of the experiment early on by the same amount at
