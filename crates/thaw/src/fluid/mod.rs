@@ -162,21 +162,15 @@ struct SolveScratch {
 /// floating-point add, 4 cycles, per pair).
 #[inline(always)]
 fn sum4<T>(row: &[T], f: impl Fn(&T) -> DVec3) -> DVec3 {
-    sum4_indexed(row.len(), |e| f(&row[e]))
-}
-
-/// `sum_{e < n} f(e)` with four running sums (see [`sum4`]).
-#[inline(always)]
-fn sum4_indexed(n: usize, f: impl Fn(usize) -> DVec3) -> DVec3 {
     let mut acc = [DVec3::ZERO; 4];
-    let full = n - n % 4;
-    for e in (0..full).step_by(4) {
-        for (l, a) in acc.iter_mut().enumerate() {
-            *a += f(e + l);
+    let mut chunks = row.chunks_exact(4);
+    for c in &mut chunks {
+        for (a, q) in acc.iter_mut().zip(c) {
+            *a += f(q);
         }
     }
-    for (a, e) in acc.iter_mut().zip(full..n) {
-        *a += f(e);
+    for (a, q) in acc.iter_mut().zip(chunks.remainder()) {
+        *a += f(q);
     }
     (acc[0] + acc[1]) + (acc[2] + acc[3])
 }
