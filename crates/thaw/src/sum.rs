@@ -15,3 +15,53 @@ pub fn deterministic_sum(n: usize, f: impl Fn(usize) -> f64 + Sync) -> f64 {
         .collect();
     partial.iter().sum()
 }
+
+/// `N` sums `sum_{i < n} f(i)[c]` in one parallel pass, each in the order of
+/// [`deterministic_sum`] (so each equals what it would give alone, bit for bit): one pass
+/// over the particles and one fork-join instead of `N`.
+pub fn deterministic_sums<const N: usize>(
+    n: usize,
+    f: impl Fn(usize) -> [f64; N] + Sync,
+) -> [f64; N] {
+    let chunks = n.div_ceil(CHUNK);
+    let partial: Vec<[f64; N]> = (0..chunks)
+        .into_par_iter()
+        .map(|c| {
+            let mut s = [0.0; N];
+            for i in c * CHUNK..((c + 1) * CHUNK).min(n) {
+                for (acc, v) in s.iter_mut().zip(f(i)) {
+                    *acc += v;
+                }
+            }
+            s
+        })
+        .collect();
+    let mut total = [0.0; N];
+    for s in &partial {
+        for (acc, v) in total.iter_mut().zip(s) {
+            *acc += v;
+        }
+    }
+    total
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn joint_sums_equal_separate_sums_bit_for_bit() {
+        // Terms of mixed sizes and signs over several chunks, where the order matters.
+        let n = 3 * CHUNK + 17;
+        let f = |i: usize| {
+            let x = (i as f64 * 0.618_033_988_75).fract();
+            [x * 1e-3, (x - 0.5) * 1e8, 1.0 / (1.0 + i as f64)]
+        };
+        let joint = deterministic_sums(n, f);
+        for (c, &got) in joint.iter().enumerate() {
+            let alone = deterministic_sum(n, |i| f(i)[c]);
+            assert_eq!(got.to_bits(), alone.to_bits(), "component {c}");
+        }
+        assert_eq!(deterministic_sums(0, f), [0.0; 3]);
+    }
+}

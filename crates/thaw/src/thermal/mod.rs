@@ -20,7 +20,7 @@ use crate::materials::{EnthalpyCurve, MaterialProperties, MaterialTable, Phase, 
 use crate::neighbors::NeighborList;
 use crate::particles::{Particles, flags};
 use crate::scene::{HeatFormulation, Scene};
-use crate::sum::deterministic_sum;
+use crate::sum::{deterministic_sum, deterministic_sums};
 use exchange::ExposedAreas;
 use rayon::prelude::*;
 
@@ -368,13 +368,13 @@ impl HeatModel {
         let work = &self.work;
         let held = &p.flags;
         let fixed = |i: usize| held[i] & flags::FIXED_TEMPERATURE != 0;
-        let air = deterministic_sum(work.len(), |i| if fixed(i) { 0.0 } else { work[i].air });
-        let ground = deterministic_sum(work.len(), |i| if fixed(i) { 0.0 } else { work[i].ground });
-        let sources =
-            deterministic_sum(
-                work.len(),
-                |i| if fixed(i) { -work[i].conduction } else { 0.0 },
-            );
+        let [air, ground, sources] = deterministic_sums(work.len(), |i| {
+            if fixed(i) {
+                [0.0, 0.0, -work[i].conduction]
+            } else {
+                [work[i].air, work[i].ground, 0.0]
+            }
+        });
         self.totals.air += sdt * air;
         self.totals.ground += sdt * ground;
         self.totals.sources += sdt * sources;
