@@ -28,6 +28,8 @@ import textwrap
 import time
 from pathlib import Path
 
+from thawrun import run_scene
+
 ROOT = Path(__file__).resolve().parent.parent
 BOX = (4.0, 3.0, 1.5)
 
@@ -72,37 +74,21 @@ def thaw_scene(edge, duration):
 def run_thaw(exe, edge, duration, threads, work):
     scene = work / "dam.toml"
     scene.write_text(thaw_scene(edge, duration))
-    out = work / "thaw-out"
-    cmd = [str(exe), "run", str(scene), "-o", str(out), "-q", "--no-preview", "--force"]
-    if threads:
-        cmd += ["--threads", str(threads)]
-    t0 = time.perf_counter()
-    proc = subprocess.Popen(cmd)
-    _, status, usage = os.wait4(proc.pid, 0)
-    wall = time.perf_counter() - t0
-    if os.waitstatus_to_exitcode(status) != 0:
-        sys.exit(f"thaw failed: {' '.join(cmd)}")
-    info = json.loads((out / "run.json").read_text())
-    rows = (out / "stats.csv").read_text().strip().splitlines()
-    head = rows[0].split(",")
-    last = dict(zip(head, rows[-1].split(",")))
-    steps = info["steps"]
-    fsteps = max(info.get("fluid_steps", steps), 1)
-    stages = info["stage_seconds"]
-    total = sum(stages.values()) or 1.0
+    info = run_scene(exe, scene, work / "thaw-out", threads)
+    fsteps = max(info.get("fluid_steps", info["steps"]), 1)
+    density = info.get("density_iterations", 0)
+    divergence = info.get("divergence_iterations", 0)
     return {
         "particles": info["particles"],
         "wall": info["wall_seconds"],
-        "process_wall": wall,
-        "steps": steps,
-        "iterations": (info.get("density_iterations", 0) + info.get("divergence_iterations", 0))
-        / fsteps,
-        "density_iterations": info.get("density_iterations", 0) / fsteps,
-        "divergence_iterations": info.get("divergence_iterations", 0) / fsteps,
-        "density_error": float(last["density_error"]),
-        "stages": {k: v / total for k, v in stages.items()},
-        # ru_maxrss is in KiB on Linux.
-        "bytes_per_particle": usage.ru_maxrss * 1024 / max(info["particles"], 1),
+        "process_wall": info["process_wall"],
+        "steps": info["steps"],
+        "iterations": (density + divergence) / fsteps,
+        "density_iterations": density / fsteps,
+        "divergence_iterations": divergence / fsteps,
+        "density_error": float(info["last"]["density_error"]),
+        "stages": info["shares"],
+        "bytes_per_particle": info["bytes_per_particle"],
     }
 
 

@@ -18,13 +18,11 @@ its threads included).
 """
 
 import argparse
-import json
-import os
 import subprocess
-import sys
 import tempfile
-import time
 from pathlib import Path
+
+from thawrun import run_scene
 
 ROOT = Path(__file__).resolve().parent.parent
 SIDE = 0.04  # m, the cube's edge in `ice-cube`
@@ -52,31 +50,16 @@ def scene(thaw, edge, duration):
 def run(thaw, edge, duration, threads, work):
     path = work / f"melt{edge}.toml"
     path.write_text(scene(thaw, edge, duration))
-    out = work / f"out{edge}-{threads}"
-    cmd = [thaw, "run", str(path), "-o", str(out), "-q", "--no-preview", "--force"]
-    if threads:
-        cmd += ["--threads", str(threads)]
-    t0 = time.perf_counter()
-    proc = subprocess.Popen(cmd)
-    _, status, usage = os.wait4(proc.pid, 0)
-    wall = time.perf_counter() - t0
-    if os.waitstatus_to_exitcode(status) != 0:
-        sys.exit(f"thaw failed: {' '.join(cmd)}")
-    info = json.loads((out / "run.json").read_text())
-    rows = (out / "stats.csv").read_text().strip().splitlines()
-    head = rows[0].split(",")
-    last = dict(zip(head, rows[-1].split(",")))
-    stages = info["stage_seconds"]
-    total = sum(stages.values()) or 1.0
+    info = run_scene(thaw, path, work / f"out{edge}-{threads}", threads)
     return {
         "particles": info["particles"],
         "wall": info["wall_seconds"],
-        "process_wall": wall,
+        "process_wall": info["process_wall"],
         "steps": info["steps"],
         "substeps": info["thermal_substeps"],
-        "water": int(float(last.get("water", "0"))),
-        "stages": {k: v / total for k, v in stages.items()},
-        "bytes_per_particle": usage.ru_maxrss * 1024 / max(info["particles"], 1),
+        "water": int(float(info["last"].get("water", "0"))),
+        "stages": info["shares"],
+        "bytes_per_particle": info["bytes_per_particle"],
     }
 
 

@@ -1,0 +1,35 @@
+"""Run the thaw CLI on a scene file and read back what it wrote: shared by the scene
+benchmarks (`dam_break.py`, `melt.py`)."""
+
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+
+def run_scene(exe, scene: Path, out: Path, threads: int) -> dict:
+    """Run `thaw run scene -o out` (on `threads` threads, 0 for all) and return `run.json`
+    with the last `stats.csv` row (`last`), the process's wall time (`process_wall`), the
+    stage shares (`shares`) and the peak memory per particle (`bytes_per_particle`, peak
+    RSS over particles)."""
+    cmd = [str(exe), "run", str(scene), "-o", str(out), "-q", "--no-preview", "--force"]
+    if threads:
+        cmd += ["--threads", str(threads)]
+    t0 = time.perf_counter()
+    proc = subprocess.Popen(cmd)
+    _, status, usage = os.wait4(proc.pid, 0)
+    wall = time.perf_counter() - t0
+    if os.waitstatus_to_exitcode(status) != 0:
+        sys.exit(f"thaw failed: {' '.join(cmd)}")
+    info = json.loads((out / "run.json").read_text())
+    rows = (out / "stats.csv").read_text().strip().splitlines()
+    info["last"] = dict(zip(rows[0].split(","), rows[-1].split(",")))
+    info["process_wall"] = wall
+    stages = info["stage_seconds"]
+    total = sum(stages.values()) or 1.0
+    info["shares"] = {k: v / total for k, v in stages.items()}
+    # ru_maxrss is in KiB on Linux.
+    info["bytes_per_particle"] = usage.ru_maxrss * 1024 / max(info["particles"], 1)
+    return info
