@@ -42,6 +42,18 @@ impl CohesionKernel {
             self.k * (2.0 * a - self.c)
         }
     }
+
+    /// `C(r) / r` for `0 < r < h`, 1/m^4, without branches (the two pieces are chosen by
+    /// selects), so that a loop over a batch of distances vectorises; `r` must be in
+    /// that range (the caller's pairs are within the support and apart).
+    #[inline(always)]
+    pub fn c_over_r(&self, r: f64) -> f64 {
+        let u = self.h - r;
+        let a = u * u * u * r * r * r;
+        let inner = 2.0 * r <= self.h;
+        let (m, c) = if inner { (2.0, self.c) } else { (1.0, 0.0) };
+        self.k * (m * a - c) / r
+    }
 }
 
 /// Akinci et al. (2013, eq. 7) adhesion spline, 1/m^3:
@@ -100,5 +112,30 @@ impl InterfacialWeight {
         }
         let s = 1.0 - r2 / self.h2;
         s * s / (r2 + self.eps2)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cohesion_is_continuous_and_its_batched_form_agrees() {
+        let h = 0.0625;
+        let c = CohesionKernel::new(h);
+        // The two pieces meet at h / 2 and the kernel vanishes at h.
+        let (below, above) = (c.c(0.5 * h * (1.0 - 1e-12)), c.c(0.5 * h * (1.0 + 1e-12)));
+        assert!((below - above).abs() < 1e-9 * above.abs());
+        assert!(c.c(h * (1.0 - 1e-9)).abs() < 1e-9 * above.abs());
+        // Repulsive close in, attractive further out (Akinci et al. 2013, figure 2).
+        assert!(c.c(0.1 * h) < 0.0 && c.c(0.75 * h) > 0.0);
+        for e in 1..1000 {
+            let r = h * e as f64 / 1000.0;
+            let (want, got) = (c.c(r) / r, c.c_over_r(r));
+            assert!(
+                (want - got).abs() <= 1e-12 * want.abs().max(c.k * h.powi(5)),
+                "r = {r}"
+            );
+        }
     }
 }

@@ -108,6 +108,9 @@ const RELAX: f64 = 0.5;
 /// 0.2 cm/s of noise and the Martin & Moyce front is unchanged (mean error 11.2 %).
 const FULL_STEP_ITERATIONS: u32 = 2;
 
+/// Pairs per batch of [`Fluid::water_forces`] (a row of about 30 water neighbours is two).
+const FORCE_BATCH: usize = 16;
+
 /// Share of the previous step's solver coefficients a step starts from.
 const WARM_START: f64 = 0.5;
 
@@ -472,8 +475,9 @@ impl Fluid {
                     bd += p.velocity[b].dot(gv);
                 }
                 for &r in self.rows.c.row(k) {
-                    rho += vb * w.w(r.length());
-                    let gv = w.grad(r) * vb;
+                    let (wr, gr) = w.w_grad(r);
+                    rho += vb * wr;
+                    let gv = gr * vb;
                     bg += gv;
                     bgp += gv * BOUNDARY_PRESSURE;
                     sb2 += gv.length_squared() / vb;
@@ -594,10 +598,6 @@ impl Fluid {
         let vb = boundary_volume(self.spacing);
         let rho0 = self.rest_density;
         let n = self.water.len();
-        // Akinci et al. (2013, eq. 3) surface normals, only needed with surface tension,
-        // pointing out of the water (`grad W_kj` points from `k` towards `j`).
-        // `n_k = -h sum_j V_j grad W_kj`, the sum the densities pass kept.
-        let normals = &self.wgrad;
         acc.clear();
         acc.resize(n, DVec3::ZERO);
         shear_out.clear();
@@ -607,24 +607,7 @@ impl Fluid {
             .enumerate()
             .for_each(|(k, (acc_k, shear_k))| {
                 let (xk, vk, mk) = (self.x[k], self.v[k], self.mass[k]);
-                let mut visc = DVec3::ZERO;
-                let mut f = DVec3::ZERO;
-                for q in self.rows.a.row(k) {
-                    let j = q.j as usize;
-                    let r = xk - self.x[j];
-                    let r2 = r.length_squared();
-                    visc += q.grad() * ((vk - self.v[j]).dot(r) / (r2 + reg));
-                    if gamma != 0.0 && r2 > 0.0 {
-                        let rl = r2.sqrt();
-                        let kij = 2.0 / (self.rho[k] + self.rho[j]);
-                        let coh = r * (-gamma * mk * self.mass[j] * self.cohesion.c(rl) / rl);
-                        let curv = (-h * normals[k] - -h * normals[j]) * (-gamma * mk);
-                        f += (coh + curv) * kij;
-                    }
-                    if kw != 0.0 {
-                        f -= r * (kw * self.interfacial.w(r2));
-                    }
-                }
+                let (visc, mut f) = self.water_forces(k, reg, gamma, kw);
                 let mut fric = DVec3::ZERO;
                 let (mut wsum, mut wvel) = (0.0, DVec3::ZERO);
                 for q in self.rows.b.row(k) {
@@ -643,8 +626,9 @@ impl Fluid {
                 }
                 for &r in self.rows.c.row(k) {
                     let r2 = r.length_squared();
-                    wsum += vb * w.w(r2.sqrt());
-                    fric += w.grad(r) * (vb * vk.dot(r) / (r2 + reg));
+                    let (wr, gr) = w.w_grad(r);
+                    wsum += vb * wr;
+                    fric += gr * (vb * vk.dot(r) / (r2 + reg));
                     f += self.boundary_pull(r, r2, mk, beta_wall, vb, rho0);
                 }
                 // Skin friction of the unresolved (turbulent) boundary layer: the wall shear
@@ -663,6 +647,66 @@ impl Fluid {
                 *acc_k = self.gravity + 10.0 * nu * visc + 10.0 * nub * fric + shear + f / mk;
                 *shear_k = (shear * mk, wsum);
             });
+    }
+
+    /// The water neighbours' share of water particle `k`'s non-pressure forces: the
+    /// viscosity sum `sum_j V_j (v_kj . x_kj) / (|x_kj|^2 + reg) grad W_kj` (1/s) and the
+    /// force of surface tension (coefficient `gamma`) and interfacial tension between water
+    /// particles (`kw`), N. Akinci et al. (2013, eq. 3) surface normals
+    /// `n_k = -h sum_j V_j grad W_kj` are the sums the densities pass kept ([`Fluid::wgrad`]).
+    ///
+    /// The row is taken in batches of [`FORCE_BATCH`] pairs: first the distances, then,
+    /// in a loop without branches that the compiler vectorises, the square roots and the
+    /// three divisions of each pair, then the sums. Pair by pair, the divisions and the
+    /// square root and the cohesion kernel's unpredictable choice of piece made up most of
+    /// the time of this pass.
+    #[inline]
+    fn water_forces(&self, k: usize, reg: f64, gamma: f64, kw: f64) -> (DVec3, DVec3) {
+        let (xk, vk, mk, rhok) = (self.x[k], self.v[k], self.mass[k], self.rho[k]);
+        let h = self.kernel.support();
+        let nk = self.wgrad[k];
+        let (mut visc, mut f) = (DVec3::ZERO, DVec3::ZERO);
+        // Lanes past a batch's end keep values that are harmless to compute with.
+        let mut r2 = [0.25 * h * h; FORCE_BATCH];
+        let mut rho_sum = [2.0; FORCE_BATCH];
+        let mut inv_visc = [0.0; FORCE_BATCH];
+        let mut coh = [0.0; FORCE_BATCH];
+        let mut kij = [0.0; FORCE_BATCH];
+        for batch in self.rows.a.row(k).chunks(FORCE_BATCH) {
+            for (e, q) in batch.iter().enumerate() {
+                let j = q.j as usize;
+                r2[e] = (xk - self.x[j]).length_squared();
+                rho_sum[e] = rhok + self.rho[j];
+            }
+            for e in 0..FORCE_BATCH {
+                inv_visc[e] = 1.0 / (r2[e] + reg);
+            }
+            if gamma != 0.0 {
+                for e in 0..FORCE_BATCH {
+                    // Coincident particles (r = 0) feel no surface tension from each other.
+                    let apart = r2[e] > 0.0;
+                    let rl = r2[e].max(1e-24 * h * h).sqrt();
+                    coh[e] = self.cohesion.c_over_r(rl);
+                    kij[e] = if apart { 2.0 / rho_sum[e] } else { 0.0 };
+                }
+            }
+            for (e, q) in batch.iter().enumerate() {
+                let j = q.j as usize;
+                let r = xk - self.x[j];
+                visc += q.grad() * ((vk - self.v[j]).dot(r) * inv_visc[e]);
+                if gamma != 0.0 {
+                    // Cohesion `-gamma m_k m_j C(r) x^_kj` and curvature
+                    // `-gamma m_k (n_k - n_j)` with `n = -h wgrad`, times `K_kj`.
+                    let cohesion = r * (-gamma * mk * self.mass[j] * coh[e]);
+                    let curvature = (nk - self.wgrad[j]) * (gamma * mk * h);
+                    f += (cohesion + curvature) * kij[e];
+                }
+                if kw != 0.0 {
+                    f -= r * (kw * self.interfacial.w(r2[e]));
+                }
+            }
+        }
+        (visc, f)
     }
 
     /// Hydrostatic part `delta_kb` of the mirrored pressure of solid particle `b` seen by
@@ -807,10 +851,19 @@ impl Fluid {
             scratch.resize(n, DVec3::ZERO);
             let vs = &*v;
             scratch.par_iter_mut().enumerate().for_each(|(k, out)| {
+                // By batches, the divisions in a loop of their own (it vectorises), as in
+                // `water_forces`.
                 let mut dv = DVec3::ZERO;
-                for (q, &vw) in self.rows.a.row(k).iter().zip(self.rows.aw_row(k)) {
-                    let j = q.j as usize;
-                    dv += (vs[j] - vs[k]) * (2.0 * f64::from(vw) / (self.rho[k] + self.rho[j]));
+                let mut weight = [0.0; FORCE_BATCH];
+                let row = self.rows.a.row(k);
+                let aw = self.rows.aw_row(k);
+                for (batch, aw) in row.chunks(FORCE_BATCH).zip(aw.chunks(FORCE_BATCH)) {
+                    for ((wt, q), &vw) in weight.iter_mut().zip(batch).zip(aw) {
+                        *wt = 2.0 * f64::from(vw) / (self.rho[k] + self.rho[q.j as usize]);
+                    }
+                    for (q, wt) in batch.iter().zip(&weight) {
+                        dv += (vs[q.j as usize] - vs[k]) * *wt;
+                    }
                 }
                 *out = vs[k] + eps * dv;
             });
