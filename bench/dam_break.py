@@ -28,7 +28,7 @@ import textwrap
 import time
 from pathlib import Path
 
-from thawrun import run_scene
+from thawrun import run_scene, thaw_binary
 
 ROOT = Path(__file__).resolve().parent.parent
 BOX = (4.0, 3.0, 1.5)
@@ -244,7 +244,10 @@ def main():
     ap.add_argument("--edge", type=int, default=31, help="water particles per edge (31 or 47)")
     ap.add_argument("--duration", type=float, default=1.0, help="simulated seconds")
     ap.add_argument("--threads", type=int, default=0, help="threads (default: all cores)")
-    ap.add_argument("--thaw", default=str(ROOT / "target" / "release" / "thaw"))
+    ap.add_argument(
+        "--thaw",
+        help="the thaw binary to run (default: this checkout's release build, rebuilt first if stale)",
+    )
     ap.add_argument("--skip-splishsplash", action="store_true")
     ap.add_argument(
         "--scaling", action="store_true", help="also run thaw on 1 thread for the speed-up"
@@ -261,8 +264,7 @@ def main():
         env = dict(os.environ, RUSTFLAGS="-C target-cpu=native", CARGO_TARGET_DIR=str(ROOT / "target" / "native"))
         subprocess.run(["cargo", "build", "--release", "-p", "thaw-cli"], cwd=ROOT, env=env, check=True)
         native = ROOT / "target" / "native" / "release" / "thaw"
-    if not Path(a.thaw).exists():
-        subprocess.run(["cargo", "build", "--release", "-p", "thaw-cli"], cwd=ROOT, check=True)
+    a.thaw = thaw_binary(a.thaw)
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
         rows = []

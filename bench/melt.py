@@ -22,7 +22,7 @@ import subprocess
 import tempfile
 from pathlib import Path
 
-from thawrun import run_scene
+from thawrun import run_scene, thaw_binary
 
 ROOT = Path(__file__).resolve().parent.parent
 SIDE = 0.04  # m, the cube's edge in `ice-cube`
@@ -69,10 +69,12 @@ def main():
     ap.add_argument("--duration", type=float, default=0.05, help="simulated seconds")
     ap.add_argument("--threads", type=int, default=0, help="threads (default: all cores)")
     ap.add_argument("--scaling", action="store_true", help="also run on 1 thread")
-    ap.add_argument("--thaw", default=str(ROOT / "target" / "release" / "thaw"))
+    ap.add_argument(
+        "--thaw",
+        help="the thaw binary to run (default: this checkout's release build, rebuilt first if stale)",
+    )
     a = ap.parse_args()
-    if not Path(a.thaw).exists():
-        subprocess.run(["cargo", "build", "--release", "-p", "thaw-cli"], cwd=ROOT, check=True)
+    a.thaw = thaw_binary(a.thaw)
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
         r = run(a.thaw, a.edge, a.duration, a.threads, work)

@@ -9,6 +9,19 @@ import time
 from pathlib import Path
 
 
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def thaw_binary(given) -> Path:
+    """The thaw binary to benchmark: `given` if the user named one, else this checkout's
+    release build, brought up to date first (`cargo build --release -p thaw-cli`, a no-op
+    when nothing changed), so that a benchmark never measures a stale binary."""
+    if given:
+        return Path(given)
+    subprocess.run(["cargo", "build", "--release", "-p", "thaw-cli"], cwd=ROOT, check=True)
+    return ROOT / "target" / "release" / "thaw"
+
+
 def run_scene(exe, scene: Path, out: Path, threads: int) -> dict:
     """Run `thaw run scene -o out` (on `threads` threads, 0 for all) and return `run.json`
     with the last `stats.csv` row (`last`), the process's wall time (`process_wall`), the
