@@ -572,10 +572,31 @@ fn ice_in_glass_runs_ten_seconds_stably() {
         assert!(vmax < 1.25, "speed {vmax} m/s at t = {}", s.time);
         if !checked_floating && s.time >= 1.0 {
             checked_floating = true;
+            // The water level: the highest water away from every solid. Adhesion draws a
+            // meniscus up the cubes and the glass, whose highest particles can stand level
+            // with a cube's top layer (seen: 1.3 um above it, from a change of rounding).
+            let solids: Vec<DVec3> = (0..p.len())
+                .filter(|&i| p.phase[i] != Phase::Water)
+                .map(|i| p.position[i])
+                .collect();
             let surface = (0..p.len())
+                .filter(|&i| p.phase[i] == Phase::Water)
+                .map(|i| p.position[i])
+                .filter(|x| solids.iter().all(|b| b.distance(*x) > 2.0 * d))
+                .map(|x| x.y)
+                .fold(f64::NEG_INFINITY, f64::max);
+            let highest = (0..p.len())
                 .filter(|&i| p.phase[i] == Phase::Water)
                 .map(|i| p.position[i].y)
                 .fold(f64::NEG_INFINITY, f64::max);
+            println!(
+                "at {} s: water level {surface} m, highest water {highest} m",
+                s.time
+            );
+            assert!(
+                surface > base + 0.5 * (0.048 - base),
+                "water level {surface} m"
+            );
             let bodies: Vec<usize> = (0..s.bodies.state().bodies.len())
                 .filter(|&b| !s.bodies.state().bodies[b].fixed)
                 .collect();
@@ -585,9 +606,10 @@ fn ice_in_glass_runs_ten_seconds_stably() {
                     .iter()
                     .map(|&i| p.position[i].y)
                     .fold(f64::NEG_INFINITY, f64::max);
+                println!("cube {b}: top layer at {top} m");
                 assert!(
                     top > surface,
-                    "cube {b}'s top {top} m is not above the surface {surface} m"
+                    "cube {b}'s top {top} m is not above the water level {surface} m"
                 );
             }
         }
