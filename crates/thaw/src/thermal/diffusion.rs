@@ -18,6 +18,7 @@ use crate::materials::MaterialProperties;
 use crate::neighbors::NeighborList;
 use crate::particles::Particles;
 use crate::scene::HeatFormulation;
+use glam::DVec3;
 
 /// The diffusion operator.
 #[derive(Clone, Copy, Debug)]
@@ -38,6 +39,32 @@ pub fn pair_conductivity(ki: f64, kj: f64) -> f64 {
     }
     let s = ki + kj;
     if s > 0.0 { 2.0 * (ki * kj) / s } else { 0.0 }
+}
+
+/// Neighbours per batch of [`Diffusion::power`].
+const BATCH: usize = 16;
+
+impl Diffusion {
+    /// `gamma lapW(r_ij)` for the neighbours `batch` of a particle at `xi` (zero beyond the
+    /// support) into `w`, the squared distances into `r2` (lanes past the batch's end are
+    /// left as they were).
+    #[inline(always)]
+    fn weights(
+        &self,
+        xi: DVec3,
+        batch: &[u32],
+        p: &Particles,
+        r2: &mut [f64; BATCH],
+        w: &mut [f64; BATCH],
+    ) {
+        let h2 = self.lap.support() * self.lap.support();
+        for (r2, &j) in r2.iter_mut().zip(batch) {
+            *r2 = xi.distance_squared(p.position[j as usize]);
+        }
+        for (w, &r2) in w.iter_mut().zip(r2.iter()) {
+            *w = self.gamma * self.lap.lap(r2.sqrt()) * inside(r2, h2);
+        }
+    }
 }
 
 /// 1 for a pair within the support (`r^2 < h^2`), else 0: pairs of the neighbour list
@@ -68,28 +95,37 @@ impl Diffusion {
         let vi = p.volume[i];
         let mut power = 0.0;
         let mut diag = 0.0;
+        // The row by batches: the distances, then the kernel (its square root) in a loop
+        // that vectorises, then the sums, in the order of the row (bit for bit the sums
+        // of a loop pair by pair).
+        let mut r2 = [h2; BATCH];
+        let mut w = [0.0; BATCH];
+        let row = nl.of(i);
         match self.formulation {
             HeatFormulation::Conservative => {
                 let ki = conductivity[i];
-                for &j in nl.of(i) {
-                    let j = j as usize;
-                    let r2 = xi.distance_squared(p.position[j]);
-                    let w = self.gamma * self.lap.lap(r2.sqrt()) * inside(r2, h2);
-                    let g = (vi * p.volume[j]) * pair_conductivity(ki, conductivity[j]) * w;
-                    power += g * (p.temperature[j] - ti);
-                    diag += g;
+                for batch in row.chunks(BATCH) {
+                    self.weights(xi, batch, p, &mut r2, &mut w);
+                    for (&j, &w) in batch.iter().zip(&w) {
+                        let j = j as usize;
+                        let g = (vi * p.volume[j]) * pair_conductivity(ki, conductivity[j]) * w;
+                        power += g * (p.temperature[j] - ti);
+                        diag += g;
+                    }
                 }
                 let mc = p.mass[i] * props[i].specific_heat;
                 (power, diag / mc)
             }
             HeatFormulation::Seed => {
                 let alpha = props[i].diffusivity();
-                for &j in nl.of(i) {
-                    let j = j as usize;
-                    let r2 = xi.distance_squared(p.position[j]);
-                    let w = self.gamma * self.lap.lap(r2.sqrt()) * inside(r2, h2) * p.volume[j];
-                    power += w * (p.temperature[j] - ti);
-                    diag += w;
+                for batch in row.chunks(BATCH) {
+                    self.weights(xi, batch, p, &mut r2, &mut w);
+                    for (&j, &w) in batch.iter().zip(&w) {
+                        let j = j as usize;
+                        let w = w * p.volume[j];
+                        power += w * (p.temperature[j] - ti);
+                        diag += w;
+                    }
                 }
                 let mc = p.mass[i] * props[i].specific_heat;
                 (mc * alpha * power, alpha * diag)
