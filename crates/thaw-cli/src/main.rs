@@ -400,6 +400,13 @@ fn run(
         vtk,
         ..OutputOptions::default()
     };
+    let water_count = |sim: &Simulation| {
+        sim.particles
+            .phase
+            .iter()
+            .filter(|&&p| p == Phase::Water)
+            .count()
+    };
     let mut writer = if flags.resume {
         let state = checkpoint::read(&dir, &sim.scene)?;
         let writer_state = sim.restore(state)?;
@@ -448,6 +455,7 @@ fn run(
         }
         RunWriter::create(&dir, &sim, options)?
     };
+    let water_at_start = water_count(&sim);
     if let Err(e) = ctrlc::set_handler(|| {
         // Outside the time loop, or a second Ctrl-C while the step finishes: stop at once.
         if !STEPPING.load(Ordering::SeqCst) || STOP.swap(true, Ordering::SeqCst) {
@@ -548,10 +556,17 @@ fn run(
     if !quiet {
         let last = sim.stats(writer.frames().saturating_sub(1));
         eprintln!(
-            "done in {wall:.1} s: {} steps, {} of {} particles melted; open {}/frames/*.ply, {}/stats.csv",
+            "done in {wall:.1} s: {} steps, {} of {} particles are water ({} {}); open \
+             {}/frames/*.ply, {}/stats.csv",
             sim.steps,
             last.water,
             last.particles,
+            water_at_start,
+            if flags.resume {
+                "when this run resumed"
+            } else {
+                "at the start"
+            },
             dir.display(),
             dir.display()
         );

@@ -65,6 +65,29 @@ impl Default for SetupOptions {
     }
 }
 
+/// A run ends at its last frame, the last multiple of `1 / frame_rate` up to `duration`
+/// ([`crate::run::frame_count`]): the warning that says so when that is before
+/// `duration`, naming the time the run ends at.
+pub fn duration_warning(duration: f64, frame_rate: f64) -> Option<String> {
+    let frames = crate::run::frame_count(duration, frame_rate);
+    let end = (frames - 1) as f64 / frame_rate;
+    if duration - end <= 1e-9 * duration.max(1.0 / frame_rate) {
+        return None;
+    }
+    Some(if frames == 1 {
+        format!(
+            "simulation.duration = {duration} s is shorter than one frame (1 / frame_rate =              {} s): the run simulates nothing and writes only frame 0, the initial state;              make duration at least {} s or raise frame_rate",
+            1.0 / frame_rate,
+            1.0 / frame_rate
+        )
+    } else {
+        format!(
+            "simulation.duration = {duration} s is not a whole number of frames at frame_rate              = {frame_rate} per s: the run ends at its last frame, frame {} at t = {end} s",
+            frames - 1
+        )
+    })
+}
+
 /// Totals of the water's pressure solves.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct SolverTotals {
@@ -387,6 +410,10 @@ impl Simulation {
         let grid = VoxelGrid { spacing: d };
         let vox = voxelize_scene(&shapes, grid);
         let mut warnings = Vec::new();
+        warnings.extend(duration_warning(
+            scene.file.simulation.duration,
+            scene.file.simulation.frame_rate,
+        ));
         for &(a, b, n) in &vox.overlaps {
             warnings.push(format!(
                 "{} and {} overlap in {n} voxels; the later, {}, takes them",

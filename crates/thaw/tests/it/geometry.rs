@@ -583,6 +583,48 @@ fn issue_example_scene_parses_and_voxelises() {
     assert!(sim.warnings.is_empty(), "{:?}", sim.warnings);
 }
 
+/// A duration that is not a whole number of frames is cut to the last frame, and one
+/// shorter than a frame simulates nothing: both say so when the simulation is set up.
+#[test]
+fn a_duration_between_frames_warns_where_the_run_ends() {
+    use thaw::simulation::duration_warning;
+    for (duration, rate) in [(1.0, 10.0), (0.3, 10.0), (10.0, 24.0), (1.0 / 3.0, 3.0)] {
+        assert_eq!(
+            duration_warning(duration, rate),
+            None,
+            "{duration} s at {rate}"
+        );
+    }
+    let w = duration_warning(0.15, 10.0).unwrap();
+    assert!(
+        w.contains("0.15 s") && w.contains("frame 1 at t = 0.1 s"),
+        "{w}"
+    );
+    let w = duration_warning(0.05, 10.0).unwrap();
+    assert!(
+        w.contains("simulates nothing") && w.contains("at least 0.1 s"),
+        "{w}"
+    );
+    let src = |duration: f64| {
+        format!(
+            "format = 1\n[simulation]\nparticle_spacing = 0.01\nduration = {duration}\n\
+             [air]\ntemperature = 293.15\n[[object]]\nname = \"ice\"\nshape = \"box\"\n\
+             min = [0.0, 0.0, 0.0]\nmax = [0.05, 0.05, 0.05]\nmaterial = \"ice\"\n\
+             temperature = 263.15\n"
+        )
+    };
+    for (duration, warned) in [(0.2, false), (0.25, true)] {
+        let scene = parse_scene_str(&src(duration), "d.toml", Path::new(".")).unwrap();
+        let sim = Simulation::new(scene, &SetupOptions::default()).unwrap();
+        assert_eq!(
+            sim.warnings.len(),
+            usize::from(warned),
+            "{:?}",
+            sim.warnings
+        );
+    }
+}
+
 #[test]
 fn overlapping_objects_warn_and_the_later_wins() {
     let src = r#"
