@@ -371,11 +371,8 @@ fn run(
     let dir = output.unwrap_or_else(|| PathBuf::from("out").join(&name));
     let started = std::time::Instant::now();
     let mut sim = Simulation::new(scene, &SetupOptions { max_particles })?;
+    // Once each, also with --quiet (which hides progress, not warnings).
     for w in &sim.warnings {
-        tracing::warn!("{w}");
-        if quiet {
-            continue;
-        }
         eprintln!("warning: {w}");
     }
     sim.check_time_step()?;

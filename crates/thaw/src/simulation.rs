@@ -74,16 +74,23 @@ pub fn duration_warning(duration: f64, frame_rate: f64) -> Option<String> {
     if duration - end <= 1e-9 * duration.max(1.0 / frame_rate) {
         return None;
     }
+    // Times to the nanosecond (1/30 s would print 17 digits).
+    let ns = |t: f64| (t * 1e9).round() / 1e9;
+    let interval = ns(1.0 / frame_rate);
     Some(if frames == 1 {
         format!(
-            "simulation.duration = {duration} s is shorter than one frame (1 / frame_rate =              {} s): the run simulates nothing and writes only frame 0, the initial state;              make duration at least {} s or raise frame_rate",
-            1.0 / frame_rate,
-            1.0 / frame_rate
+            "simulation.duration = {duration} s is shorter than one frame (1 / frame_rate = \
+             {} s): the run simulates nothing and writes only frame 0, the initial state; \
+             make duration at least {} s or raise frame_rate",
+            interval, interval
         )
     } else {
         format!(
-            "simulation.duration = {duration} s is not a whole number of frames at frame_rate              = {frame_rate} per s: the run ends at its last frame, frame {} at t = {end} s",
-            frames - 1
+            "simulation.duration = {duration} s is not a whole number of frames at \
+             frame_rate = {frame_rate} per s: the run ends at its last frame, frame {} at \
+             t = {} s",
+            frames - 1,
+            ns(end)
         )
     })
 }
