@@ -851,19 +851,10 @@ impl Fluid {
             scratch.resize(n, DVec3::ZERO);
             let vs = &*v;
             scratch.par_iter_mut().enumerate().for_each(|(k, out)| {
-                // By batches, the divisions in a loop of their own (it vectorises), as in
-                // `water_forces`.
                 let mut dv = DVec3::ZERO;
-                let mut weight = [0.0; FORCE_BATCH];
-                let row = self.rows.a.row(k);
-                let aw = self.rows.aw_row(k);
-                for (batch, aw) in row.chunks(FORCE_BATCH).zip(aw.chunks(FORCE_BATCH)) {
-                    for ((wt, q), &vw) in weight.iter_mut().zip(batch).zip(aw) {
-                        *wt = 2.0 * f64::from(vw) / (self.rho[k] + self.rho[q.j as usize]);
-                    }
-                    for (q, wt) in batch.iter().zip(&weight) {
-                        dv += (vs[q.j as usize] - vs[k]) * *wt;
-                    }
+                for (q, &vw) in self.rows.a.row(k).iter().zip(self.rows.aw_row(k)) {
+                    let j = q.j as usize;
+                    dv += (vs[j] - vs[k]) * (2.0 * f64::from(vw) / (self.rho[k] + self.rho[j]));
                 }
                 *out = vs[k] + eps * dv;
             });
