@@ -139,6 +139,59 @@ fn fluid(c: &mut Criterion) {
     );
 }
 
+/// The reference dam break of `bench/dam_break.py` (31^3 water particles in a 4 x 3 x 1.5 m
+/// box), stepped to `t`.
+fn reference_dam_break(t: f64) -> Simulation {
+    let src = r#"format = 1
+[simulation]
+particle_spacing = 0.03125
+duration = 1.0
+max_time_step = 0.005
+[fluid]
+max_density_error = 0.0005
+max_divergence_error = 0.001
+[container]
+min = [0.0, 0.0, 0.0]
+max = [4.0, 3.0, 1.5]
+[[object]]
+name = "water"
+shape = "box"
+min = [0.0, 0.0, 0.0]
+max = [0.96875, 0.96875, 0.96875]
+material = "water"
+temperature = 293.15
+"#;
+    let scene = parse_scene_str(src, "bench", Path::new(".")).expect("dam break");
+    let mut s = Simulation::new(scene, &SetupOptions::default()).expect("dam break");
+    while s.time < t {
+        let dt = s.max_step();
+        s.step(dt).expect("dam break step");
+    }
+    s
+}
+
+fn pressure(c: &mut Criterion) {
+    // One Jacobi iteration of the density solve (its two passes over the water's pairs) in
+    // the collapsing column at t = 0.3 s.
+    let s = reference_dam_break(0.3);
+    let f = &s.fluid;
+    let dt = f.dt_prev;
+    let mut scratch = (Vec::new(), Vec::new());
+    c.bench_function(
+        &format!(
+            "pressure/one DFSPH iteration, reference dam break ({} particles)",
+            s.particles.len()
+        ),
+        |b| {
+            b.iter_batched_ref(
+                || f.water_velocities().to_vec(),
+                |v| black_box(f.density_iteration(v, dt, &mut scratch)),
+                BatchSize::LargeInput,
+            )
+        },
+    );
+}
+
 fn output(c: &mut Criterion) {
     let s = ice_block(31);
     let dir = std::env::temp_dir().join(format!("thaw-bench-{}", std::process::id()));
@@ -160,6 +213,6 @@ fn output(c: &mut Criterion) {
 criterion_group! {
     name = stages;
     config = config();
-    targets = neighbours, densities, heat, bodies, fluid, output
+    targets = neighbours, densities, heat, bodies, fluid, pressure, output
 }
 criterion_main!(stages);

@@ -553,11 +553,7 @@ impl Fluid {
             } else {
                 RELAX
             };
-            c.par_iter_mut()
-                .zip(err.par_iter_mut())
-                .enumerate()
-                .for_each(|(k, (ck, ek))| (*ck, *ek) = coef(k, self.divergence(k, v), relax));
-            let mean = deterministic_sum(n, |k| err[k]) / n as f64;
+            let mean = self.coefficients(v, c, err, &coef, relax);
             if (mean <= tolerance && iters >= min_iterations) || iters >= self.spec.max_iterations {
                 return (iters, mean);
             }
@@ -568,6 +564,61 @@ impl Fluid {
                 .for_each(|(t, ci)| *t += ci);
             iters += 1;
         }
+    }
+
+    /// The divergence pass of a Jacobi iteration: each particle's coefficient increment and
+    /// error from `coef(k, div_k, relaxation)` into `c` and `err`; returns the mean error.
+    fn coefficients(
+        &self,
+        v: &[DVec3],
+        c: &mut [f64],
+        err: &mut [f64],
+        coef: &(impl Fn(usize, f64, f64) -> (f64, f64) + Sync),
+        relax: f64,
+    ) -> f64 {
+        c.par_iter_mut()
+            .zip(err.par_iter_mut())
+            .enumerate()
+            .for_each(|(k, (ck, ek))| (*ck, *ek) = coef(k, self.divergence(k, v), relax));
+        deterministic_sum(err.len(), |k| err[k]) / err.len().max(1) as f64
+    }
+
+    /// The density solve's coefficient increment and error of water particle `k` from its
+    /// `D rho^_k / Dt`: `c = relax alpha_k max(rho^*_k - 1, 0) / dt` with the predicted
+    /// density `rho^*_k = rho^_k + dt D rho^_k/Dt` less the particle's melting excess.
+    #[inline]
+    fn density_coefficient(&self, k: usize, div: f64, relax: f64, dt: f64) -> (f64, f64) {
+        let err = (self.rho[k] + dt * div - 1.0 - self.excess[k]).max(0.0);
+        (relax * self.alpha[k] * err / dt, err)
+    }
+
+    /// One Jacobi iteration of the density solve (a divergence pass and an apply pass,
+    /// relaxed by [`RELAX`]) on the pairs and factors of the last [`Fluid::step`], changing
+    /// `v` (one velocity per water particle, in the fluid's order: [`Fluid::water_velocities`]);
+    /// returns the mean density error before the update. `scratch` is reused. For
+    /// benchmarking the solver's inner loop: [`Fluid::step`] runs these within its solves.
+    pub fn density_iteration(
+        &self,
+        v: &mut [DVec3],
+        dt: f64,
+        scratch: &mut (Vec<f64>, Vec<f64>),
+    ) -> f64 {
+        let n = self.water.len();
+        assert_eq!(v.len(), n, "one velocity per water particle");
+        let (c, err) = scratch;
+        c.resize(n, 0.0);
+        err.resize(n, 0.0);
+        let coef = |k: usize, div: f64, relax: f64| self.density_coefficient(k, div, relax, dt);
+        let mean = self.coefficients(v, c, err, &coef, RELAX);
+        self.apply(v, c);
+        mean
+    }
+
+    /// The velocities of the water particles that the last [`Fluid::step`]'s forces saw
+    /// (after its divergence solve), in the fluid's order (see
+    /// [`Fluid::density_iteration`]), m/s.
+    pub fn water_velocities(&self) -> &[DVec3] {
+        &self.v
     }
 
     /// Non-pressure accelerations of the water: gravity, viscosity, wall friction, surface
@@ -865,15 +916,11 @@ impl Fluid {
         // Density solve on the predicted velocities, warm-started.
         let t0 = Instant::now();
         warm(den_c, &p.warm_density);
-        let (rho, excess) = (&self.rho, &self.excess);
         let (den_iters, den_err) = self.solve(
             &mut work,
             v,
             den_c,
-            |k, div, relax| {
-                let err = (rho[k] + dt * div - 1.0 - excess[k]).max(0.0);
-                (relax * self.alpha[k] * err / dt, err)
-            },
+            |k, div, relax| self.density_coefficient(k, div, relax, dt),
             self.spec.max_density_error,
             MIN_DENSITY_ITERATIONS,
         );

@@ -493,3 +493,32 @@ fn ice_in_water_plunges_and_floats() {
         "the cube floats with {above} of its height above the surface"
     );
 }
+
+/// The density solve's Jacobi iteration, as the benchmark runs it on its own, drives the
+/// density error of a compressing column down: from the last step's velocities with a
+/// step of gravity added (the prediction the solve starts from), 40 iterations leave less
+/// than a fifth of the error and at most the scene's tolerance.
+#[test]
+fn density_iterations_reduce_the_density_error() {
+    let d = 0.01;
+    let cmax = [0.3, 0.3, 0.1];
+    let mut s = sim(&container_scene(d, cmax, [0.1, 0.2, 0.1], ""));
+    advance(&mut s, 0.1, [0.0; 3], cmax);
+    let f = &s.fluid;
+    let dt = 2.0 * f.dt_prev;
+    let mut v: Vec<_> = f
+        .water_velocities()
+        .iter()
+        .map(|v| *v + glam::DVec3::new(0.0, -9.81 * dt, 0.0))
+        .collect();
+    let mut scratch = (Vec::new(), Vec::new());
+    let first = f.density_iteration(&mut v, dt, &mut scratch);
+    let mut last = first;
+    for _ in 0..40 {
+        last = f.density_iteration(&mut v, dt, &mut scratch);
+    }
+    println!("density error {first:.3e} -> {last:.3e} after 40 iterations");
+    assert!(first > 0.0, "no error to reduce");
+    assert!(last < 0.2 * first, "{first} -> {last}");
+    assert!(last <= f.spec.max_density_error, "{last}");
+}
