@@ -44,29 +44,6 @@ pub fn pair_conductivity(ki: f64, kj: f64) -> f64 {
 /// Neighbours per batch of [`Diffusion::power`].
 const BATCH: usize = 16;
 
-impl Diffusion {
-    /// `gamma lapW(r_ij)` for the neighbours `batch` of a particle at `xi` (zero beyond the
-    /// support) into `w`, the squared distances into `r2` (lanes past the batch's end are
-    /// left as they were).
-    #[inline(always)]
-    fn weights(
-        &self,
-        xi: DVec3,
-        batch: &[u32],
-        p: &Particles,
-        r2: &mut [f64; BATCH],
-        w: &mut [f64; BATCH],
-    ) {
-        let h2 = self.lap.support() * self.lap.support();
-        for (r2, &j) in r2.iter_mut().zip(batch) {
-            *r2 = xi.distance_squared(p.position[j as usize]);
-        }
-        for (w, &r2) in w.iter_mut().zip(r2.iter()) {
-            *w = self.gamma * self.lap.lap(r2.sqrt()) * inside(r2, h2);
-        }
-    }
-}
-
 /// 1 for a pair within the support (`r^2 < h^2`), else 0: pairs of the neighbour list
 /// beyond the support (its skin) weigh zero, without a branch (which the ragged pattern
 /// of such pairs makes unpredictable). A zero weight adds exactly nothing to a sum.
@@ -130,6 +107,27 @@ impl Diffusion {
                 let mc = p.mass[i] * props[i].specific_heat;
                 (mc * alpha * power, alpha * diag)
             }
+        }
+    }
+
+    /// `gamma lapW(r_ij)` for the neighbours `batch` of a particle at `xi` (zero beyond the
+    /// support) into `w`, the squared distances into `r2` (lanes past the batch's end are
+    /// left as they were).
+    #[inline(always)]
+    fn weights(
+        &self,
+        xi: DVec3,
+        batch: &[u32],
+        p: &Particles,
+        r2: &mut [f64; BATCH],
+        w: &mut [f64; BATCH],
+    ) {
+        let h2 = self.lap.support() * self.lap.support();
+        for (r2, &j) in r2.iter_mut().zip(batch) {
+            *r2 = xi.distance_squared(p.position[j as usize]);
+        }
+        for (w, &r2) in w.iter_mut().zip(r2.iter()) {
+            *w = self.gamma * self.lap.lap(r2.sqrt()) * inside(r2, h2);
         }
     }
 }
