@@ -808,7 +808,12 @@ impl Simulation {
         self.heat_pending += dt;
         let mut changes = PhaseChanges::default();
         let mut n_sub = 0;
-        if dt == max_dt || (self.steps + 1).is_multiple_of(HEAT_EVERY) {
+        let heat_due = dt == max_dt || (self.steps + 1).is_multiple_of(HEAT_EVERY);
+        // In thermal equilibrium the stage would change nothing (every power is exactly
+        // zero): it is skipped, with its conduction list and thermal step.
+        if heat_due && self.heat.in_equilibrium(&self.particles) {
+            self.heat_pending = 0.0;
+        } else if heat_due {
             // The conduction list and exposed areas are neighbour work, booked as such.
             let t0 = Instant::now();
             self.update_heat_inputs();

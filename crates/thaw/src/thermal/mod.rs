@@ -419,6 +419,21 @@ impl HeatModel {
         report
     }
 
+    /// True when the particles are in thermal equilibrium with their surroundings: every
+    /// particle (those held at a fixed temperature too) at exactly the air's temperature,
+    /// and the ground, if any, at it as well. Then every power of [`HeatModel::substep`] is
+    /// exactly zero (conduction's `T_j - T_i`, the air's `T_air - T_i` and the ground's
+    /// `T_ground - T_i` all vanish), no enthalpy changes, and a sub-step would change
+    /// nothing: the stage can be skipped with the same result. A scene of water at the
+    /// air's temperature (a dam break) stays so for ever.
+    pub fn in_equilibrium(&self, p: &Particles) -> bool {
+        let t = self.params.air_temperature;
+        if self.params.ground.is_some_and(|g| g.1 != t) {
+            return false;
+        }
+        p.temperature.par_iter().all(|&ti| ti == t)
+    }
+
     /// Total thermal energy `sum m e` of the particles not held at a fixed temperature, J,
     /// relative to solid ice at the melting point.
     pub fn energy(&self, p: &Particles) -> f64 {

@@ -21,6 +21,70 @@ fn advance(s: &mut Simulation, t: f64) {
 
 const TM: f64 = 273.15;
 
+/// Flowing water in a container at the air's temperature, or `warmer` kelvin above it.
+fn water_box(warmer: f64) -> Simulation {
+    sim(&format!(
+        r#"format = 1
+[simulation]
+particle_spacing = 0.02
+duration = 1.0
+[air]
+temperature = 293.15
+[container]
+min = [0.0, 0.0, 0.0]
+max = [0.2, 0.3, 0.2]
+[[object]]
+shape = "box"
+min = [0.0, 0.0, 0.0]
+max = [0.1, 0.16, 0.1]
+material = "water"
+temperature = {}
+"#,
+        293.15 + warmer
+    ))
+}
+
+/// Water at the air's temperature is in thermal equilibrium: the heat stage is skipped,
+/// and a sub-step computed anyway would change nothing, bit for bit. A millikelvin warmer
+/// it is not: the stage runs and the water loses heat to the air.
+#[test]
+fn equilibrium_skips_the_heat_stage_exactly() {
+    let mut s = water_box(0.0);
+    assert!(s.heat.in_equilibrium(&s.particles));
+    advance(&mut s, 0.05);
+    assert!(s.steps > 8, "{} steps", s.steps);
+    assert_eq!(s.thermal_substeps, 0, "the heat stage ran");
+    assert!(s.heat.in_equilibrium(&s.particles));
+    s.update_neighbors();
+    s.update_heat_inputs();
+    let nl = s.heat_neighbors().clone();
+    let mut q = s.particles.clone();
+    s.heat.update_rates(&q, &nl);
+    let changes = s.heat.substep(&mut q, &nl, 0.01);
+    assert_eq!((changes.melted, changes.frozen), (0, 0));
+    assert_eq!(q.enthalpy, s.particles.enthalpy);
+    assert_eq!(q.temperature, s.particles.temperature);
+    assert_eq!(q.phase, s.particles.phase);
+    assert!(
+        s.heat.exposed().air.iter().any(|&a| a > 0.0),
+        "no air contact"
+    );
+
+    let mut w = water_box(1e-3);
+    assert!(!w.heat.in_equilibrium(&w.particles));
+    let e0 = w.heat.energy(&w.particles);
+    advance(&mut w, 0.05);
+    assert!(w.thermal_substeps > 0);
+    let lost = e0 - w.heat.energy(&w.particles);
+    // The air took what the water lost (to the rounding of the energy sums, ~1e-16 e0).
+    let air = w.heat.totals.air;
+    assert!(lost > 0.0, "{lost} J");
+    assert!(
+        (lost + air).abs() <= 1e-12 * e0,
+        "lost {lost} J, air {air} J"
+    );
+}
+
 /// Lumped Newton cooling of a lone particle (SPEC §3a.4):
 /// `T = T_air + (T0 - T_air) exp(-S_f t / tau)`, `tau = m c / (h A)`, `A = 6 d^2`.
 #[test]
