@@ -70,6 +70,33 @@ impl CubicSpline {
         (w, r * (self.l * self.inv_h * gq / rl))
     }
 
+    /// [`CubicSpline::w_grad`] for a batch of squared distances `r2` (each below `h^2`;
+    /// entries beyond a short batch may hold anything finite and non-negative): `w[e] =
+    /// W(r_e)` and `s[e]` with `grad W(r_e) = r_e * s[e]`, bit for bit what `w_grad` gives.
+    /// Both pieces of the spline are evaluated and one is selected, without a branch, so
+    /// the compiler vectorises the square roots and divisions (pair by pair, their latency
+    /// and the unpredictable choice of piece were most of the water's neighbour gather).
+    #[inline]
+    pub fn w_grad_batch(
+        &self,
+        r2: &[f64; KERNEL_BATCH],
+        w: &mut [f64; KERNEL_BATCH],
+        s: &mut [f64; KERNEL_BATCH],
+    ) {
+        for e in 0..KERNEL_BATCH {
+            let rl = r2[e].sqrt();
+            let q = rl * self.inv_h;
+            let a = 1.0 - q;
+            let near = q <= 0.5;
+            let w_near = self.k * (6.0 * q * q * (q - 1.0) + 1.0);
+            let w_far = self.k * 2.0 * a * a * a;
+            let gq = if near { q * (3.0 * q - 2.0) } else { -a * a };
+            w[e] = if near { w_near } else { w_far };
+            let g = self.l * self.inv_h * gq / rl;
+            s[e] = if rl <= 1e-12 * self.h { 0.0 } else { g };
+        }
+    }
+
     /// `grad W` at offset `r = x_i - x_j`, 1/m^4.
     #[inline]
     pub fn grad(&self, r: DVec3) -> DVec3 {
@@ -87,6 +114,9 @@ impl CubicSpline {
         r * (self.l * self.inv_h * gq / rl)
     }
 }
+
+/// Pairs per batch of [`CubicSpline::w_grad_batch`].
+pub const KERNEL_BATCH: usize = 16;
 
 /// Laplacian of Müller et al.'s (2003, eq. 22) viscosity kernel, used for heat diffusion
 /// (SPEC §3.1): `lapW(r, h) = 45/(pi h^6) (h - r)` for `r < h`, else 0, in 1/m^5.
@@ -153,6 +183,41 @@ mod tests {
             }
         }
         v
+    }
+
+    #[test]
+    fn batched_kernel_matches_w_grad_bit_for_bit() {
+        let h = 0.02;
+        let w = CubicSpline::new(h);
+        // Offsets across both pieces, at the joint q = 1/2, near the support and at 0.
+        let mut offsets = vec![DVec3::ZERO, DVec3::new(0.5 * h, 0.0, 0.0)];
+        let mut x: u64 = 12345;
+        while offsets.len() < 5 * KERNEL_BATCH {
+            let mut u = || {
+                x = x
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                (x >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+            };
+            let r = DVec3::new(u(), u(), u()) * (1.2 * h);
+            if r.length_squared() < h * h {
+                offsets.push(r);
+            }
+        }
+        offsets.push(DVec3::new(0.0, 0.999_999 * h, 0.0));
+        for chunk in offsets.chunks(KERNEL_BATCH) {
+            let mut r2 = [0.0; KERNEL_BATCH];
+            for (d, r) in r2.iter_mut().zip(chunk) {
+                *d = r.length_squared();
+            }
+            let (mut wv, mut sv) = ([0.0; KERNEL_BATCH], [0.0; KERNEL_BATCH]);
+            w.w_grad_batch(&r2, &mut wv, &mut sv);
+            for (e, r) in chunk.iter().enumerate() {
+                let (want_w, want_g) = w.w_grad(*r);
+                assert_eq!(wv[e].to_bits(), want_w.to_bits(), "W at {r}");
+                assert_eq!(*r * sv[e], want_g, "grad W at {r}");
+            }
+        }
     }
 
     #[test]

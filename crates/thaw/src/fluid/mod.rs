@@ -50,7 +50,7 @@ pub mod forces;
 mod pairs;
 
 use crate::geometry::Aabb;
-use crate::kernels::CubicSpline;
+use crate::kernels::{CubicSpline, KERNEL_BATCH};
 use crate::materials::Phase;
 use crate::neighbors::{NeighborList, reserve_growing_by_eighths};
 use crate::particles::Particles;
@@ -397,23 +397,38 @@ impl Fluid {
             reserve_growing_by_eighths(fr, row.len());
             reserve_growing_by_eighths(fw, row.len());
             reserve_growing_by_eighths(sr, row.len());
-            for &j in row {
-                let r = xi - p.position[j as usize];
-                if r.length_squared() >= h2 {
-                    continue;
+            // In batches: the pairs within the support, then their kernels together
+            // (vectorised, [`CubicSpline::w_grad_batch`]), then the rows.
+            for batch in row.chunks(KERNEL_BATCH) {
+                let mut off = [DVec3::ZERO; KERNEL_BATCH];
+                let mut r2 = [0.0; KERNEL_BATCH];
+                let mut near = [0u32; KERNEL_BATCH];
+                let mut m = 0;
+                for &j in batch {
+                    let r = xi - p.position[j as usize];
+                    let d2 = r.length_squared();
+                    (off[m], r2[m], near[m]) = (r, d2, j);
+                    m += usize::from(d2 < h2);
                 }
-                let l = local[j as usize];
-                let (wk, g) = w.w_grad(r);
-                if l != u32::MAX {
-                    let vj = vol[l as usize];
-                    fr.push(WaterPair::new(l, g * vj));
-                    fw.push((vj * wk) as f32);
-                } else {
-                    sr.push(SolidPair {
-                        b: j,
-                        w: wk as f32,
-                        g,
-                    });
+                // Slots from `m` on (at most one pair beyond the support, else zeros) are
+                // computed and not used.
+                let (mut wv, mut sv) = ([0.0; KERNEL_BATCH], [0.0; KERNEL_BATCH]);
+                w.w_grad_batch(&r2, &mut wv, &mut sv);
+                for e in 0..m {
+                    let j = near[e];
+                    let (wk, g) = (wv[e], off[e] * sv[e]);
+                    let l = local[j as usize];
+                    if l != u32::MAX {
+                        let vj = vol[l as usize];
+                        fr.push(WaterPair::new(l, g * vj));
+                        fw.push((vj * wk) as f32);
+                    } else {
+                        sr.push(SolidPair {
+                            b: j,
+                            w: wk as f32,
+                            g,
+                        });
+                    }
                 }
             }
             walls.for_each_near(xi, h, |r| wr.push(r));
