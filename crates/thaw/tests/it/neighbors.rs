@@ -44,8 +44,58 @@ fn cloud() -> impl Strategy<Value = (Vec<DVec3>, f64)> {
     )
 }
 
+/// Check a list with an inner radius against brute force: every row holds the pairs
+/// within `radius`, those within `inner` first.
+fn check_split_rows(points: &[DVec3], radius: f64, inner: f64) -> Result<(), TestCaseError> {
+    let mut nl = NeighborList::default();
+    nl.rebuild_split(points, radius, inner);
+    let all = brute_force_neighbors(points, radius);
+    let near = brute_force_neighbors(points, inner);
+    for i in 0..points.len() {
+        let mut got = nl.of(i).to_vec();
+        got.sort_unstable();
+        prop_assert_eq!(&got, &all[i], "particle {} at {}", i, points[i]);
+        let mut got = nl.within(i).to_vec();
+        got.sort_unstable();
+        prop_assert_eq!(&got, &near[i], "inner, particle {} at {}", i, points[i]);
+    }
+    Ok(())
+}
+
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(64))]
+
+    /// Rows split at an inner radius, on random clouds and on lattices whose distances
+    /// land exactly on both radii.
+    #[test]
+    fn split_rows_match_brute_force(
+        (points, radius) in cloud(),
+        frac in 0.3f64..1.0,
+        n in 1usize..7,
+        d in prop::sample::select(vec![0.01, 0.1, 1.0]),
+    ) {
+        check_split_rows(&points, radius, frac * radius)?;
+        let lattice: Vec<DVec3> = (0..n * n * n)
+            .map(|k| DVec3::new((k % n) as f64, ((k / n) % n) as f64, (k / (n * n)) as f64) * d)
+            .collect();
+        check_split_rows(&lattice, 2.0 * d, d)?;
+        check_split_rows(&lattice, 3.0 * d, 2.0f64.sqrt() * d)?;
+    }
+
+    /// Far from the origin and over a wide extent, where single precision is coarsest
+    /// relative to the radius.
+    #[test]
+    fn far_and_wide_clouds_match_brute_force(
+        (points, radius) in cloud(),
+        far in prop::sample::select(vec![1e3, -1e4, 1e5]),
+    ) {
+        let mut moved: Vec<DVec3> = points.iter().map(|p| *p + DVec3::splat(far)).collect();
+        // One point far away makes the grid's extent huge next to the radius.
+        if let Some(p) = moved.first().copied() {
+            moved.push(p + DVec3::new(1e3 * radius.max(1e-3), 0.0, 0.0));
+        }
+        check_against_brute_force(&moved, radius)?;
+    }
 
     #[test]
     fn random_clouds_match_brute_force((points, radius) in cloud()) {
