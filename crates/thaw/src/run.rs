@@ -94,7 +94,7 @@ fn run_frames(
         let target = k as f64 / rate;
         loop {
             let remaining = target - sim.time;
-            if remaining <= 1e-12 * target.max(1.0) {
+            if remaining <= crate::simulation::SLIVER * target.max(1.0) {
                 sim.time = target;
                 break;
             }

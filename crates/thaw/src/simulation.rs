@@ -47,6 +47,11 @@ use glam::DVec3;
 use rayon::prelude::*;
 use std::time::Instant;
 
+/// Steps of flowing water no longer than this fraction of the clock (or of 1 s, early in
+/// a run) are refused by [`Simulation::step`]: they are what rounding leaves short of a
+/// frame time, and the run loop ([`crate::run`]) sets the clock to the frame instead.
+pub const SLIVER: f64 = 1e-12;
+
 /// Default of [`SetupOptions::max_particles`].
 pub const DEFAULT_MAX_PARTICLES: u64 = 20_000_000;
 
@@ -774,6 +779,20 @@ impl Simulation {
 
     /// Advance by one step of at most `max_dt` seconds.
     pub fn step(&mut self, max_dt: f64) -> Result<StepReport, SimError> {
+        // DFSPH removes the water's density error within one step, with velocities of
+        // about the error over the step: a sliver of a step (the clock a rounding error
+        // short of a frame time) would fling the water apart.
+        let sliver = SLIVER * self.time.abs().max(1.0);
+        if self.has_water() && (max_dt.is_nan() || max_dt <= sliver) {
+            return Err(SimError::TimeStep(format!(
+                "{}: at t = {:.6} s a step of {max_dt:.3e} s was asked for; flowing water \
+                 takes no step of {sliver:.0e} s or less (a rounding error short of a frame \
+                 time): its pressure solve would fling it apart. Set the clock to the frame \
+                 time instead, as thaw's run loop does.",
+                self.scene.origin, self.time
+            )));
+        }
+        let mech_min = self.scene.file.simulation.min_time_step;
         // Equal steps up to the next frame time rather than a short last one: the water's
         // warm start scales with `dt / dt_prev` and must not see a sliver of a step.
         let limit = self.max_step();
@@ -782,7 +801,6 @@ impl Simulation {
         } else {
             max_dt / (max_dt / limit).ceil()
         };
-        let mech_min = self.scene.file.simulation.min_time_step;
         if self.has_water() && dt < mech_min && dt < max_dt {
             return Err(SimError::TimeStep(format!(
                 "{}: at t = {:.6} s the water's stable time step is {dt:.3e} s, below \

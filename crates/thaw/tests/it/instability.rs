@@ -279,3 +279,42 @@ fn an_output_directory_below_a_file_is_refused_naming_the_file() {
     assert_eq!(std::fs::read(&file).unwrap(), b"not a directory");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A sliver of a step asked of flowing water (the clock a rounding error short of a frame
+/// time) is refused with a message saying what to do, and changes nothing; a step of a
+/// microsecond goes on. (Before, the pressure solve took it and flung the water apart at
+/// 2e10 m/s, which the instability check then blamed on max_time_step.)
+#[test]
+fn a_sliver_of_a_step_of_water_is_refused() {
+    let src = r#"format = 1
+[simulation]
+particle_spacing = 0.02
+duration = 1.0
+[container]
+min = [0.0, 0.0, 0.0]
+max = [0.2, 0.2, 0.2]
+[[object]]
+shape = "box"
+min = [0.0, 0.0, 0.0]
+max = [0.1, 0.1, 0.1]
+material = "water"
+temperature = 293.15
+"#;
+    let scene = parse_scene_str(src, "sliver.toml", Path::new(".")).unwrap();
+    let mut s = Simulation::new(scene, &SetupOptions::default()).unwrap();
+    s.step(1e-3).unwrap();
+    let before = s.particles.clone();
+    for dt in [5.55e-17, 0.0, -1e-3, f64::NAN] {
+        match s.step(dt) {
+            Err(SimError::TimeStep(m)) => {
+                assert!(m.contains("sliver.toml") && m.contains("frame time"), "{m}");
+            }
+            other => panic!("a step of {dt} s: {other:?}"),
+        }
+    }
+    assert_eq!(s.time, 1e-3);
+    assert_eq!(s.particles.position, before.position);
+    assert_eq!(s.particles.velocity, before.velocity);
+    let r = s.step(1e-6).unwrap();
+    assert_eq!(r.dt, 1e-6);
+}
