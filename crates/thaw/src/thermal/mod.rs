@@ -431,7 +431,9 @@ impl HeatModel {
         if self.params.ground.is_some_and(|g| g.1 != t) {
             return false;
         }
-        p.temperature.par_iter().all(|&ti| ti == t)
+        // Serial: a scene out of equilibrium answers at its first particle, and a scan of
+        // every particle costs less than handing it to the thread pool.
+        p.temperature.iter().all(|&ti| ti == t)
     }
 
     /// Total thermal energy `sum m e` of the particles not held at a fixed temperature, J,
