@@ -92,8 +92,10 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), OutputError> {
 
 /// Write `bytes` to `path` atomically, taking the space from `space`. On any failure the
 /// temporary file is removed and nothing is left under `path` but what was there before.
+/// The bytes go to the file as they are: a frame's are already in memory, and a write
+/// buffer in front of them would be a second copy of up to a megabyte.
 pub fn write_atomic_in(path: &Path, bytes: &[u8], space: &DiskSpace) -> Result<(), OutputError> {
-    write_atomic_with(path, space, |w| w.write_all(bytes))
+    write_atomic_to(path, |f| Limited { inner: f, space }.write_all(bytes))
 }
 
 /// [`write_atomic_in`] for contents that `write` produces into a (buffered) writer, so
@@ -103,12 +105,28 @@ pub fn write_atomic_with(
     space: &DiskSpace,
     write: impl FnOnce(&mut dyn Write) -> std::io::Result<()>,
 ) -> Result<(), OutputError> {
+    stage_with(path, space, write)?.commit()
+}
+
+/// Buffer of the writer that [`stage_with`] hands to its contents.
+const STAGE_BUFFER: usize = 64 * 1024;
+
+/// The first half of [`write_atomic_with`]: the contents are in the temporary file (in
+/// the page cache, not yet synced), and [`Staged::commit`] syncs it and renames it over
+/// `path`. The run's frames are staged as they are encoded, a buffer at a time, so that a
+/// frame never sits in memory whole, and committed by the writer thread, which waits for
+/// the disk. Dropped uncommitted, the temporary file is removed.
+pub fn stage_with(
+    path: &Path,
+    space: &DiskSpace,
+    write: impl FnOnce(&mut dyn Write) -> std::io::Result<()>,
+) -> Result<Staged, OutputError> {
     let tmp = temp_path(path);
     let result = (|| {
         let mut f = std::fs::File::create(&tmp)?;
         {
             let mut w = std::io::BufWriter::with_capacity(
-                1 << 20,
+                STAGE_BUFFER,
                 Limited {
                     inner: &mut f,
                     space,
@@ -117,6 +135,77 @@ pub fn write_atomic_with(
             write(&mut w)?;
             w.flush()?;
         }
+        Ok(f)
+    })();
+    match result {
+        Ok(file) => Ok(Staged {
+            file: Some(file),
+            tmp,
+            path: path.to_path_buf(),
+        }),
+        Err(source) => {
+            let _ = std::fs::remove_file(&tmp);
+            Err(OutputError::Write {
+                path: path.to_path_buf(),
+                source,
+            })
+        }
+    }
+}
+
+/// A file written to its temporary name by [`stage_with`] and not yet in place.
+#[derive(Debug)]
+pub struct Staged {
+    /// `None` once committed.
+    file: Option<std::fs::File>,
+    tmp: PathBuf,
+    path: PathBuf,
+}
+
+impl Staged {
+    /// The final name.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Sync the file and rename it to its final name; on failure remove it and name the
+    /// final name in the error.
+    pub fn commit(mut self) -> Result<(), OutputError> {
+        let result = match self.file.take() {
+            Some(f) => f.sync_all().and_then(|()| {
+                drop(f);
+                std::fs::rename(&self.tmp, &self.path)
+            }),
+            None => Ok(()),
+        };
+        result.map_err(|source| {
+            let _ = std::fs::remove_file(&self.tmp);
+            OutputError::Write {
+                path: self.path.clone(),
+                source,
+            }
+        })
+    }
+}
+
+impl Drop for Staged {
+    fn drop(&mut self) {
+        if self.file.take().is_some() {
+            let _ = std::fs::remove_file(&self.tmp);
+        }
+    }
+}
+
+/// Create the temporary file of `path`, let `write` fill it, sync it and rename it over
+/// `path`; on any failure remove it and name `path` in the error.
+fn write_atomic_to(
+    path: &Path,
+    write: impl FnOnce(&mut std::fs::File) -> std::io::Result<()>,
+) -> Result<(), OutputError> {
+    let tmp = temp_path(path);
+    let result = (|| {
+        let mut f = std::fs::File::create(&tmp)?;
+        write(&mut f)?;
         f.sync_all()?;
         drop(f);
         std::fs::rename(&tmp, path)

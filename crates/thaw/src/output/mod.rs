@@ -2,10 +2,12 @@
 //! `run.json`. All files are written atomically ([`atomic`]).
 //!
 //! Frames are written on a thread of their own while the simulation steps on towards the
-//! next frame (at most one frame in flight): [`RunWriter::write_frame`] encodes the files
-//! and hands them over; a failed write is reported, naming the file, by the writer's next
-//! call, and [`RunWriter::flush`], checkpoints and `run.json` wait for the frames before
-//! them, so a checkpoint never claims a frame that is not on disk.
+//! next frame (at most one frame in flight): [`RunWriter::write_frame`] streams the
+//! particle file into its temporary file (a buffer at a time, so a frame is never held in
+//! memory whole) and hands it and the frame's small files over to the thread, which waits
+//! for the disk and puts them in place; a failed write is reported, naming the file, by
+//! the writer's next call, and [`RunWriter::flush`], checkpoints and `run.json` wait for
+//! the frames before them, so a checkpoint never claims a frame that is not on disk.
 //!
 //! Output layout of `thaw run SCENE -o DIR`:
 //! - `DIR/frames/particles_NNNNN.ply` (and `.vtp` with `--vtk`), frame 0 the initial state;
@@ -23,14 +25,23 @@ pub mod vtk;
 use crate::error::OutputError;
 use crate::simulation::Simulation;
 use crate::stats::{FrameStats, STATS_COLUMNS};
-use atomic::{DiskSpace, create_dir, remove_stale_temps, write_atomic_in, write_atomic_with};
+use atomic::{
+    DiskSpace, Staged, create_dir, remove_stale_temps, stage_with, write_atomic_in,
+    write_atomic_with,
+};
 use checkpoint::{CHECKPOINT_FILE, WriterState};
 use std::path::{Path, PathBuf};
 use std::sync::mpsc;
 use std::thread::JoinHandle;
 
-/// The files of one frame, written in this order.
-type FrameJob = Vec<(PathBuf, Vec<u8>)>;
+/// A file of a frame: its bytes, or its contents already staged ([`stage_with`]).
+enum FrameFile {
+    Bytes(PathBuf, Vec<u8>),
+    Staged(Staged),
+}
+
+/// The files of one frame, put in place in this order.
+type FrameJob = Vec<FrameFile>;
 
 /// The thread that writes frames, and the frame it has not yet reported on.
 struct FrameThread {
@@ -45,9 +56,10 @@ impl FrameThread {
         let (report, done) = mpsc::channel();
         let handle = std::thread::spawn(move || {
             for job in inbox {
-                let r = job
-                    .iter()
-                    .try_for_each(|(path, bytes)| write_atomic_in(path, bytes, &space));
+                let r = job.into_iter().try_for_each(|file| match file {
+                    FrameFile::Bytes(path, bytes) => write_atomic_in(&path, &bytes, &space),
+                    FrameFile::Staged(staged) => staged.commit(),
+                });
                 let failed = r.is_err();
                 // After a failure nothing more is written: the run stops at it.
                 if report.send(r).is_err() || failed {
@@ -277,10 +289,14 @@ impl RunWriter {
         self.frames + u64::from(self.in_flight.is_some())
     }
 
-    /// Write frame `n`: particle files, then the updated `stats.csv` (and `.pvd`). The
-    /// files are encoded here and written by the writer thread once the frame before is
-    /// on disk; an error of that frame's write is returned here.
+    /// Write frame `n`: particle files, then the updated `stats.csv` (and `.pvd`). Once
+    /// the frame before is on disk (an error of its write is returned here), the PLY file
+    /// is streamed to its temporary file and the rest encoded; the writer thread syncs
+    /// them and puts them in place.
     pub fn write_frame(&mut self, sim: &Simulation, stats: &FrameStats) -> Result<(), OutputError> {
+        // The frame before must be on disk before this one's stats.csv and .pvd, which
+        // extend it, are made.
+        self.flush()?;
         let n = stats.frame;
         let frames = self.dir.join("frames");
         let comment = format!(
@@ -290,29 +306,32 @@ impl RunWriter {
             stats.thermal_time
         );
         let ply_path = frames.join(frame_file_name(n, "ply"));
-        let mut job: FrameJob = vec![(
-            ply_path.clone(),
-            ply::encode_particles(&sim.particles, &comment),
-        )];
-        // The frame before must be on disk before this one's stats.csv and .pvd, which
-        // extend it, are made.
-        self.flush()?;
+        let staged = stage_with(&ply_path, &self.options.space, |w| {
+            ply::write_particles(w, &sim.particles, &comment)
+        })?;
+        let mut job: FrameJob = vec![FrameFile::Staged(staged)];
         let mut pvd = self.pvd.clone();
         if self.options.vtk {
             let name = frame_file_name(n, "vtp");
-            job.push((
+            job.push(FrameFile::Bytes(
                 frames.join(&name),
                 vtk::encode_vtp(&sim.particles, stats.time),
             ));
             pvd.push((stats.time, format!("frames/{name}")));
-            job.push((self.dir.join("particles.pvd"), vtk::encode_pvd(&pvd)));
+            job.push(FrameFile::Bytes(
+                self.dir.join("particles.pvd"),
+                vtk::encode_pvd(&pvd),
+            ));
         }
         // The row joins the in-memory table only once stats.csv holds it, so that a failed
         // write leaves the writer as it was.
         let mut csv = self.csv.clone();
         csv.push_str(&stats.values().join(","));
         csv.push('\n');
-        job.push((self.dir.join("stats.csv"), csv.clone().into_bytes()));
+        job.push(FrameFile::Bytes(
+            self.dir.join("stats.csv"),
+            csv.clone().into_bytes(),
+        ));
         let space = self.options.space.clone();
         let thread = self.thread.get_or_insert_with(|| FrameThread::start(space));
         if let Some(jobs) = &thread.jobs

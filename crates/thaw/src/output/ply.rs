@@ -8,6 +8,7 @@
 use crate::error::OutputError;
 use crate::particles::Particles;
 use std::collections::HashMap;
+use std::io::Write;
 use std::path::Path;
 
 /// Property names and PLY types of a particle frame, in file order.
@@ -30,6 +31,20 @@ pub const PLY_PROPERTIES: &[(&str, &str)] = &[
 
 /// Encode a frame of particles as PLY bytes. `comment` goes in the header.
 pub fn encode_particles(p: &Particles, comment: &str) -> Vec<u8> {
+    let mut out = Vec::with_capacity(header(p, comment).len() + RECORD * p.len());
+    // Writing to a vector cannot fail.
+    let _ = write_particles(&mut out, p, comment);
+    out
+}
+
+/// Bytes of a particle's record.
+const RECORD: usize = 8 * 4 + 1 + 4 + 2 * 4 + 4 + 4;
+
+/// Particles per batch of records that [`write_particles`] encodes before writing it.
+const RECORD_BATCH: usize = 1024;
+
+/// The header of a frame of `p`'s particles.
+fn header(p: &Particles, comment: &str) -> String {
     let mut header = String::from("ply\nformat binary_little_endian 1.0\n");
     for line in comment.lines() {
         header.push_str(&format!("comment {line}\n"));
@@ -39,23 +54,32 @@ pub fn encode_particles(p: &Particles, comment: &str) -> Vec<u8> {
         header.push_str(&format!("property {ty} {name}\n"));
     }
     header.push_str("end_header\n");
-    let record = 8 * 4 + 1 + 4 + 2 * 4 + 4 + 4;
-    let mut out = Vec::with_capacity(header.len() + record * p.len());
-    out.extend_from_slice(header.as_bytes());
-    for i in 0..p.len() {
-        let x = p.position[i];
-        let v = p.velocity[i];
-        for f in [x.x, x.y, x.z, v.x, v.y, v.z, p.temperature[i], p.beta[i]] {
-            out.extend_from_slice(&(f as f32).to_le_bytes());
+    header
+}
+
+/// [`encode_particles`] into a writer, a batch of records at a time, so that the frame is
+/// never held in memory whole (53 bytes a particle).
+pub fn write_particles(w: &mut dyn Write, p: &Particles, comment: &str) -> std::io::Result<()> {
+    w.write_all(header(p, comment).as_bytes())?;
+    let mut out = Vec::with_capacity(RECORD * RECORD_BATCH.min(p.len()));
+    for start in (0..p.len()).step_by(RECORD_BATCH) {
+        out.clear();
+        for i in start..(start + RECORD_BATCH).min(p.len()) {
+            let x = p.position[i];
+            let v = p.velocity[i];
+            for f in [x.x, x.y, x.z, v.x, v.y, v.z, p.temperature[i], p.beta[i]] {
+                out.extend_from_slice(&(f as f32).to_le_bytes());
+            }
+            out.push(p.phase[i] as u8);
+            out.extend_from_slice(&p.body[i].to_le_bytes());
+            out.extend_from_slice(&(p.mass[i] as f32).to_le_bytes());
+            out.extend_from_slice(&(p.density[i] as f32).to_le_bytes());
+            out.extend_from_slice(&p.id[i].to_le_bytes());
+            out.extend_from_slice(&(p.object[i] as i32).to_le_bytes());
         }
-        out.push(p.phase[i] as u8);
-        out.extend_from_slice(&p.body[i].to_le_bytes());
-        out.extend_from_slice(&(p.mass[i] as f32).to_le_bytes());
-        out.extend_from_slice(&(p.density[i] as f32).to_le_bytes());
-        out.extend_from_slice(&p.id[i].to_le_bytes());
-        out.extend_from_slice(&(p.object[i] as i32).to_le_bytes());
+        w.write_all(&out)?;
     }
-    out
+    Ok(())
 }
 
 /// A PLY vertex table read back: every property as `f64`, by name.

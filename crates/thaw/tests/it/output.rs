@@ -47,7 +47,8 @@ fn sample(n: usize) -> Particles {
 #[test]
 fn ply_frame_round_trips() {
     let dir = scratch("roundtrip");
-    let n = 257;
+    // More than two of the writer's batches of records (1,024 particles), the last short.
+    let n = 2 * 1024 + 257;
     let p = sample(n);
     let path = dir.join("particles_00000.ply");
     std::fs::write(&path, encode_particles(&p, "thaw test\nframe 0, t = 0 s")).unwrap();
@@ -232,39 +233,68 @@ temperature = 263.15
         let t = read_ply(&path).unwrap();
         assert_eq!(t.count, s.particles.len());
         assert_eq!(t.get("x").map(|x| x.len()), Some(s.particles.len()));
+        // The records streamed to the file, batch by batch, are those encoded in memory
+        // (the headers differ in their comment only).
+        let bytes = std::fs::read(&path).unwrap();
+        let body = 53 * s.particles.len();
+        assert_eq!(bytes[bytes.len() - body..], want[want.len() - body..]);
     }
     let stats = std::fs::read_to_string(dir.join("stats.csv")).unwrap();
     assert_eq!(stats.lines().count(), 4, "{stats}");
 
-    // A disk with room for scene.toml and one frame only.
+    // A disk that fills up in the middle of the first frame's PLY, which is streamed to
+    // its temporary file by the call itself: that call fails, naming the file, and
+    // leaves nothing behind.
+    let ply_len = std::fs::metadata(dir.join("frames").join("particles_00000.ply"))
+        .unwrap()
+        .len();
     let dir = scratch("background-full");
     let scene_len = {
         let w = RunWriter::create(&dir, &s, OutputOptions::default()).unwrap();
         drop(w);
         std::fs::metadata(dir.join("scene.toml")).unwrap().len()
     };
-    // A frame's PLY: the encoding above and a comment line of under 200 bytes.
-    let frame_len = want.len() as u64 + 200;
-    let _ = std::fs::remove_dir_all(&dir);
-    let options = OutputOptions {
-        space: DiskSpace::bytes(scene_len + frame_len / 2),
-        ..OutputOptions::default()
+    let frame_dir = dir.clone();
+    let full_disk = |budget: u64| {
+        let _ = std::fs::remove_dir_all(&frame_dir);
+        let options = OutputOptions {
+            space: DiskSpace::bytes(scene_len + budget),
+            ..OutputOptions::default()
+        };
+        RunWriter::create(&frame_dir, &s, options).unwrap()
     };
-    let mut w = RunWriter::create(&dir, &s, options).unwrap();
-    // The first frame's write fails in the background: reported by the next call.
-    w.write_frame(&s, &s.stats(0)).unwrap();
+    let left_in_frames = || -> Vec<String> {
+        std::fs::read_dir(dir.join("frames"))
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect()
+    };
+    let mut w = full_disk(ply_len / 2);
     let e = w
-        .write_frame(&s, &s.stats(1))
+        .write_frame(&s, &s.stats(0))
         .expect_err("the disk is full")
         .to_string();
     assert!(e.contains("particles_00000.ply"), "{e}");
     assert!(e.contains("no space left on device"), "{e}");
     assert_eq!(w.frames(), 0);
-    let names: Vec<String> = std::fs::read_dir(dir.join("frames"))
-        .unwrap()
-        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-        .collect();
-    assert!(names.is_empty(), "left in frames/: {names:?}");
+    assert!(
+        left_in_frames().is_empty(),
+        "left in frames/: {:?}",
+        left_in_frames()
+    );
+    assert!(!dir.join("stats.csv").exists());
+
+    // Room for the PLY but not for stats.csv, which the writer thread writes: the failure
+    // is reported by the next call, naming stats.csv, and the frame is not counted.
+    let mut w = full_disk(ply_len + 10);
+    w.write_frame(&s, &s.stats(0)).unwrap();
+    let e = w
+        .write_frame(&s, &s.stats(1))
+        .expect_err("the disk is full")
+        .to_string();
+    assert!(e.contains("stats.csv"), "{e}");
+    assert!(e.contains("no space left on device"), "{e}");
+    assert_eq!(w.frames(), 0);
     assert!(!dir.join("stats.csv").exists());
     let _ = std::fs::remove_dir_all(&dir);
 }
