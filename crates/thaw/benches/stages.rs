@@ -176,7 +176,7 @@ fn pressure(c: &mut Criterion) {
     let s = reference_dam_break(0.3);
     let f = &s.fluid;
     let dt = f.dt_prev;
-    let mut scratch = (Vec::new(), Vec::new());
+    let mut scratch = Vec::new();
     c.bench_function(
         &format!(
             "pressure/one DFSPH iteration, reference dam break ({} particles)",

@@ -47,6 +47,31 @@ impl CubicSpline {
         }
     }
 
+    /// `W(r)` for `r` below the support, bit for bit [`CubicSpline::w`]: both pieces are
+    /// evaluated and one is selected, without a branch (for loops over pairs already known
+    /// to lie within the support, where the choice of piece is unpredictable).
+    #[inline(always)]
+    pub fn w_inside(&self, r: f64) -> f64 {
+        let q = r * self.inv_h;
+        let inner = self.k * (6.0 * q * q * (q - 1.0) + 1.0);
+        let a = 1.0 - q;
+        let outer = self.k * 2.0 * a * a * a;
+        if q <= 0.5 { inner } else { outer }
+    }
+
+    /// [`CubicSpline::w_inside`] in single precision from the squared distance `r2` (below
+    /// `h^2`), relative error below 1e-6: twice as many lanes of square roots per
+    /// instruction, for sums whose terms need no more (XSPH's weights).
+    #[inline(always)]
+    pub fn w_inside_f32(&self, r2: f32) -> f32 {
+        let q = r2.sqrt() * self.inv_h as f32;
+        let k = self.k as f32;
+        let inner = k * (6.0 * q * q * (q - 1.0) + 1.0);
+        let a = 1.0 - q;
+        let outer = k * 2.0 * a * a * a;
+        if q <= 0.5 { inner } else { outer }
+    }
+
     /// `(W(|r|), grad W(r))` at offset `r = x_i - x_j` with one square root: 1/m^3, 1/m^4.
     #[inline]
     pub fn w_grad(&self, r: DVec3) -> (f64, DVec3) {
@@ -217,6 +242,31 @@ mod tests {
                 assert_eq!(wv[e].to_bits(), want_w.to_bits(), "W at {r}");
                 assert_eq!(*r * sv[e], want_g, "grad W at {r}");
             }
+        }
+    }
+
+    #[test]
+    fn branch_free_kernel_matches_w_bit_for_bit() {
+        let w = CubicSpline::new(0.0625);
+        for e in 0..10_000 {
+            let r = 0.0625 * e as f64 / 10_000.0;
+            assert_eq!(w.w_inside(r).to_bits(), w.w(r).to_bits(), "r = {r}");
+        }
+        assert_eq!(w.w_inside(0.03125), w.w(0.03125));
+    }
+
+    #[test]
+    fn single_precision_kernel_is_within_a_millionth() {
+        let w = CubicSpline::new(0.0625);
+        let peak = w.w(0.0);
+        for e in 0..10_000 {
+            let r = 0.0625 * e as f64 / 10_000.0;
+            let f = f64::from(w.w_inside_f32((r * r) as f32));
+            assert!(
+                (f - w.w(r)).abs() <= 1e-6 * peak,
+                "r = {r}: {f} vs {}",
+                w.w(r)
+            );
         }
     }
 

@@ -142,7 +142,14 @@ impl CellGrid {
             self.sorted.clear();
             self.sorted.extend(self.pairs.iter().map(|&(_, i)| i));
             self.sorted_z.extend(self.pairs.iter().map(|&(z, _)| z));
+        } else {
+            // A dense grid needs neither; a scene that was sparse for a while keeps them
+            // no longer (24 bytes a particle).
+            self.sorted_z = Vec::new();
+            self.pairs = Vec::new();
         }
+        // The cells of a dense grid follow the points' bounding box, which can shrink.
+        release_slack(&mut self.start);
         self.sorted_points.clear();
         self.sorted_points
             .extend(self.sorted.iter().map(|&i| points[i as usize]));

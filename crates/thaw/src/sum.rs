@@ -45,6 +45,26 @@ pub fn deterministic_sums<const N: usize>(
     total
 }
 
+/// Fill `out[i]` with the first of `f(i)` and return the sum of the second over all `i`,
+/// in the order of [`deterministic_sum`] (bit for bit what it gives for the second), in
+/// one parallel pass and without a column for the terms.
+pub fn fill_and_sum<T: Send>(out: &mut [T], f: impl Fn(usize) -> (T, f64) + Sync) -> f64 {
+    let partial: Vec<f64> = out
+        .par_chunks_mut(CHUNK)
+        .enumerate()
+        .map(|(c, chunk)| {
+            let mut s = 0.0;
+            for (e, o) in chunk.iter_mut().enumerate() {
+                let (v, term) = f(c * CHUNK + e);
+                *o = v;
+                s += term;
+            }
+            s
+        })
+        .collect();
+    partial.iter().sum()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -63,5 +83,16 @@ mod tests {
             assert_eq!(got.to_bits(), alone.to_bits(), "component {c}");
         }
         assert_eq!(deterministic_sums(0, f), [0.0; 3]);
+    }
+
+    #[test]
+    fn filling_sums_as_deterministic_sum_does() {
+        let n = 2 * CHUNK + 5;
+        let term = |i: usize| ((i as f64 * 0.754_877_666).fract() - 0.3) * 1e6;
+        let mut out = vec![0u32; n];
+        let s = fill_and_sum(&mut out, |i| (i as u32 * 3, term(i)));
+        assert_eq!(s.to_bits(), deterministic_sum(n, term).to_bits());
+        assert!(out.iter().enumerate().all(|(i, &o)| o == i as u32 * 3));
+        assert_eq!(fill_and_sum(&mut [0u8; 0], |_| (0, 1.0)), 0.0);
     }
 }

@@ -55,7 +55,7 @@ use crate::materials::Phase;
 use crate::neighbors::{MAX_RUNS, NeighborList, reserve_growing_by_eighths};
 use crate::particles::Particles;
 use crate::scene::{FluidSpec, Scene};
-use crate::sum::deterministic_sum;
+use crate::sum::{deterministic_sums, fill_and_sum};
 use boundary::{Walls, boundary_volume};
 use forces::{AdhesionKernel, CohesionKernel, InterfacialWeight};
 use glam::{DVec3, Vec3};
@@ -161,7 +161,6 @@ const GRID_SLOTS: usize = 64;
 #[derive(Clone, Debug, Default)]
 struct SolveScratch {
     c: Vec<f64>,
-    err: Vec<f64>,
 }
 
 /// `sum_q f(q)` over a row with four running sums, so that consecutive terms do not wait
@@ -197,8 +196,8 @@ struct StepBuffers {
     den_c: Vec<f64>,
     /// Skin-friction force and boundary share.
     shear: Vec<(DVec3, f64)>,
-    /// XSPH-smoothed velocities, and the walls' pressure force on each water particle.
-    scratch: Vec<DVec3>,
+    /// XSPH-smoothed velocities, in a step with solid neighbours (see [`Fluid::step`]).
+    xsph: Vec<DVec3>,
 }
 
 /// The water solver and its per-step data.
@@ -239,12 +238,13 @@ pub struct Fluid {
     /// `sum_b V_b v_b . grad W_kb`.
     bdiv: Vec<f64>,
     /// `sum_j V_j grad W_kj` over the water neighbours (`-1/h` times the Akinci et al.
-    /// 2013 surface normal).
-    wgrad: Vec<DVec3>,
+    /// 2013 surface normal), 1/m, in single precision (it only shapes surface tension).
+    wgrad: Vec<Vec3>,
     /// The previous step's pressure of each water particle as a coefficient of this step,
-    /// `dt p_k / rho_0`, m^2/s (for the solids' hydrostatic correction, [`Fluid::hydrostatic`]).
+    /// `dt p_k / rho_0`, m^2/s (for the solids' hydrostatic correction, [`Fluid::hydrostatic`]);
+    /// empty in a step without solid neighbours.
     c_prev: Vec<f64>,
-    /// Each water particle's [`Particles::rest_excess`] this step.
+    /// Each water particle's [`Particles::rest_excess`] this step; empty when all are zero.
     excess: Vec<f64>,
     /// Scratch of the solves.
     work: SolveScratch,
@@ -410,19 +410,19 @@ impl Fluid {
         let water = &self.water;
         // A batch of pairs within the support (offsets, squared distances, neighbours):
         // their kernels together (vectorised, [`CubicSpline::w_grad_batch`]), then the
-        // rows. Slots from `m` on are computed and not used.
+        // rows. Slots from `m` on are computed and not used. Returns the batch's share of
+        // the density, `sum_j V_j W_kj` over its water neighbours.
         let flush = |m: usize,
                      off: &[DVec3; KERNEL_BATCH],
                      r2: &[f64; KERNEL_BATCH],
                      near: &[u32; KERNEL_BATCH],
                      fr: &mut Vec<WaterPair>,
-                     fw: &mut Vec<f32>,
                      sr: &mut Vec<SolidPair>| {
             let (mut wv, mut sv) = ([0.0; KERNEL_BATCH], [0.0; KERNEL_BATCH]);
             w.w_grad_batch(r2, &mut wv, &mut sv);
             reserve_growing_by_eighths(fr, m);
-            reserve_growing_by_eighths(fw, m);
             reserve_growing_by_eighths(sr, m);
+            let mut rho = 0.0;
             for e in 0..m {
                 let j = near[e];
                 let (wk, g) = (wv[e], off[e] * sv[e]);
@@ -430,7 +430,7 @@ impl Fluid {
                 if l != u32::MAX {
                     let vj = vol[l as usize];
                     fr.push(WaterPair::new(l, sv[e] * vj));
-                    fw.push((vj * wk) as f32);
+                    rho += vj * wk;
                 } else {
                     sr.push(SolidPair {
                         b: j,
@@ -439,11 +439,13 @@ impl Fluid {
                     });
                 }
             }
+            rho
         };
         if nl.has_rows() {
-            self.rows.build(water.len(), |k, fr, fw, sr, wr| {
+            self.rows.build(water.len(), |k, fr, sr, wr| {
                 let (xi, i) = (x[k], water[k] as usize);
                 let row = nl.within(i);
+                let mut rho = 0.0;
                 for batch in row.chunks(KERNEL_BATCH) {
                     let mut off = [DVec3::ZERO; KERNEL_BATCH];
                     let mut r2 = [0.0; KERNEL_BATCH];
@@ -455,9 +457,10 @@ impl Fluid {
                         (off[m], r2[m], near[m]) = (r, d2, j);
                         m += usize::from(d2 < h2);
                     }
-                    flush(m, &off, &r2, &near, fr, fw, sr);
+                    rho += flush(m, &off, &r2, &near, fr, sr);
                 }
                 walls.for_each_near(xi, h, |r| wr.push(r.as_vec3()));
+                rho
             });
         } else {
             // No rows (the list is rebuilt at every step and nothing else reads it): the
@@ -467,8 +470,9 @@ impl Fluid {
             let grid = nl.grid();
             let (ids, pts) = (grid.sorted_indices(), grid.sorted_points());
             debug_assert_eq!(nl.len(), p.len());
-            self.rows.build(water.len(), |k, fr, fw, sr, wr| {
+            self.rows.build(water.len(), |k, fr, sr, wr| {
                 let (xi, i) = (x[k], water[k]);
+                let mut rho = 0.0;
                 let mut runs = [(0, 0); MAX_RUNS];
                 let nruns = grid.candidate_runs(xi, &mut runs);
                 // Candidates within the support, by their place in the grid's order
@@ -477,6 +481,7 @@ impl Fluid {
                 let mut slot = [0u32; GRID_SLOTS];
                 let mut m = 0;
                 let mut drain = |m: usize, slot: &[u32; GRID_SLOTS]| {
+                    let mut rho = 0.0;
                     for chunk in slot[..m].chunks(KERNEL_BATCH) {
                         let mut off = [DVec3::ZERO; KERNEL_BATCH];
                         let mut r2 = [0.0; KERNEL_BATCH];
@@ -487,14 +492,15 @@ impl Fluid {
                             r2[e] = off[e].length_squared();
                             near[e] = ids[t];
                         }
-                        flush(chunk.len(), &off, &r2, &near, fr, fw, sr);
+                        rho += flush(chunk.len(), &off, &r2, &near, fr, sr);
                     }
+                    rho
                 };
                 for &(s, e) in &runs[..nruns] {
                     let mut t = s;
                     while t < e {
                         if m + (e - t) as usize > GRID_SLOTS {
-                            drain(m, &slot);
+                            rho += drain(m, &slot);
                             m = 0;
                         }
                         let stop = e.min(t + GRID_SLOTS as u32);
@@ -507,8 +513,9 @@ impl Fluid {
                         t = stop;
                     }
                 }
-                drain(m, &slot);
+                rho += drain(m, &slot);
                 walls.for_each_near(xi, h, |r| wr.push(r.as_vec3()));
+                rho
             });
         }
         self.solid_pairs = !self.rows.b.is_empty();
@@ -537,15 +544,14 @@ impl Fluid {
             cols.3 = Vec::new();
         }
         cols.4.resize(n, 0.0);
-        cols.5.resize(n, DVec3::ZERO);
+        cols.5.resize(n, Vec3::ZERO);
         let row = |k: usize| {
-            let mut rho = self.vol[k] * w.w(0.0);
+            let mut rho = self.vol[k] * w.w(0.0) + self.rows.sum(k);
             let mut g = DVec3::ZERO;
             let mut s2 = 0.0;
             let xk = self.x[k];
-            for (q, &vw) in self.rows.a.row(k).iter().zip(self.rows.aw_row(k)) {
+            for q in self.rows.a.row(k) {
                 let j = q.j as usize;
-                rho += f64::from(vw);
                 let gv = q.grad(xk, &self.x);
                 g += gv;
                 s2 += gv.length_squared() / self.vol[j];
@@ -584,7 +590,7 @@ impl Fluid {
             // nearly cancel (a melted voxel in a notch of ice).
             let denom = gt.length_squared() + cross.max(0.0) + self.vol[k] * (s2 + sb2);
             let alpha = if denom > eps { 1.0 / denom } else { 0.0 };
-            (rho, alpha, bg, bgp, bd, g)
+            (rho, alpha, bg, bgp, bd, g.as_vec3())
         };
         if self.solid_pairs {
             (
@@ -679,11 +685,9 @@ impl Fluid {
         if total.iter().any(|&c| c != 0.0) {
             self.apply(v, total);
         }
-        let SolveScratch { c, err } = work;
+        let c = &mut work.c;
         c.clear();
         c.resize(n, 0.0);
-        err.clear();
-        err.resize(n, 0.0);
         let mut iters = 0;
         loop {
             let relax = if iters < FULL_STEP_ITERATIONS {
@@ -691,7 +695,7 @@ impl Fluid {
             } else {
                 RELAX
             };
-            let mean = self.coefficients(v, c, err, &coef, relax);
+            let mean = self.coefficients(v, c, &coef, relax);
             if (mean <= tolerance && iters >= min_iterations) || iters >= self.spec.max_iterations {
                 return (iters, mean);
             }
@@ -704,21 +708,17 @@ impl Fluid {
         }
     }
 
-    /// The divergence pass of a Jacobi iteration: each particle's coefficient increment and
-    /// error from `coef(k, div_k, relaxation)` into `c` and `err`; returns the mean error.
+    /// The divergence pass of a Jacobi iteration: each particle's coefficient increment
+    /// from `coef(k, div_k, relaxation)` into `c`; returns the mean of the errors it gives.
     fn coefficients(
         &self,
         v: &[DVec3],
         c: &mut [f64],
-        err: &mut [f64],
         coef: &(impl Fn(usize, f64, f64) -> (f64, f64) + Sync),
         relax: f64,
     ) -> f64 {
-        c.par_iter_mut()
-            .zip(err.par_iter_mut())
-            .enumerate()
-            .for_each(|(k, (ck, ek))| (*ck, *ek) = coef(k, self.divergence(k, v), relax));
-        deterministic_sum(err.len(), |k| err[k]) / err.len().max(1) as f64
+        let n = c.len();
+        fill_and_sum(c, |k| coef(k, self.divergence(k, v), relax)) / n.max(1) as f64
     }
 
     /// The density solve's coefficient increment and error of water particle `k` from its
@@ -726,37 +726,69 @@ impl Fluid {
     /// density `rho^*_k = rho^_k + dt D rho^_k/Dt` less the particle's melting excess.
     #[inline]
     fn density_coefficient(&self, k: usize, div: f64, relax: f64, dt: f64) -> (f64, f64) {
-        let err = (self.rho[k] + dt * div - 1.0 - self.excess[k]).max(0.0);
+        let excess = self.excess.get(k).copied().unwrap_or(0.0);
+        let err = (self.rho[k] + dt * div - 1.0 - excess).max(0.0);
         (relax * self.alpha[k] * err / dt, err)
     }
 
     /// One Jacobi iteration of the density solve (a divergence pass and an apply pass,
     /// relaxed by [`RELAX`]) on the pairs and factors of the last [`Fluid::step`], changing
     /// `v` (one velocity per water particle, in the fluid's order: [`Fluid::water_velocities`]);
-    /// returns the mean density error before the update. `scratch` is reused. For
-    /// benchmarking the solver's inner loop: [`Fluid::step`] runs these within its solves.
-    pub fn density_iteration(
-        &self,
-        v: &mut [DVec3],
-        dt: f64,
-        scratch: &mut (Vec<f64>, Vec<f64>),
-    ) -> f64 {
+    /// returns the mean density error before the update. `scratch` (the coefficients) is
+    /// reused. For benchmarking the solver's inner loop: [`Fluid::step`] runs these within
+    /// its solves.
+    pub fn density_iteration(&self, v: &mut [DVec3], dt: f64, scratch: &mut Vec<f64>) -> f64 {
         let n = self.water.len();
         assert_eq!(v.len(), n, "one velocity per water particle");
-        let (c, err) = scratch;
+        let c = scratch;
         c.resize(n, 0.0);
-        err.resize(n, 0.0);
         let coef = |k: usize, div: f64, relax: f64| self.density_coefficient(k, div, relax, dt);
-        let mean = self.coefficients(v, c, err, &coef, RELAX);
+        let mean = self.coefficients(v, c, &coef, RELAX);
         self.apply(v, c);
         mean
     }
 
     /// The velocities of the water particles that the last [`Fluid::step`]'s forces saw
     /// (after its divergence solve), in the fluid's order (see
-    /// [`Fluid::density_iteration`]), m/s.
+    /// [`Fluid::density_iteration`]), m/s; in a step without solid neighbours and with
+    /// XSPH, those after the forces, before XSPH (its buffer is this one then).
     pub fn water_velocities(&self) -> &[DVec3] {
         &self.v
+    }
+
+    /// XSPH velocity smoothing (Monaghan 1989) of `v` into `out`: `v_k + eps sum_j 2 V_j W_kj
+    /// / (rho_k + rho_j) (v_j - v_k)` with `eps` = [`FluidSpec::xsph`]. The kernel values
+    /// are recomputed from the distances (the pairs keep none, [`WaterPair`]).
+    fn smooth_velocities(&self, v: &[DVec3], out: &mut Vec<DVec3>) {
+        let eps = self.spec.xsph;
+        let w = self.kernel;
+        out.clear();
+        out.par_extend(v.par_iter().enumerate().map(|(k, &vk)| {
+            let (xk, rhok) = (self.x[k], self.rho[k]);
+            let mut dv = DVec3::ZERO;
+            // In batches, as in [`Fluid::water_forces`]: the distances, then the square
+            // roots, kernels and divisions in a loop the compiler vectorises, then the sums.
+            let mut r2 = [0.0f32; FORCE_BATCH];
+            let mut c = [0.0; FORCE_BATCH];
+            for batch in self.rows.a.row(k).chunks(FORCE_BATCH) {
+                for (e, q) in batch.iter().enumerate() {
+                    let j = q.j as usize;
+                    r2[e] = (xk - self.x[j]).length_squared() as f32;
+                    c[e] = self.vol[j] / (rhok + self.rho[j]);
+                }
+                let mut wk = [0.0f32; FORCE_BATCH];
+                for e in 0..FORCE_BATCH {
+                    wk[e] = w.w_inside_f32(r2[e]);
+                }
+                for e in 0..FORCE_BATCH {
+                    c[e] *= 2.0 * f64::from(wk[e]);
+                }
+                for (e, q) in batch.iter().enumerate() {
+                    dv += (v[q.j as usize] - vk) * c[e];
+                }
+            }
+            vk + eps * dv
+        }));
     }
 
     /// Apply the non-pressure accelerations of the water over `dt` to `v` (the velocities
@@ -870,7 +902,7 @@ impl Fluid {
     fn water_forces(&self, k: usize, reg: f64, gamma: f64, kw: f64) -> (DVec3, DVec3) {
         let (xk, vk, mk, rhok) = (self.x[k], self.v[k], self.mass[k], self.rho[k]);
         let h = self.kernel.support();
-        let nk = self.wgrad[k];
+        let nk = self.wgrad[k].as_dvec3();
         let (mut visc, mut f) = (DVec3::ZERO, DVec3::ZERO);
         // Lanes past a batch's end keep values that are harmless to compute with.
         let mut r2 = [0.25 * h * h; FORCE_BATCH];
@@ -904,7 +936,7 @@ impl Fluid {
                     // Cohesion `-gamma m_k m_j C(r) x^_kj` and curvature
                     // `-gamma m_k (n_k - n_j)` with `n = -h wgrad`, times `K_kj`.
                     let cohesion = r * (-gamma * mk * self.mass[j] * coh[e]);
-                    let curvature = (nk - self.wgrad[j]) * (gamma * mk * h);
+                    let curvature = (nk - self.wgrad[j].as_dvec3()) * (gamma * mk * h);
                     f += (cohesion + curvature) * kij[e];
                 }
                 if kw != 0.0 {
@@ -959,7 +991,7 @@ impl Fluid {
         // Melting hand-over without a pressure shock: a particle that just melted keeps the
         // overlap it has with its neighbours as its own excess density, which decays.
         let decay = (-dt / MELT_RELAXATION_TIME).exp();
-        self.excess.clear();
+        let mut any_excess = false;
         for (k, &i) in self.water.iter().enumerate() {
             let i = i as usize;
             if p.has(i, crate::particles::flags::JUST_MELTED) {
@@ -971,7 +1003,14 @@ impl Fluid {
                     p.rest_excess[i] = 0.0;
                 }
             }
-            self.excess.push(p.rest_excess[i]);
+            any_excess |= p.rest_excess[i] != 0.0;
+        }
+        self.excess.clear();
+        if any_excess {
+            self.excess
+                .extend(self.water.iter().map(|&i| p.rest_excess[i as usize]));
+        } else {
+            self.excess = Vec::new();
         }
         self.times.densities += t0.elapsed().as_secs_f64();
 
@@ -987,11 +1026,16 @@ impl Fluid {
         } else {
             0.0
         };
+        // The previous pressures are only read for the solids' mirrored pressure.
         self.c_prev.clear();
-        self.c_prev.extend(self.water.iter().map(|&i| {
-            let i = i as usize;
-            scale * (p.warm_density[i] + p.warm_divergence[i])
-        }));
+        if self.solid_pairs {
+            self.c_prev.extend(self.water.iter().map(|&i| {
+                let i = i as usize;
+                scale * (p.warm_density[i] + p.warm_divergence[i])
+            }));
+        } else {
+            self.c_prev = Vec::new();
+        }
         self.dt_prev = dt;
         let mut buf = std::mem::take(&mut self.buf);
         let StepBuffers {
@@ -1000,7 +1044,7 @@ impl Fluid {
             div_c,
             den_c,
             shear,
-            scratch,
+            xsph,
         } = &mut buf;
         v.clone_from(&self.v);
 
@@ -1046,19 +1090,21 @@ impl Fluid {
         self.v.clone_from(v);
         self.max_acceleration = self.accelerate(p, dt, v, shear);
         if self.spec.xsph > 0.0 {
-            let eps = self.spec.xsph;
-            scratch.clear();
-            scratch.resize(n, DVec3::ZERO);
-            let vs = &*v;
-            scratch.par_iter_mut().enumerate().for_each(|(k, out)| {
-                let mut dv = DVec3::ZERO;
-                for (q, &vw) in self.rows.a.row(k).iter().zip(self.rows.aw_row(k)) {
-                    let j = q.j as usize;
-                    dv += (vs[j] - vs[k]) * (2.0 * f64::from(vw) / (self.rho[k] + self.rho[j]));
-                }
-                *out = vs[k] + eps * dv;
-            });
-            std::mem::swap(v, scratch);
+            // The smoothed velocities go to a buffer of their own; without solid
+            // neighbours, `self.v` (which then has no further reader this step) is it.
+            let out = if self.solid_pairs {
+                &mut *xsph
+            } else {
+                &mut self.v
+            };
+            let mut smoothed = std::mem::take(out);
+            self.smooth_velocities(v, &mut smoothed);
+            std::mem::swap(v, &mut smoothed);
+            if self.solid_pairs {
+                *xsph = smoothed;
+            } else {
+                self.v = smoothed;
+            }
         }
         self.times.forces += t0.elapsed().as_secs_f64();
 
@@ -1080,9 +1126,7 @@ impl Fluid {
         let t0 = Instant::now();
         self.solid_reactions(p, nl, div_c, den_c, shear, dt);
         let vb = boundary_volume(self.spacing);
-        scratch.clear();
-        scratch.resize(n, DVec3::ZERO);
-        scratch.par_iter_mut().enumerate().for_each(|(k, out)| {
+        let wall = |k: usize| {
             let g: DVec3 = self
                 .rows
                 .c
@@ -1090,9 +1134,9 @@ impl Fluid {
                 .iter()
                 .map(|r| self.kernel.grad(r.as_dvec3()))
                 .sum();
-            *out = g * (BOUNDARY_PRESSURE * self.mass[k] * vb * (div_c[k] + den_c[k]) / dt);
-        });
-        self.wall_force = scratch.iter().copied().sum();
+            g * (BOUNDARY_PRESSURE * self.mass[k] * vb * (div_c[k] + den_c[k]) / dt)
+        };
+        self.wall_force = DVec3::from_array(deterministic_sums(n, |k| wall(k).to_array()));
         let mut vmax: f64 = 0.0;
         for k in 0..n {
             let i = self.water[k] as usize;

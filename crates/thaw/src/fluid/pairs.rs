@@ -12,8 +12,10 @@ const BLOCK: usize = 512;
 
 /// A water neighbour `j` (local index) of a water particle `k` with `V_j F(r_kj)`, 1/m^5,
 /// where the kernel gradient is `grad W_kj = F(r_kj) (x_k - x_j)` (`F = W'(r) / r`): 8
-/// bytes a pair, one stream for the solver's loops (its companion `V_j W_kj` is kept
-/// apart, [`Rows3::aw_row`]). [`WaterPair::grad`] rebuilds `V_j grad W_kj` from the
+/// bytes a pair, one stream for the solver's loops. The kernel values `V_j W_kj` are not
+/// kept: the density needs only their sum ([`Rows3::sum`]), and XSPH recomputes them;
+/// keeping them took 4 bytes a pair, 116 of the reference dam break's bytes a particle.
+/// [`WaterPair::grad`] rebuilds `V_j grad W_kj` from the
 /// positions the pairs were gathered at, which the solver's loops read anyway for their
 /// neighbours' values; storing the gradient itself took 16 bytes a pair, 443 of the
 /// reference dam break's 1,425 bytes a particle. The offset is negated exactly
@@ -70,25 +72,34 @@ pub struct SolidPair {
 }
 
 /// Rows of values, stored by blocks of [`BLOCK`] consecutive rows: row `k` is
-/// `blocks[k / BLOCK][start..start + len]` with `(start, len) = span[k]`.
+/// `blocks[k / BLOCK][offsets[i]..offsets[i + 1]]` with `i = k + k / BLOCK` (each block
+/// has its rows' starts and its end: 4 bytes a row).
 #[derive(Clone, Debug, Default)]
 pub struct PairList<T> {
     blocks: Vec<Vec<T>>,
-    span: Vec<(u32, u32)>,
+    offsets: Vec<u32>,
 }
 
 impl<T> PairList<T> {
+    /// The offsets of row `k`'s start and end in its block.
+    #[inline(always)]
+    fn bounds(&self, k: usize) -> (usize, usize) {
+        let i = k + k / BLOCK;
+        (self.offsets[i] as usize, self.offsets[i + 1] as usize)
+    }
+
     /// Row `k`.
     #[inline]
     pub fn row(&self, k: usize) -> &[T] {
-        let (s, l) = self.span[k];
-        &self.blocks[k / BLOCK][s as usize..(s + l) as usize]
+        let (s, e) = self.bounds(k);
+        &self.blocks[k / BLOCK][s..e]
     }
 
     /// Length of row `k`.
     #[inline]
     pub fn count(&self, k: usize) -> usize {
-        self.span[k].1 as usize
+        let (s, e) = self.bounds(k);
+        e - s
     }
 
     /// True when no row has an item.
@@ -102,12 +113,12 @@ impl<T> PairList<T> {
     }
 }
 
-/// Three row lists built together (the water's water, solid and wall neighbours), the
-/// first with a companion value per item kept apart (`aw`, read by fewer passes than `a`).
+/// Three row lists built together (the water's water, solid and wall neighbours), with a
+/// value per row that the filling computed (the density sum over the row of `a`).
 #[derive(Clone, Debug, Default)]
 pub struct Rows3<A, B, C> {
     pub a: PairList<A>,
-    aw: Vec<Vec<f32>>,
+    sum: Vec<f64>,
     pub b: PairList<B>,
     pub c: PairList<C>,
 }
@@ -118,60 +129,61 @@ where
     B: Send + Sync,
     C: Send + Sync,
 {
-    /// The companions of row `k` of `a`.
+    /// The value that the filling returned for row `k`.
     #[inline]
-    pub fn aw_row(&self, k: usize) -> &[f32] {
-        let (s, l) = self.a.span[k];
-        &self.aw[k / BLOCK][s as usize..(s + l) as usize]
+    pub fn sum(&self, k: usize) -> f64 {
+        self.sum[k]
     }
 
-    /// Rebuild `n` rows: `fill(k, a, aw, b, c)` pushes row `k`'s items onto the three
-    /// lists, and as many companions onto `aw` as items onto `a`.
+    /// Rebuild `n` rows: `fill(k, a, b, c)` pushes row `k`'s items onto the three lists
+    /// and returns the row's value ([`Rows3::sum`]).
     /// Blocks of rows are filled in parallel into buffers kept from the last build; the
     /// result does not depend on the number of threads.
     pub fn build(
         &mut self,
         n: usize,
-        fill: impl Fn(usize, &mut Vec<A>, &mut Vec<f32>, &mut Vec<B>, &mut Vec<C>) + Sync,
+        fill: impl Fn(usize, &mut Vec<A>, &mut Vec<B>, &mut Vec<C>) -> f64 + Sync,
     ) {
         let nblocks = n.div_ceil(BLOCK);
-        for list in [&mut self.a.span, &mut self.b.span, &mut self.c.span] {
+        for list in [
+            &mut self.a.offsets,
+            &mut self.b.offsets,
+            &mut self.c.offsets,
+        ] {
             list.clear();
-            list.resize(n, (0, 0));
+            list.resize(n + nblocks, 0);
         }
         self.a.blocks.resize_with(nblocks, Vec::new);
-        self.aw.resize_with(nblocks, Vec::new);
+        self.sum.clear();
+        self.sum.resize(n, 0.0);
         self.b.blocks.resize_with(nblocks, Vec::new);
         self.c.blocks.resize_with(nblocks, Vec::new);
-        let spans = self
+        // Block `b`'s rows and their `BLOCK + 1` offsets (fewer for the last block).
+        let offsets = self
             .a
-            .span
-            .par_chunks_mut(BLOCK)
-            .zip(self.b.span.par_chunks_mut(BLOCK))
-            .zip(self.c.span.par_chunks_mut(BLOCK));
+            .offsets
+            .par_chunks_mut(BLOCK + 1)
+            .zip(self.b.offsets.par_chunks_mut(BLOCK + 1))
+            .zip(self.c.offsets.par_chunks_mut(BLOCK + 1))
+            .zip(self.sum.par_chunks_mut(BLOCK));
         self.a
             .blocks
             .par_iter_mut()
-            .zip(self.aw.par_iter_mut())
             .zip(self.b.blocks.par_iter_mut())
             .zip(self.c.blocks.par_iter_mut())
-            .zip(spans)
+            .zip(offsets)
             .enumerate()
-            .for_each(|(blk, ((((va, vw), vb), vc), ((sa, sb), sc)))| {
+            .for_each(|(blk, (((va, vb), vc), (((oa, ob), oc), sums)))| {
                 va.clear();
-                vw.clear();
                 vb.clear();
                 vc.clear();
-                for r in 0..sa.len() {
-                    let (a0, b0, c0) = (va.len(), vb.len(), vc.len());
-                    fill(blk * BLOCK + r, va, vw, vb, vc);
-                    debug_assert_eq!(va.len(), vw.len());
-                    sa[r] = (a0 as u32, (va.len() - a0) as u32);
-                    sb[r] = (b0 as u32, (vb.len() - b0) as u32);
-                    sc[r] = (c0 as u32, (vc.len() - c0) as u32);
+                for r in 0..sums.len() {
+                    (oa[r], ob[r], oc[r]) = (va.len() as u32, vb.len() as u32, vc.len() as u32);
+                    sums[r] = fill(blk * BLOCK + r, va, vb, vc);
                 }
+                let m = sums.len();
+                (oa[m], ob[m], oc[m]) = (va.len() as u32, vb.len() as u32, vc.len() as u32);
                 release_slack(va);
-                release_slack(vw);
                 release_slack(vb);
                 release_slack(vc);
             });
@@ -186,17 +198,16 @@ mod tests {
     fn rows_hold_what_fill_wrote() {
         let mut r: Rows3<u32, u64, u8> = Rows3::default();
         for n in [0, 1, 7, 2 * BLOCK + 3] {
-            r.build(n, |k, a, aw, b, c| {
+            r.build(n, |k, a, b, c| {
                 a.extend((0..k % 3).map(|e| (k * 10 + e) as u32));
-                aw.extend((0..k % 3).map(|e| e as f32));
                 b.extend(std::iter::repeat_n(k as u64, k % 5));
                 c.extend(std::iter::repeat_n(1, k % 2));
+                k as f64 * 0.5
             });
             for k in 0..n {
                 let want: Vec<u32> = (0..k % 3).map(|e| (k * 10 + e) as u32).collect();
                 assert_eq!(r.a.row(k), want.as_slice());
-                let want: Vec<f32> = (0..k % 3).map(|e| e as f32).collect();
-                assert_eq!(r.aw_row(k), want.as_slice());
+                assert_eq!(r.sum(k), k as f64 * 0.5);
                 assert_eq!(r.b.row(k), vec![k as u64; k % 5].as_slice());
                 assert_eq!(r.c.count(k), k % 2);
             }

@@ -229,7 +229,7 @@ impl HeatModel {
     /// Compute the stability rates behind [`HeatModel::time_step_limit`] now (valid after
     /// [`HeatModel::refresh`]), keeping nothing else.
     pub fn compute_rates(&mut self, p: &Particles, nl: &NeighborList) {
-        self.compute_powers(p, nl, 0.0);
+        self.compute_rates_only(p, nl);
     }
 
     /// Update what depends on positions (exposed areas; the stability rates are marked
@@ -321,58 +321,14 @@ impl HeatModel {
     /// Compute the powers into every particle from the current temperatures. `dt` (s) is
     /// the step they will be applied over (0 to compute rates only).
     fn compute_powers(&mut self, p: &Particles, nl: &NeighborList, dt: f64) {
-        // Caches dropped by `release_caches` (or never built) first.
-        if self.conductivity.len() != p.len() {
-            self.refresh_properties(p);
-        }
-        if self.areas.air.len() != p.len() {
-            self.moved(p, nl);
-        }
+        self.ensure_caches(p, nl);
         self.work.resize(p.len(), Powers::default());
-        let sf = self.params.thermal_time_scale;
-        let t_air = self.params.air_temperature;
-        let t_ground = self.params.ground.map_or(0.0, |g| g.1);
-        let kernel = diffusion::Diffusion {
-            formulation: self.params.formulation,
-            lap: self.lap,
-            gamma: self.gamma,
-        };
-        let conductivity = &self.conductivity;
-        let h_ground = &self.h_ground;
-        let areas = &self.areas;
         let mut work = std::mem::take(&mut self.work);
         let this = &*self;
         let reuse = self.conduction_fresh;
-        work.par_iter_mut().enumerate().for_each(|(i, w)| {
-            // The conduction terms of `update_rates` for these same temperatures, or new.
-            let pr = this.properties(p, i);
-            let (cond, conduction_rate) = if reuse {
-                (w.conduction, w.conduction_rate)
-            } else {
-                let (cond, rate) = kernel.power(i, p, nl, &pr, conductivity);
-                (cond, sf * rate)
-            };
-            let mc = p.mass[i] * pr.specific_heat;
-            let ha = pr.heat_transfer_coefficient * areas.air[i];
-            let hg = h_ground[i] * areas.ground[i];
-            let newton_rate = (ha + hg) / mc;
-            let curve = this.curve(p.phase[i], p.snow_content[i] as f64);
-            // Exact relaxation factor on sensible branches; explicit on the plateau.
-            let x = sf * dt * newton_rate;
-            let phi = if x > 1e-12 && !on_plateau(&curve, p.phase[i], p.enthalpy[i]) {
-                -(-x).exp_m1() / x
-            } else {
-                1.0
-            };
-            let t = p.temperature[i];
-            *w = Powers {
-                conduction: cond,
-                air: ha * (t_air - t) * phi,
-                ground: hg * (t_ground - t) * phi,
-                conduction_rate,
-                newton_rate: sf * newton_rate,
-            };
-        });
+        work.par_iter_mut()
+            .enumerate()
+            .for_each(|(i, w)| *w = this.powers_of(p, nl, i, dt, reuse.then_some(&*w)));
         let mut m = (0.0, 0, 0.0, 0);
         for (i, w) in work.iter().enumerate() {
             if p.has(i, flags::FIXED_TEMPERATURE) {
@@ -387,11 +343,103 @@ impl HeatModel {
                 m.3 = i;
             }
         }
+        self.set_max_rates(p, m);
+        self.work = work;
+    }
+
+    /// The largest rates and their particles, as [`HeatModel::compute_powers`] finds them
+    /// (the first particle of the largest rate), without keeping each particle's powers.
+    fn compute_rates_only(&mut self, p: &Particles, nl: &NeighborList) {
+        self.ensure_caches(p, nl);
+        let this = &*self;
+        // The larger rate; of equal ones the first particle, as the serial scan takes.
+        let pick = |a: (f64, usize), b: (f64, usize)| {
+            if b.0 > a.0 || (b.0 == a.0 && b.1 < a.1) {
+                b
+            } else {
+                a
+            }
+        };
+        let (c, n) = (0..p.len())
+            .into_par_iter()
+            .filter(|&i| !p.has(i, flags::FIXED_TEMPERATURE))
+            .map(|i| {
+                let w = this.powers_of(p, nl, i, 0.0, None);
+                ((w.conduction_rate, i), (w.newton_rate, i))
+            })
+            .reduce(
+                || ((0.0, 0), (0.0, 0)),
+                |a, b| (pick(a.0, b.0), pick(a.1, b.1)),
+            );
+        // The identity names particle 0 for a rate of zero, as the scan leaves it.
+        self.set_max_rates(p, (c.0, c.1, n.0, n.1));
+    }
+
+    /// The caches that [`HeatModel::release_caches`] dropped (or that were never built).
+    fn ensure_caches(&mut self, p: &Particles, nl: &NeighborList) {
+        if self.conductivity.len() != p.len() {
+            self.refresh_properties(p);
+        }
+        if self.areas.air.len() != p.len() {
+            self.moved(p, nl);
+        }
+    }
+
+    fn set_max_rates(&mut self, p: &Particles, m: (f64, usize, f64, usize)) {
         self.max_rates = m;
         self.limit_properties = (m.0 > 0.0).then(|| self.properties(p, m.1));
         self.rates_stale = false;
         self.conduction_fresh = false;
-        self.work = work;
+    }
+
+    /// Particle `i`'s powers over a step of `dt` mechanical seconds, with the conduction
+    /// terms of `fresh` (those [`HeatModel::update_rates`] computed for these same
+    /// temperatures) or new.
+    #[inline]
+    fn powers_of(
+        &self,
+        p: &Particles,
+        nl: &NeighborList,
+        i: usize,
+        dt: f64,
+        fresh: Option<&Powers>,
+    ) -> Powers {
+        let sf = self.params.thermal_time_scale;
+        let t_air = self.params.air_temperature;
+        let t_ground = self.params.ground.map_or(0.0, |g| g.1);
+        let pr = self.properties(p, i);
+        let (cond, conduction_rate) = match fresh {
+            Some(w) => (w.conduction, w.conduction_rate),
+            None => {
+                let kernel = diffusion::Diffusion {
+                    formulation: self.params.formulation,
+                    lap: self.lap,
+                    gamma: self.gamma,
+                };
+                let (cond, rate) = kernel.power(i, p, nl, &pr, &self.conductivity);
+                (cond, sf * rate)
+            }
+        };
+        let mc = p.mass[i] * pr.specific_heat;
+        let ha = pr.heat_transfer_coefficient * self.areas.air[i];
+        let hg = self.h_ground[i] * self.areas.ground[i];
+        let newton_rate = (ha + hg) / mc;
+        let curve = self.curve(p.phase[i], p.snow_content[i] as f64);
+        // Exact relaxation factor on sensible branches; explicit on the plateau.
+        let x = sf * dt * newton_rate;
+        let phi = if x > 1e-12 && !on_plateau(&curve, p.phase[i], p.enthalpy[i]) {
+            -(-x).exp_m1() / x
+        } else {
+            1.0
+        };
+        let t = p.temperature[i];
+        Powers {
+            conduction: cond,
+            air: ha * (t_air - t) * phi,
+            ground: hg * (t_ground - t) * phi,
+            conduction_rate,
+            newton_rate: sf * newton_rate,
+        }
     }
 
     /// Advance the thermal state by `dt` mechanical seconds (`S_f dt` thermal seconds).

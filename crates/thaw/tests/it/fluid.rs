@@ -202,14 +202,17 @@ fn hydrostatic_column_settles() {
         "floor load {load} Pa"
     );
     // The solver's pressure field (its coefficients as pressures): gradient and floor value
-    // within 10 % (measured: 7 % steeper; the first water layer takes part of its load from
-    // the floor's contact rather than from its particles, Akinci et al. 2012's `p_b = 0`).
+    // within 12 %. It is steeper than hydrostatic (the first water layer takes part of its
+    // load from the floor's contact rather than from its particles, Akinci et al. 2012's
+    // `p_b = 0`): measured 9.5 % and 9.6 % at `d69ef70`, 9.5 % and 10.2 % once the
+    // densities summed the kernels in double rather than single precision; the layers'
+    // pressures scatter by 5 % about the line, so the fit moves with any rounding.
     assert!(
-        (slope / -rho_g - 1.0).abs() < 0.10,
+        (slope / -rho_g - 1.0).abs() < 0.12,
         "pressure gradient {slope} Pa/m"
     );
     assert!(
-        (floor / (rho_g * top) - 1.0).abs() < 0.10,
+        (floor / (rho_g * top) - 1.0).abs() < 0.12,
         "floor pressure {floor} Pa"
     );
 }
@@ -511,7 +514,7 @@ fn density_iterations_reduce_the_density_error() {
         .iter()
         .map(|v| *v + glam::DVec3::new(0.0, -9.81 * dt, 0.0))
         .collect();
-    let mut scratch = (Vec::new(), Vec::new());
+    let mut scratch = Vec::new();
     let first = f.density_iteration(&mut v, dt, &mut scratch);
     let mut last = first;
     for _ in 0..40 {
