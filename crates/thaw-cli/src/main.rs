@@ -176,8 +176,8 @@ fn shell_word(s: &str) -> String {
 /// which such buffers come from the heap, whose freed pages it keeps: fixing it at 256 KiB
 /// measured 98.1 -> 93.4 MB of peak memory for the 97,336-particle melt (`bench/melt.py`).
 /// At 16 KiB the water's per-block pair buffers (60 to 120 KiB, regrown at every step) are
-/// mapped too: the reference dam break's peak 42.3 -> 36.7 MB (two runs each, 1,423 ->
-/// 1,232 bytes a particle), within the run-to-run noise in time.
+/// mapped too: the reference dam break's peak 42.3 -> 36.7 MB (two runs each, 1,454 ->
+/// 1,261 bytes a particle), within the run-to-run noise in time.
 #[cfg(all(target_os = "linux", target_env = "gnu"))]
 const MMAP_THRESHOLD: libc::c_int = 16 * 1024;
 
