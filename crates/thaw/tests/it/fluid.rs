@@ -149,23 +149,38 @@ fn hydrostatic_column_settles() {
     let r = s.fluid.last;
     let vmax = p.velocity.iter().map(|v| v.length()).fold(0.0, f64::max);
     // Free surface: the top of the highest layer.
-    // Free surface: the top of the highest layer.
     let top = p.position.iter().map(|x| x.y).fold(0.0, f64::max) + 0.5 * d;
-    // Mean pressure and height of each layer; a least-squares line through the layers away
-    // from the floor and the surface (whose kernels are cut) gives the pressure gradient and
-    // the pressure extrapolated to the floor.
+    let rho_g = 1000.0 * 9.81;
+    // What a pressure sensor in the floor reads: the water's load on it per area.
+    let load = -s.fluid.wall_force.y / (w * w);
+    println!(
+        "floor load {load:.1} Pa against rho g H = {:.1} Pa",
+        rho_g * top
+    );
+    // Mean pressure and height of each layer, averaged over ten instants of the next 0.1 s
+    // (at any one instant the layers scatter by 5 % about the line); a least-squares line
+    // through the layers away from the floor and the surface (whose kernels are cut) gives
+    // the pressure gradient and the pressure extrapolated to the floor.
     let layers = (top / d).round() as usize;
+    let samples = 10;
+    let mut layer_means = vec![(0.0, 0.0); layers];
+    for k in 1..=samples {
+        advance(&mut s, 3.0 + 0.01 * k as f64, [0.0; 3], cmax);
+        let p = &s.particles;
+        for (layer, mean) in layer_means.iter_mut().enumerate() {
+            let ids: Vec<usize> = (0..p.len())
+                .filter(|&i| (p.position[i].y / d) as usize == layer)
+                .collect();
+            let n = (ids.len() * samples) as f64;
+            mean.0 += ids.iter().map(|&i| s.fluid.pressure(p, i)).sum::<f64>() / n;
+            mean.1 += ids.iter().map(|&i| p.position[i].y).sum::<f64>() / n;
+        }
+    }
     let (mut sx, mut sy, mut sxx, mut sxy, mut m) = (0.0, 0.0, 0.0, 0.0, 0.0);
-    for layer in 0..layers {
-        let ids: Vec<usize> = (0..p.len())
-            .filter(|&i| (p.position[i].y / d) as usize == layer)
-            .collect();
-        let pm = ids.iter().map(|&i| s.fluid.pressure(p, i)).sum::<f64>() / ids.len() as f64;
-        let ym = ids.iter().map(|&i| p.position[i].y).sum::<f64>() / ids.len() as f64;
+    for (layer, &(pm, ym)) in layer_means.iter().enumerate() {
         println!(
-            "layer {layer:2}: {} particles at y = {ym:.4} m, p = {pm:7.1} Pa, rho g (top - y) = {:7.1} Pa",
-            ids.len(),
-            1000.0 * 9.81 * (top - ym)
+            "layer {layer:2}: at y = {ym:.4} m, p = {pm:7.1} Pa, rho g (top - y) = {:7.1} Pa",
+            rho_g * (top - ym)
         );
         if layer >= 2 && layer + 2 < layers {
             sx += ym;
@@ -177,13 +192,6 @@ fn hydrostatic_column_settles() {
     }
     let slope = (m * sxy - sx * sy) / (m * sxx - sx * sx);
     let floor = (sy - slope * sx) / m;
-    let rho_g = 1000.0 * 9.81;
-    // What a pressure sensor in the floor reads: the water's load on it per area.
-    let load = -s.fluid.wall_force.y / (w * w);
-    println!(
-        "floor load {load:.1} Pa against rho g H = {:.1} Pa",
-        rho_g * top
-    );
     println!(
         "hydrostatic: density error {:.2e}, max speed {vmax:.2e} m/s, top {top:.4} m, dp/dy = \
          {slope:.1} Pa/m (-rho g = {:.1}), floor pressure {floor:.1} Pa (rho g H = {:.1}), \
@@ -202,17 +210,15 @@ fn hydrostatic_column_settles() {
         "floor load {load} Pa"
     );
     // The solver's pressure field (its coefficients as pressures): gradient and floor value
-    // within 12 %. It is steeper than hydrostatic (the first water layer takes part of its
-    // load from the floor's contact rather than from its particles, Akinci et al. 2012's
-    // `p_b = 0`): measured 9.5 % and 9.6 % at `d69ef70`, 9.5 % and 10.2 % once the
-    // densities summed the kernels in double rather than single precision; the layers'
-    // pressures scatter by 5 % about the line, so the fit moves with any rounding.
+    // within 10 %. It is steeper than hydrostatic (measured: 7 to 9 %; the first water
+    // layer takes part of its load from the floor's contact rather than from its particles,
+    // Akinci et al. 2012's `p_b = 0`).
     assert!(
-        (slope / -rho_g - 1.0).abs() < 0.12,
+        (slope / -rho_g - 1.0).abs() < 0.10,
         "pressure gradient {slope} Pa/m"
     );
     assert!(
-        (floor / (rho_g * top) - 1.0).abs() < 0.12,
+        (floor / (rho_g * top) - 1.0).abs() < 0.10,
         "floor pressure {floor} Pa"
     );
 }
