@@ -163,11 +163,6 @@ pub struct Staged {
 }
 
 impl Staged {
-    /// The final name.
-    pub fn path(&self) -> &Path {
-        &self.path
-    }
-
     /// Sync the file and rename it to its final name; on failure remove it and name the
     /// final name in the error.
     pub fn commit(mut self) -> Result<(), OutputError> {

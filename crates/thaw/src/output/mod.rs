@@ -6,7 +6,7 @@
 //! particle file into its temporary file (a buffer at a time, so a frame is never held in
 //! memory whole) and hands it and the frame's small files over to the thread, which waits
 //! for the disk and puts them in place; a failed write is reported, naming the file, by
-//! the writer's next call, and [`RunWriter::flush`], checkpoints and `run.json` wait for
+//! that call (the PLY file) or by the writer's next call (what the thread writes), and [`RunWriter::flush`], checkpoints and `run.json` wait for
 //! the frames before them, so a checkpoint never claims a frame that is not on disk.
 //!
 //! Output layout of `thaw run SCENE -o DIR`:

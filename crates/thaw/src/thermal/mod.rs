@@ -226,12 +226,6 @@ impl HeatModel {
         self.conduction_fresh = false;
     }
 
-    /// Compute the stability rates behind [`HeatModel::time_step_limit`] now (valid after
-    /// [`HeatModel::refresh`]), keeping nothing else.
-    pub fn compute_rates(&mut self, p: &Particles, nl: &NeighborList) {
-        self.compute_rates_only(p, nl);
-    }
-
     /// Update what depends on positions (exposed areas; the stability rates are marked
     /// for recomputation) after particles moved without being reordered. `nl` must hold
     /// every pair within the heat support of the current positions.
@@ -347,9 +341,11 @@ impl HeatModel {
         self.work = work;
     }
 
-    /// The largest rates and their particles, as [`HeatModel::compute_powers`] finds them
-    /// (the first particle of the largest rate), without keeping each particle's powers.
-    fn compute_rates_only(&mut self, p: &Particles, nl: &NeighborList) {
+    /// Compute the stability rates behind [`HeatModel::time_step_limit`] now (valid after
+    /// [`HeatModel::refresh`]): the largest rates and their particles, as
+    /// [`HeatModel::compute_powers`] finds them (the first particle of the largest rate),
+    /// keeping nothing else (no per-particle powers).
+    pub fn compute_rates(&mut self, p: &Particles, nl: &NeighborList) {
         self.ensure_caches(p, nl);
         let this = &*self;
         // The larger rate; of equal ones the first particle, as the serial scan takes.
