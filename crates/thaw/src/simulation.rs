@@ -55,6 +55,15 @@ use std::time::Instant;
 /// frame time, and the run loop ([`crate::run`]) sets the clock to the frame instead.
 pub const SLIVER: f64 = 1e-12;
 
+/// Fraction by which a step that continues an equal division of the time to a frame may
+/// exceed the stable limits ([`Simulation::max_step`]: CFL, gravity compression, the
+/// bodies' travel), rather than re-divide. The water's pressure solve corrects its
+/// remaining density error `e` within each step, at a speed of about `e d / dt`, so a step
+/// shorter than the one before kicks it by `e d (1/dt - 1/dt_prev)`. Measured in a
+/// resting column (d = 5 mm): the last step of a frame halved (1.92 to 0.96 ms) threw
+/// particles near the walls to 7 cm/s; 1.8 to 1.4 ms, to 2 cm/s.
+pub const STEP_SLACK: f64 = 0.05;
+
 /// Default of [`SetupOptions::max_particles`].
 pub const DEFAULT_MAX_PARTICLES: u64 = 20_000_000;
 
@@ -915,6 +924,33 @@ impl Simulation {
         Ok(lim.dt)
     }
 
+    /// Length of the next step towards a target `max_dt` ahead: `max_dt` itself if the
+    /// limits allow ([`Simulation::max_step`]), else equal steps up to the target. Where
+    /// that division would shorten the step, the step continues the division the previous
+    /// step belonged to (the time left a whole multiple of that step) while that step stays
+    /// within [`STEP_SLACK`] of the limits and within `max_time_step`: re-dividing whenever
+    /// the limit (which follows the water's fastest particle and largest acceleration) dips
+    /// by a hair turned the last step before a frame into two halves.
+    fn step_length(&self, max_dt: f64) -> f64 {
+        let limit = self.max_step();
+        if max_dt <= limit {
+            return max_dt;
+        }
+        let fresh = max_dt / (max_dt / limit).ceil();
+        let prev = self.fluid.dt_prev;
+        if self.has_water() && fresh < prev {
+            let k = (max_dt / prev).round();
+            if k >= 1.0
+                && (max_dt - k * prev).abs() <= 1e-6 * prev
+                && prev <= limit * (1.0 + STEP_SLACK)
+                && prev <= self.scene.file.simulation.max_time_step
+            {
+                return max_dt / k;
+            }
+        }
+        fresh
+    }
+
     /// Advance by one step of at most `max_dt` seconds.
     pub fn step(&mut self, max_dt: f64) -> Result<StepReport, SimError> {
         // DFSPH removes the water's density error within one step, with velocities of
@@ -933,12 +969,7 @@ impl Simulation {
         let mech_min = self.scene.file.simulation.min_time_step;
         // Equal steps up to the next frame time rather than a short last one: the water's
         // warm start scales with `dt / dt_prev` and must not see a sliver of a step.
-        let limit = self.max_step();
-        let dt = if max_dt <= limit {
-            max_dt
-        } else {
-            max_dt / (max_dt / limit).ceil()
-        };
+        let dt = self.step_length(max_dt);
         if self.has_water() && dt < mech_min && dt < max_dt {
             return Err(SimError::TimeStep(format!(
                 "{}: at t = {:.6} s the water's stable time step is {dt:.3e} s, below \

@@ -172,6 +172,50 @@ fn dam_break_front_follows_martin_moyce() {
     );
 }
 
+/// Frames are divided into equal steps, and a step that continues that division is not
+/// re-divided when the stable limit dips by a hair (it follows the fastest particle and
+/// the largest acceleration, step by step): a step shorter than the one before kicks
+/// the water (by about `e d (1/dt - 1/dt_prev)` for a remaining density error `e`), and
+/// re-dividing at each dip turned the last step of a frame into two halves.
+#[test]
+fn steps_stay_equal_through_a_frame_when_the_limit_dips() {
+    let d = 0.005;
+    let (w, h) = (0.05, 0.1);
+    let cmax = [w, 0.2, w];
+    let mut s = sim(&container_scene(d, cmax, [w, h, w], ""));
+    advance(&mut s, 0.5, [0.0; 3], cmax);
+    let (mut dips, mut steps) = (0, 0);
+    for frame in 1..=10 {
+        let target = 0.5 + 0.05 * frame as f64;
+        // A frame's first step may divide the frame afresh.
+        let limit = s.max_step();
+        s.step(target - s.time).unwrap_or_else(|e| panic!("{e}"));
+        assert!(s.fluid.dt_prev <= limit * (1.0 + thaw::simulation::STEP_SLACK));
+        let mut prev = s.fluid.dt_prev;
+        while s.time < target - 1e-12 {
+            let limit = s.max_step();
+            s.step(target - s.time).unwrap_or_else(|e| panic!("{e}"));
+            let dt = s.fluid.dt_prev;
+            steps += 1;
+            if limit < prev && prev <= limit * (1.0 + thaw::simulation::STEP_SLACK) {
+                dips += 1;
+            }
+            // Shorter than the one before only where the limit fell by more than the slack.
+            assert!(
+                dt >= prev * (1.0 - 1e-9) || limit * (1.0 + thaw::simulation::STEP_SLACK) < prev,
+                "t = {:.4} s: a step of {dt:.4e} s after one of {prev:.4e} s with the limit at \
+                 {limit:.4e} s",
+                s.time
+            );
+            assert!(dt <= limit * (1.0 + thaw::simulation::STEP_SLACK));
+            prev = dt;
+        }
+    }
+    println!("{steps} steps, {dips} with the limit dipped below the step length");
+    // The column's limit does dip within frames (else this test would show nothing).
+    assert!(dips > 0, "no dip of the limit in {steps} steps");
+}
+
 /// A water column at rest in a container settles to hydrostatic equilibrium: density
 /// error below 0.1 %, speeds below 1 cm/s and the bottom pressure within 5 % of rho g H.
 #[test]
