@@ -211,7 +211,10 @@ fn steps_stay_equal_through_a_frame_when_the_limit_dips() {
             prev = dt;
         }
     }
-    println!("{steps} steps, {dips} with the limit dipped below the step length");
+    println!(
+        "{steps} steps after each frame's first, {dips} of them with the limit dipped below \
+         the step before"
+    );
     // The column's limit does dip within frames (else this test would show nothing).
     assert!(dips > 0, "no dip of the limit in {steps} steps");
 }
