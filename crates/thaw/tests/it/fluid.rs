@@ -172,6 +172,14 @@ fn dam_break_front_follows_martin_moyce() {
     );
 }
 
+/// A 5 cm square column of water 10 cm deep at d = 5 mm, in a container 20 cm tall
+/// (returned as its max corner).
+fn resting_column() -> (Simulation, [f64; 3]) {
+    let (d, w, h) = (0.005, 0.05, 0.1);
+    let cmax = [w, 0.2, w];
+    (sim(&container_scene(d, cmax, [w, h, w], "")), cmax)
+}
+
 /// Frames are divided into equal steps, and a step that continues that division is not
 /// re-divided when the stable limit dips by a hair (it follows the fastest particle and
 /// the largest acceleration, step by step): a step shorter than the one before kicks
@@ -179,10 +187,7 @@ fn dam_break_front_follows_martin_moyce() {
 /// re-dividing at each dip turned the last step of a frame into two halves.
 #[test]
 fn steps_stay_equal_through_a_frame_when_the_limit_dips() {
-    let d = 0.005;
-    let (w, h) = (0.05, 0.1);
-    let cmax = [w, 0.2, w];
-    let mut s = sim(&container_scene(d, cmax, [w, h, w], ""));
+    let (mut s, cmax) = resting_column();
     advance(&mut s, 0.5, [0.0; 3], cmax);
     let (mut dips, mut steps) = (0, 0);
     for frame in 1..=10 {
@@ -223,10 +228,8 @@ fn steps_stay_equal_through_a_frame_when_the_limit_dips() {
 /// error below 0.1 %, speeds below 1 cm/s and the bottom pressure within 5 % of rho g H.
 #[test]
 fn hydrostatic_column_settles() {
-    let d = 0.005;
-    let (w, h) = (0.05, 0.1);
-    let cmax = [w, 0.2, w];
-    let mut s = sim(&container_scene(d, cmax, [w, h, w], ""));
+    let (d, w) = (0.005, 0.05);
+    let (mut s, cmax) = resting_column();
     advance(&mut s, 3.0, [0.0; 3], cmax);
     let p = &s.particles;
     let r = s.fluid.last;
