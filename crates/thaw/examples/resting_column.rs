@@ -32,7 +32,17 @@ fn arg(args: &[String], name: &str, default: f64) -> Result<f64, String> {
     }
 }
 
-fn main() -> Result<(), String> {
+fn main() -> std::process::ExitCode {
+    match run() {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("resting_column: {e}");
+            std::process::ExitCode::from(2)
+        }
+    }
+}
+
+fn run() -> Result<(), String> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     for a in args.iter().filter(|a| a.starts_with("--")) {
         if !["--every", "--from", "--to", "--walk"].contains(&a.as_str()) {
