@@ -108,6 +108,13 @@ const RELAX: f64 = 0.5;
 /// 0.2 cm/s of noise and the Martin & Moyce front is unchanged (mean error 11.2 %).
 const FULL_STEP_ITERATIONS: u32 = 2;
 
+/// A water particle whose kernel-gradient sum over all its neighbours (water, walls,
+/// solids) is at least this times `1/h` lies on the free surface: the sum vanishes in a
+/// full support and is 1.02/h for a particle of a flat surface layer on the lattice (0 one
+/// layer below). Only such wall particles hold a contact line
+/// ([`FluidSpec::contact_line_pinning`]).
+const CONTACT_LINE_GRADIENT: f64 = 0.5;
+
 /// Pairs per batch of [`Fluid::water_forces`] (a row of about 30 water neighbours is two).
 const FORCE_BATCH: usize = 16;
 
@@ -813,6 +820,7 @@ impl Fluid {
         let gamma = self.spec.surface_tension;
         let beta = self.spec.adhesion;
         let beta_wall = self.spec.wall_adhesion;
+        let pin = self.spec.contact_line_pinning;
         let (kw, kice) = (
             self.spec.interfacial_tension_water,
             self.spec.interfacial_tension_ice,
@@ -861,7 +869,20 @@ impl Fluid {
                 let f_t = (dt * cf * vt.length() * wsum / d).min(1.0);
                 shear = -vt * (f_t / dt);
             }
-            let a = self.gravity + 10.0 * nu * visc + 10.0 * nub * fric + shear + f / mk;
+            let mut a = self.gravity + 10.0 * nu * visc + 10.0 * nub * fric + shear + f / mk;
+            // Contact-line pinning (Furmidge 1962): a wall particle on the free surface
+            // holds a length `d` of contact line, whose retention force `pin d` takes up to
+            // `pin d / m_k` off the tangential velocity along the wall, never reversing it.
+            if pin > 0.0
+                && self.rows.c.count(k) > 0
+                && (self.wgrad[k].as_dvec3() + self.bgrad[k]).length() * h >= CONTACT_LINE_GRADIENT
+            {
+                let n = -self.bgrad[k].normalize_or_zero();
+                let v_new = vk + dt * a;
+                let vt = v_new - n * v_new.dot(n);
+                let cut = (pin * d / mk * dt).min(vt.length());
+                a -= vt.normalize_or_zero() * (cut / dt);
+            }
             *v_k += dt * a;
             (a.length(), (shear * mk, wsum))
         };

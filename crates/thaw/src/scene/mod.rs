@@ -142,6 +142,16 @@ pub struct FluidSpec {
     /// (Dressler 1952's bed resistance of a dam-break wave), dimensionless. Default 0.005
     /// (turbulent flow over smooth walls); 0..=0.1.
     pub wall_friction: f64,
+    /// Contact-line pinning of the ground and container walls, N/m: the retention force
+    /// per length of contact line, `gamma_lv (cos theta_R - cos theta_A)` for the receding
+    /// and advancing contact angles (Furmidge 1962, eq. 1). A water particle on the free
+    /// surface within the kernel support of a wall holds a length `d` of contact line
+    /// ([`crate::fluid`]'s `CONTACT_LINE_GRADIENT` tells the surface), so its tangential
+    /// velocity along the wall loses up to `pin d / m` m/s^2 (Coulomb-like: it never
+    /// reverses): beads and thin sheets come to rest on a level floor rather than glide
+    /// away. Default 0 (off); 0..=1. About 0.01 for water on clean glass, 0.02 to 0.04 on
+    /// painted or plastic floors.
+    pub contact_line_pinning: f64,
     /// XSPH velocity smoothing (Monaghan 1989), dimensionless, an artificial viscosity for
     /// stability. Default 0.1; 0..=1.
     pub xsph: f64,
@@ -178,6 +188,7 @@ impl Default for FluidSpec {
             viscosity: 1.0e-6,
             boundary_viscosity: 1.0e-6,
             wall_friction: 0.005,
+            contact_line_pinning: 0.0,
             xsph: 0.1,
             surface_tension: 0.05,
             adhesion: 1.0,

@@ -245,6 +245,13 @@ fn validate_fluid(c: &Checker<'_>, f: &super::FluidSpec) -> Result<(), SceneErro
         "m^2/s",
     )?;
     c.range("fluid.wall_friction", f.wall_friction, 0.0, 0.1, "")?;
+    c.range(
+        "fluid.contact_line_pinning",
+        f.contact_line_pinning,
+        0.0,
+        1.0,
+        "N/m",
+    )?;
     c.range("fluid.xsph", f.xsph, 0.0, 1.0, "")?;
     c.range(
         "fluid.surface_tension",

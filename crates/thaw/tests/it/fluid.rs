@@ -633,3 +633,90 @@ fn density_iterations_reduce_the_density_error() {
     assert!(last < 0.2 * first, "{first} -> {last}");
     assert!(last <= f.spec.max_density_error, "{last}");
 }
+
+/// Contact-line pinning (Furmidge 1962): a lone water particle sliding on the ground holds
+/// a length `d` of contact line, so with the retention force `pin` per length (and no
+/// other friction) it decelerates uniformly at `pin d / m = pin / (rho d^2)` and stops,
+/// without reversing, after `v0^2 / (2 a)`; without pinning it keeps its speed.
+#[test]
+fn contact_line_pinning_stops_a_sliding_bead_at_the_coulomb_distance() {
+    let (d, v0, pin) = (0.005, 0.2, 0.02);
+    let bead = |pin: f64| {
+        sim(&format!(
+            r#"format = 1
+[simulation]
+particle_spacing = {d}
+duration = 1.0
+[air]
+temperature = 293.15
+[ground]
+height = 0.0
+temperature = 293.15
+[[object]]
+shape = "box"
+min = [0.0, 0.0, 0.0]
+max = [{d}, {d}, {d}]
+material = "water"
+temperature = 293.15
+velocity = [{v0}, 0.0, 0.0]
+[fluid]
+contact_line_pinning = {pin}
+wall_friction = 0.0
+boundary_viscosity = 0.0
+"#
+        ))
+    };
+    let a = pin / (1000.0 * d * d);
+    let (t_stop, s_stop) = (v0 / a, v0 * v0 / (2.0 * a));
+    let mut s = bead(pin);
+    let x0 = s.particles.position[0].x;
+    let mut min_vx = f64::INFINITY;
+    let mut stopped_at = None;
+    while s.time < 2.0 * t_stop {
+        let target = s.time + 0.002;
+        s.step(target - s.time).unwrap_or_else(|e| panic!("{e}"));
+        let vx = s.particles.velocity[0].x;
+        min_vx = min_vx.min(vx);
+        if stopped_at.is_none() && vx.abs() < 1e-3 * v0 {
+            stopped_at = Some(s.time);
+        }
+    }
+    let travelled = s.particles.position[0].x - x0;
+    let stopped_at = stopped_at.unwrap_or(f64::NAN);
+    println!(
+        "pinned bead: stopped at t = {stopped_at:.4} s (Coulomb {t_stop:.4} s) after \
+         {travelled:.5} m ({s_stop:.5} m); slowest vx {min_vx:.2e} m/s"
+    );
+    // The wall normal comes from the bead's boundary-gradient sum, which tilts by a little
+    // as it passes over the wall's lattice: the tangential cut then catches a hair of the
+    // normal velocity (1.8e-5 m/s measured), never a reversal of the sliding.
+    assert!(
+        min_vx > -1e-3 * v0,
+        "the pinning reversed the bead: vx {min_vx} m/s"
+    );
+    assert!(
+        s.particles.velocity[0].x.abs() < 1e-3 * v0,
+        "not at rest: {:?}",
+        s.particles.velocity[0]
+    );
+    assert!(
+        (stopped_at / t_stop - 1.0).abs() < 0.03,
+        "stopped at {stopped_at} s"
+    );
+    assert!(
+        (travelled / s_stop - 1.0).abs() < 0.03,
+        "travelled {travelled} m"
+    );
+    // Without pinning the bead glides on at its speed.
+    let mut s = bead(0.0);
+    let x0 = s.particles.position[0].x;
+    while s.time < t_stop - 1e-12 {
+        let rem = t_stop - s.time;
+        s.step(rem).unwrap_or_else(|e| panic!("{e}"));
+    }
+    let glide = s.particles.position[0].x - x0;
+    assert!(
+        (glide / (v0 * t_stop) - 1.0).abs() < 0.01 && s.particles.velocity[0].x > 0.99 * v0,
+        "unpinned bead: {glide} m in {t_stop} s"
+    );
+}
