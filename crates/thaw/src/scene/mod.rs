@@ -144,8 +144,9 @@ pub struct FluidSpec {
     pub wall_friction: f64,
     /// Contact-line pinning of the ground and container walls, N/m: the retention force
     /// per length of contact line, `gamma_lv (cos theta_R - cos theta_A)` for the receding
-    /// and advancing contact angles (Furmidge 1962, eq. 1). A water particle on the free
-    /// surface within the kernel support of a wall holds a length `d` of contact line
+    /// and advancing contact angles (Furmidge 1962, the retention force of a sliding
+    /// drop). A water particle on the free surface within the kernel support of a wall
+    /// holds a length `d` of contact line
     /// ([`crate::fluid`]'s `CONTACT_LINE_GRADIENT` tells the surface), so its tangential
     /// velocity along the wall loses up to `pin d / m` m/s^2 (Coulomb-like: it never
     /// reverses): beads and thin sheets come to rest on a level floor rather than glide
