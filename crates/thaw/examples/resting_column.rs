@@ -2,7 +2,7 @@
 //! 10 cm deep at spacing 5 mm, 2,000 particles, in a container 20 cm tall), run for longer
 //! and sampled at every instant of a fixed interval: the fastest particle at each, how many
 //! instants exceed 1 and 0.5 cm/s, and where the fastest particle was at those above 1 cm/s.
-//! The README's resting-column figures come from this.
+//! The resting-column figures of docs/validation.md come from this.
 //!
 //! ```sh
 //! cargo run --release -p thaw --example resting_column -- [--every S] [--from S] [--to S] [--walk S]
