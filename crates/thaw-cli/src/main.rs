@@ -12,11 +12,15 @@ use thaw::materials::Phase;
 use thaw::output::checkpoint::{self, CheckpointError};
 use thaw::output::{self, OutputOptions, RunWriter};
 use thaw::render::{self, RenderError};
-use thaw::run::{RunControl, RunEnd, RunError, frame_count, run_to_end};
+use thaw::run::{RunControl, RunEnd, RunError, frame_count, run_to_end_with};
 use thaw::scene::{self, BUILTIN_SCENES, DEFAULT_SCENE, Scene};
 use thaw::simulation::DEFAULT_MAX_PARTICLES;
 use thaw::{SceneError, SetupOptions, SimError, Simulation};
 
+// First: its `println!`, `print!` and `eprintln!` replace the standard ones in this crate,
+// so that a closed pipe ends thaw quietly (see `pipe.rs`).
+#[macro_use]
+mod pipe;
 mod surface_cmd;
 
 #[derive(Parser)]
@@ -197,17 +201,18 @@ fn main() -> ExitCode {
             tracing_subscriber::EnvFilter::try_from_default_env()
                 .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
         )
-        .with_writer(std::io::stderr)
+        .with_writer(|| pipe::LogWriter)
         .init();
     let cli = Cli::parse();
     match dispatch(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
+            // Whether or not anyone reads the message, the exit code says what happened.
             if let Some(i) = e.downcast_ref::<Interrupted>() {
-                eprintln!("{i}");
+                pipe::stderr_last(format_args!("{i}\n"));
                 return ExitCode::from(EXIT_INTERRUPTED);
             }
-            eprintln!("error: {}", describe(&e));
+            pipe::stderr_last(format_args!("error: {}\n", describe(&e)));
             ExitCode::from(exit_code(&e))
         }
     }
@@ -337,6 +342,16 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
 /// Load a scene by path, or by built-in name when no such file exists.
 fn load_scene(arg: &str) -> Result<(Scene, String), SceneError> {
     let path = Path::new(arg);
+    let builtin = BUILTIN_SCENES.iter().any(|(n, _, _)| *n == arg);
+    // A folder named like a built-in scene (the output of an earlier `-o NAME`, say) is not
+    // a scene file: the name means the built-in.
+    if builtin && path.is_dir() {
+        eprintln!(
+            "note: '{arg}' is both a folder here and a built-in scene; running the built-in \
+             scene '{arg}' (to run a scene file, name the .toml file)"
+        );
+        return Ok((scene::builtin_scene(arg)?, arg.to_string()));
+    }
     if path.exists() || arg.ends_with(".toml") || arg.contains('/') {
         let name = path
             .file_stem()
@@ -480,7 +495,26 @@ fn run(
         None
     };
     STEPPING.store(true, Ordering::SeqCst);
-    let result = run_to_end(&mut sim, &mut writer, &control, |st, _| {
+    // One warning at the first loss (a resumed run that had lost some already said so).
+    let mut lost_reported = sim.retired.count();
+    let result = run_to_end_with(&mut sim, &mut writer, &control, |sim, st, _| {
+        if lost_reported == 0 && st.lost_particles > 0 {
+            lost_reported = st.lost_particles;
+            if let Some(m) = sim
+                .retired
+                .describe(&sim.domain, |o| sim.scene.object_name(o))
+            {
+                let line = format!(
+                    "warning: at frame {}: {m}; stats.csv counts them in lost_particles, \
+                     lost_mass and lost_energy",
+                    st.frame
+                );
+                match &bar {
+                    Some(b) => b.suspend(|| eprintln!("{line}")),
+                    None => eprintln!("{line}"),
+                }
+            }
+        }
         if let Some(b) = &bar {
             b.set_position(st.frame + 1);
             b.set_message(format!("{:.3} s, {} water", st.time, st.water));
@@ -549,9 +583,29 @@ fn run(
         "fluid_steps": sim.solver_totals.fluid_steps,
         "density_iterations": sim.solver_totals.density_iterations,
         "divergence_iterations": sim.solver_totals.divergence_iterations,
+        // Unbounded (a scene with nothing to hold particles): null.
+        "domain": (!thaw::domain::is_unbounded(&sim.domain)).then(|| serde_json::json!({
+            "min": sim.domain.min.to_array(),
+            "max": sim.domain.max.to_array(),
+        })),
+        "lost_particles": sim.retired.count(),
+        "lost_particles_per_object": sim.retired.per_object(sim.scene.file.objects.len()),
+        "lost_mass": sim.retired.mass,
+        "lost_energy": sim.retired.energy,
+        "lost_exit_bounds": (sim.retired.count() > 0).then(|| {
+            let b = sim.retired.exit_bounds();
+            serde_json::json!({ "min": b.min.to_array(), "max": b.max.to_array() })
+        }),
         "complete": true,
     });
     writer.finish(&info)?;
+    // The summary of the losses, also with --quiet (a warning, like the first one).
+    if let Some(m) = sim
+        .retired
+        .describe(&sim.domain, |o| sim.scene.object_name(o))
+    {
+        eprintln!("warning: in all, {m}");
+    }
     if !quiet {
         let last = sim.stats(writer.frames().saturating_sub(1));
         eprintln!(
@@ -693,6 +747,24 @@ fn check(arg: &str, max_particles: u64) -> anyhow::Result<()> {
         }
     }
     println!("  {:<24} {:>10}", "total", sim.particles.len());
+    let dom = &sim.domain;
+    let given = s.domain_min.is_some() || s.domain_max.is_some();
+    if thaw::domain::is_unbounded(dom) {
+        println!(
+            "domain: unbounded (nothing holds the particles: no ground, container or fixed object)"
+        );
+    } else {
+        println!(
+            "domain: [{:.4}, {:.4}, {:.4}] to [{:.4}, {:.4}, {:.4}] m ({}); particles that leave it are retired",
+            dom.min.x,
+            dom.min.y,
+            dom.min.z,
+            dom.max.x,
+            dom.max.y,
+            dom.max.z,
+            if given { "from the scene" } else { "default" }
+        );
+    }
     let n = sim.particles.len() as f64;
     let nb = sim.neighbors.total() as f64;
     let bytes = n * thaw::particles::Particles::BYTES_PER_PARTICLE as f64 + nb * 4.0 + n * 200.0;

@@ -97,13 +97,15 @@ impl Particles {
         self.flags[i] & f != 0
     }
 
-    /// Reorder every array so that new index `k` holds old particle `order[k]`.
+    /// Reorder every array so that new index `k` holds old particle `order[k]`. An
+    /// `order` shorter than the arrays (distinct indices) keeps only the particles it
+    /// names: that is how particles leaving the domain are removed.
     pub fn permute(&mut self, order: &[u32]) {
         fn apply<T: Copy>(v: &mut Vec<T>, order: &[u32]) {
             let new: Vec<T> = order.iter().map(|&i| v[i as usize]).collect();
             *v = new;
         }
-        debug_assert_eq!(order.len(), self.len());
+        debug_assert!(order.len() <= self.len());
         apply(&mut self.position, order);
         apply(&mut self.velocity, order);
         apply(&mut self.mass, order);

@@ -51,7 +51,18 @@ pub fn run_to_end(
     sim: &mut Simulation,
     writer: &mut RunWriter,
     control: &RunControl<'_>,
-    on_frame: impl FnMut(&FrameStats, u64),
+    mut on_frame: impl FnMut(&FrameStats, u64),
+) -> Result<RunEnd, RunError> {
+    run_to_end_with(sim, writer, control, |_, st, n| on_frame(st, n))
+}
+
+/// [`run_to_end`] with an `on_frame` that also sees the simulation after each frame (to
+/// report, say, the first particles that left the domain: [`Simulation::retired`]).
+pub fn run_to_end_with(
+    sim: &mut Simulation,
+    writer: &mut RunWriter,
+    control: &RunControl<'_>,
+    on_frame: impl FnMut(&Simulation, &FrameStats, u64),
 ) -> Result<RunEnd, RunError> {
     let result = run_frames(sim, writer, control, on_frame);
     match writer.flush() {
@@ -68,7 +79,7 @@ fn run_frames(
     sim: &mut Simulation,
     writer: &mut RunWriter,
     control: &RunControl<'_>,
-    mut on_frame: impl FnMut(&FrameStats, u64),
+    mut on_frame: impl FnMut(&Simulation, &FrameStats, u64),
 ) -> Result<RunEnd, RunError> {
     let s = &sim.scene.file.simulation;
     let rate = s.frame_rate;
@@ -85,7 +96,7 @@ fn run_frames(
     if first == 0 {
         let st = sim.stats(0);
         writer.write_frame(sim, &st)?;
-        on_frame(&st, frames);
+        on_frame(sim, &st, frames);
     }
     for k in first.max(1)..frames {
         if stop_requested() {
@@ -124,7 +135,7 @@ fn run_frames(
         }
         let st = sim.stats(k);
         writer.write_frame(sim, &st)?;
-        on_frame(&st, frames);
+        on_frame(sim, &st, frames);
         if every > 0 && (k % every == 0 || k + 1 == frames) {
             writer.write_checkpoint(sim)?;
         }

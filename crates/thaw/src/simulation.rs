@@ -35,9 +35,10 @@
 //! in the step that ends at the caller's target time (a frame).
 
 use crate::bodies::{Bodies, BodyParams};
+use crate::domain::{Retired, RetiredParticle, inside, scene_domain};
 use crate::error::{SceneError, SimError};
 use crate::fluid::{Fluid, FluidReport, FluidTimes};
-use crate::geometry::{Shape, TriMesh, VoxelGrid, voxelize_scene};
+use crate::geometry::{Aabb, Shape, TriMesh, VoxelGrid, voxelize_scene};
 use crate::kernels::CubicSpline;
 use crate::materials::Phase;
 use crate::neighbors::{MAX_RUNS, NeighborList, morton_order};
@@ -211,8 +212,15 @@ pub struct Simulation {
     pub stage_times: StageTimes,
     /// Warnings from setting up (overlapping objects, ...).
     pub warnings: Vec<String>,
-    /// Particles per object.
+    /// Particles per object at the start.
     pub per_object: Vec<u64>,
+    /// The simulation domain, m ([`crate::domain`]): a particle that leaves it is retired.
+    pub domain: Aabb,
+    /// Every particle retired so far ([`crate::domain`]).
+    pub retired: Retired,
+    /// Particles at the start (the length of the arrays before any was retired; ids are
+    /// below it).
+    initial_particles: usize,
     density_kernel: CubicSpline,
     positions_changed: bool,
     /// What the neighbour list was built from.
@@ -331,6 +339,43 @@ fn check_inside_walls(scene: &Scene, p: &Particles, fluid: &Fluid) -> Result<(),
             "{count} particles of {} lie {what}, the first at ({:.4}, {:.4}, {:.4}) m; move the \
              object inside the container and above the ground, or enlarge the container",
             scene.object_name(o),
+            x.x,
+            x.y,
+            x.z
+        ),
+    }))
+}
+
+/// Refuse a domain (`[simulation] domain_min` / `domain_max`) that leaves particles out
+/// at the start.
+fn check_inside_domain(scene: &Scene, p: &Particles, domain: &Aabb) -> Result<(), SimError> {
+    let out: Vec<usize> = (0..p.len())
+        .filter(|&i| !inside(domain, p.position[i]))
+        .collect();
+    let Some(&i) = out.first() else {
+        return Ok(());
+    };
+    let x = p.position[i];
+    let s = &scene.file.simulation;
+    let key = if s
+        .domain_min
+        .is_some_and(|m| x.cmplt(DVec3::from_array(m)).any())
+    {
+        "simulation.domain_min"
+    } else {
+        "simulation.domain_max"
+    };
+    Err(SimError::Scene(SceneError::Invalid {
+        origin: scene.origin.clone(),
+        key: key.to_string(),
+        message: format!(
+            "{} particles lie outside the domain (min {:?}, max {:?} m) at the start, the \
+             first of {} at ({:.4}, {:.4}, {:.4}) m; the domain must hold every object: \
+             enlarge it, or leave domain_min and domain_max out for the default",
+            out.len(),
+            domain.min.to_array(),
+            domain.max.to_array(),
+            scene.object_name(p.object[i] as usize),
             x.x,
             x.y,
             x.z
@@ -546,6 +591,9 @@ impl Simulation {
         }
         let fluid = Fluid::new(&scene);
         check_inside_walls(&scene, &p, &fluid)?;
+        let domain = scene_domain(&scene, &p);
+        check_inside_domain(&scene, &p, &domain)?;
+        let initial_particles = p.len();
         let speed_bound = speed_bound(&scene, &p, extent);
         let equilibrium_since_start = heat.in_equilibrium(&p);
         let mut sim = Simulation {
@@ -554,6 +602,9 @@ impl Simulation {
             speed_bound,
             density_kernel: CubicSpline::new(2.0 * d),
             per_object,
+            domain,
+            retired: Retired::default(),
+            initial_particles,
             scene,
             particles: p,
             neighbors: NeighborList::default(),
@@ -1085,6 +1136,9 @@ impl Simulation {
         self.time += dt;
         self.steps += 1;
         self.thermal_substeps += n_sub as u64;
+        // Particles that left the domain are retired (the neighbour list is rebuilt, and
+        // booked, only when some did).
+        self.retire_escaped();
         if fluid.particles > 0 {
             let t = &mut self.solver_totals;
             t.fluid_steps += 1;
@@ -1097,6 +1151,76 @@ impl Simulation {
             phase_changes: changes,
             fluid,
         })
+    }
+
+    /// Retire the particles outside [`Simulation::domain`] ([`crate::domain`]): water and
+    /// other particles of no body one by one, a body once none of its particles is inside
+    /// (a fixed body never). They are recorded in [`Simulation::retired`] and removed from
+    /// the arrays; the neighbour list is rebuilt for those that remain. Returns how many
+    /// left. Costs one pass over the positions when none did.
+    pub fn retire_escaped(&mut self) -> usize {
+        if !self.positions_changed {
+            return 0;
+        }
+        let dom = self.domain;
+        let p = &self.particles;
+        let out = |i: usize| !inside(&dom, p.position[i]);
+        if !(0..p.len()).into_par_iter().any(out) {
+            return 0;
+        }
+        let bodies = self.bodies.list();
+        let mut kept_body: Vec<bool> = bodies.iter().map(|b| b.fixed).collect();
+        for i in 0..p.len() {
+            if let Ok(b) = usize::try_from(p.body[i])
+                && !out(i)
+            {
+                kept_body[b] = true;
+            }
+        }
+        let leaves = |i: usize| match usize::try_from(p.body[i]) {
+            Ok(b) => !kept_body[b],
+            Err(_) => out(i),
+        };
+        let mut gone: Vec<usize> = (0..p.len()).filter(|&i| leaves(i)).collect();
+        if gone.is_empty() {
+            return 0;
+        }
+        gone.sort_unstable_by_key(|&i| p.id[i]);
+        for &i in &gone {
+            let melted = match p.phase[i] {
+                Phase::Water => p.mass[i],
+                Phase::Ice | Phase::Snow => p.mass[i] * p.beta[i],
+                Phase::Rigid => 0.0,
+            };
+            self.retired.push(RetiredParticle {
+                id: p.id[i],
+                object: p.object[i],
+                phase: p.phase[i],
+                time: self.time,
+                position: p.position[i],
+                velocity: p.velocity[i],
+                mass: p.mass[i],
+                energy: if p.has(i, flags::FIXED_TEMPERATURE) {
+                    0.0
+                } else {
+                    p.mass[i] * p.enthalpy[i]
+                },
+                melted_mass: melted,
+            });
+        }
+        let keep: Vec<u32> = (0..p.len())
+            .filter(|&i| !leaves(i))
+            .map(|i| i as u32)
+            .collect();
+        let gone_bodies: Vec<bool> = kept_body.iter().map(|&k| !k).collect();
+        self.particles.permute(&keep);
+        self.bodies.retire(&mut self.particles, &gone_bodies);
+        // Everything indexed by particle is rebuilt for the particles that remain.
+        self.verlet.reference.clear();
+        self.neighbors = NeighborList::default();
+        self.positions_changed = true;
+        self.update_neighbors();
+        gone.len()
     }
 
     /// Book the fluid's time since `before` under the stages it belongs to.
@@ -1116,9 +1240,12 @@ impl Simulation {
     fn check_mechanics(&self, r: &FluidReport, dt: f64) -> Result<(), SimError> {
         let p = &self.particles;
         let bound = self.speed_bound;
+        let dom = self.domain;
+        // A particle outside the domain is retired at the end of this step, whatever its
+        // speed (it left the scene: nothing there can hold it).
         let bad = |i: usize| {
             let (x, v) = (p.position[i], p.velocity[i]);
-            !x.is_finite() || !v.is_finite() || v.length() > bound
+            !x.is_finite() || !v.is_finite() || (v.length() > bound && inside(&dom, x))
         };
         let spec = &self.scene.file.fluid;
         let advice = format!(
@@ -1133,6 +1260,28 @@ impl Simulation {
                 ("position", format!("{x:?} m"))
             } else if !v.is_finite() {
                 ("velocity", format!("{v:?} m/s"))
+            } else if self.isolated(i) {
+                // Nothing within two spacings: no pressure acts on it, so it is falling (or
+                // flying) freely, and only the domain can stop it.
+                return Err(SimError::Unstable(format!(
+                    "at t = {t:.6} s (step {}) particle {} ({} of {}) at ({:.4}, {:.4}, {:.4}) m \
+                     moves at {:.3} m/s, beyond the {bound:.3} m/s this scene can plausibly \
+                     reach, with no other particle within two spacings: it is in free flight \
+                     far from the scene, not pushed by the water's pressure. The simulation \
+                     domain (min {:?}, max {:?} m) is too large to retire it before then: \
+                     shrink [simulation] domain_min / domain_max, or leave them out for the \
+                     default",
+                    self.steps + 1,
+                    p.id[i],
+                    p.phase[i].name(),
+                    self.scene.object_name(p.object[i] as usize),
+                    x.x,
+                    x.y,
+                    x.z,
+                    v.length(),
+                    dom.min.to_array(),
+                    dom.max.to_array(),
+                )));
             } else {
                 (
                     "speed",
@@ -1162,6 +1311,17 @@ impl Simulation {
             )));
         }
         Ok(())
+    }
+
+    /// True when no other particle lies within two particle spacings of particle `i` (a
+    /// scan of every particle: for diagnostics only).
+    fn isolated(&self, i: usize) -> bool {
+        let p = &self.particles;
+        let r2 = (2.0 * self.scene.file.simulation.particle_spacing).powi(2);
+        let x = p.position[i];
+        !(0..p.len())
+            .into_par_iter()
+            .any(|j| j != i && x.distance_squared(p.position[j]) < r2)
     }
 
     /// The temperatures a sound run stays within, K: those of the scene (air, ground,
@@ -1269,6 +1429,7 @@ impl Simulation {
             fluid_max_acceleration: self.fluid.max_acceleration,
             bodies: self.bodies.state(),
             verlet: &self.verlet,
+            retired: &self.retired,
             writer,
         }
     }
@@ -1301,20 +1462,22 @@ impl Simulation {
         ];
         let objects = self.scene.file.objects.len();
         let bodies = state.bodies.bodies.len();
-        if n != self.particles.len()
+        let initial = self.initial_particles;
+        let retired = state.retired.particles.len();
+        if n + retired != initial
             || lengths.iter().any(|&l| l != n)
             || p.object.iter().any(|&o| o as usize >= objects)
-            || state.bodies.cells.len() != n
-            || p.id.iter().any(|&i| i as usize >= n)
+            || state.bodies.cells.len() != initial
+            || p.id.iter().any(|&i| i as usize >= initial)
             || p.body.iter().any(|&b| b >= 0 && b as usize >= bodies)
             || (state.verlet.reference.len() != n && !state.verlet.reference.is_empty())
             || !(state.verlet.skin >= 0.0 && state.verlet.skin.is_finite())
             || !(state.heat_pending >= 0.0 && state.heat_pending.is_finite())
         {
             return Err(CheckpointError::Inconsistent(format!(
-                "it holds {n} particles (or arrays of other lengths), {} makes {}",
+                "it holds {n} particles and {retired} retired ones (or arrays of other \
+                 lengths), {} makes {initial}",
                 self.scene.origin,
-                self.particles.len()
             )));
         }
         self.particles = state.particles;
@@ -1327,6 +1490,7 @@ impl Simulation {
         self.fluid.max_acceleration = state.fluid_max_acceleration;
         self.bodies.set_state(state.bodies);
         self.verlet = state.verlet;
+        self.retired = state.retired;
         // As the interrupted run had it (it ends only when temperatures were set).
         self.equilibrium_since_start &= self.heat.in_equilibrium(&self.particles);
         if self.verlet.reference.len() == n {

@@ -29,6 +29,9 @@ pub const STATS_COLUMNS: &[&str] = &[
     "thermal_substeps",
     "max_speed",
     "density_error",
+    "lost_particles",
+    "lost_mass",
+    "lost_energy",
 ];
 
 /// One row of `stats.csv`.
@@ -63,7 +66,8 @@ pub struct FrameStats {
     pub heat_ground: f64,
     /// Cumulative heat from fixed-temperature sources, J.
     pub heat_sources: f64,
-    /// Melted mass: water mass plus `sum m beta` over solids that melt, kg.
+    /// Melted mass: water mass plus `sum m beta` over solids that melt, and the melted mass
+    /// that retired particles carried out of the domain, kg.
     pub melted_mass: f64,
     /// Thermal sub-steps since t = 0.
     pub thermal_substeps: u64,
@@ -72,6 +76,13 @@ pub struct FrameStats {
     /// Mean relative density error of the water after the last density solve (0 without
     /// water).
     pub density_error: f64,
+    /// Particles retired since t = 0 for leaving the simulation domain ([`crate::domain`]).
+    pub lost_particles: u64,
+    /// Their mass, kg.
+    pub lost_mass: f64,
+    /// The thermal energy `sum m e` they carried out (as in `energy`), J: `energy +
+    /// lost_energy` changes only by the heat from air, ground and sources.
+    pub lost_energy: f64,
 }
 
 impl FrameStats {
@@ -120,7 +131,7 @@ impl FrameStats {
             heat_air: sim.heat.totals.air,
             heat_ground: sim.heat.totals.ground,
             heat_sources: sim.heat.totals.sources,
-            melted_mass: melted,
+            melted_mass: melted + sim.retired.melted_mass,
             thermal_substeps: sim.thermal_substeps,
             max_speed: p.velocity.iter().map(|v| v.length()).fold(0.0, f64::max),
             density_error: if count[Phase::Water as usize] > 0 {
@@ -128,6 +139,9 @@ impl FrameStats {
             } else {
                 0.0
             },
+            lost_particles: sim.retired.count(),
+            lost_mass: sim.retired.mass,
+            lost_energy: sim.retired.energy,
         }
     }
 
@@ -158,6 +172,9 @@ impl FrameStats {
             self.thermal_substeps.to_string(),
             f(self.max_speed),
             f(self.density_error),
+            self.lost_particles.to_string(),
+            f(self.lost_mass),
+            f(self.lost_energy),
         ]
     }
 }

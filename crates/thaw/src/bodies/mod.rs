@@ -671,6 +671,31 @@ impl Bodies {
         report
     }
 
+    /// Remove the bodies `gone[b]` (their particles have already been removed from `p`)
+    /// and renumber the others' particles, keeping the order of the bodies.
+    pub fn retire(&mut self, p: &mut Particles, gone: &[bool]) {
+        if !gone.iter().any(|&g| g) {
+            return;
+        }
+        let mut map = vec![-1i32; self.state.bodies.len()];
+        let mut kept = Vec::with_capacity(self.state.bodies.len());
+        for (b, body) in std::mem::take(&mut self.state.bodies)
+            .into_iter()
+            .enumerate()
+        {
+            if !gone.get(b).copied().unwrap_or(false) {
+                map[b] = kept.len() as i32;
+                kept.push(body);
+            }
+        }
+        self.state.bodies = kept;
+        for b in p.body.iter_mut() {
+            if *b >= 0 {
+                *b = map[*b as usize];
+            }
+        }
+    }
+
     /// Frozen particles join the body of the nearest touching solid particle, in that
     /// body's lattice (snapped to its cell), or start a body of their own.
     fn freeze(

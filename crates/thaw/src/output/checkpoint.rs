@@ -27,7 +27,7 @@ use std::path::{Path, PathBuf};
 /// File name of the checkpoint inside a run's output directory.
 pub const CHECKPOINT_FILE: &str = "checkpoint.bin";
 /// Version of the checkpoint layout; a different one is refused.
-pub const FORMAT_VERSION: u32 = 7;
+pub const FORMAT_VERSION: u32 = 8;
 const MAGIC: &[u8; 16] = b"THAW-CHECKPOINT\n";
 
 /// Everything a run needs to continue from a frame.
@@ -54,6 +54,8 @@ pub struct CheckpointState {
     /// What the Verlet neighbour list was built from (it is rebuilt from this, and the
     /// next rebuild is due when a particle has moved far enough from its positions).
     pub verlet: crate::simulation::VerletState,
+    /// The particles that left the domain so far.
+    pub retired: crate::domain::Retired,
     /// The writer's state after the last frame.
     pub writer: WriterState,
 }
@@ -72,6 +74,7 @@ pub struct CheckpointView<'a> {
     pub fluid_max_acceleration: f64,
     pub bodies: &'a BodiesState,
     pub verlet: &'a crate::simulation::VerletState,
+    pub retired: &'a crate::domain::Retired,
     pub writer: &'a WriterState,
 }
 

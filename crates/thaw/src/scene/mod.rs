@@ -94,6 +94,16 @@ pub struct SimulationSpec {
     /// `thaw run` writes a checkpoint (`DIR/checkpoint.bin`) every this many frames, to
     /// resume from with `--resume`. Does not change results. Default 10; >= 1.
     pub checkpoint_every: u64,
+    /// Lower corner of the simulation domain, m: a particle that leaves the domain is
+    /// retired (counted in `stats.csv`'s `lost_*` columns and dropped from every stage and
+    /// frame). Default: the scene's extent grown by a margin
+    /// ([`crate::simulation::default_domain`]). Every coordinate within -1e6 to 1e6.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub domain_min: Option<[f64; 3]>,
+    /// Upper corner of the simulation domain, m; each component above `domain_min`'s.
+    /// Default: as `domain_min`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub domain_max: Option<[f64; 3]>,
 }
 
 impl Default for SimulationSpec {
@@ -111,6 +121,8 @@ impl Default for SimulationSpec {
             max_time_step: 0.005,
             min_time_step: 1e-6,
             checkpoint_every: 10,
+            domain_min: None,
+            domain_max: None,
         }
     }
 }

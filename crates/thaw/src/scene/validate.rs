@@ -352,6 +352,28 @@ pub(super) fn validate(
             "must be at least 1 (frames between checkpoints)",
         ));
     }
+    for (key, v) in [
+        ("simulation.domain_min", s.domain_min),
+        ("simulation.domain_max", s.domain_max),
+    ] {
+        if let Some(v) = v {
+            c.point(key, v)?;
+        }
+    }
+    if let (Some(min), Some(max)) = (s.domain_min, s.domain_max)
+        && let Some(k) = (0..3).find(|&k| min[k] >= max[k])
+    {
+        return Err(c.err(
+            "simulation.domain_min",
+            format!(
+                "domain_min = {min:?} must be below domain_max = {max:?} in every component, \
+                 but {axis}: {} is not below {}",
+                min[k],
+                max[k],
+                axis = ["x", "y", "z"][k]
+            ),
+        ));
+    }
     validate_fluid(&c, &file.fluid)?;
     let frames = s.duration * s.frame_rate;
     if frames > MAX_FRAMES {

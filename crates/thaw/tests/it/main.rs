@@ -2,6 +2,8 @@
 
 mod bodies;
 mod checkpoint;
+mod docs;
+mod domain;
 mod equivalence;
 mod fluid;
 mod fuzz;
@@ -10,5 +12,6 @@ mod instability;
 mod neighbors;
 mod output;
 mod render;
+mod scenes;
 mod surface;
 mod thermal;
