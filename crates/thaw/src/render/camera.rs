@@ -12,6 +12,15 @@ const AUTO_AZIMUTH: f32 = 35.0;
 const AUTO_ELEVATION: f32 = 26.0;
 /// Fraction of the picture's half-width and half-height the framed bounds may fill.
 const AUTO_FILL: f32 = 0.72;
+/// The view into a container or glass looks this much more steeply than the line from its
+/// rim, over the contents' top, to its centre, degrees.
+const INTO_MARGIN: f32 = 15.0;
+/// Steepest automatic view into a container or glass, degrees above the horizontal.
+const MAX_INTO_ELEVATION: f32 = 70.0;
+/// The automatic view of the moving particles among fixed objects also frames the fixed
+/// ones up to this fraction of the moving ones' largest extent beyond them on each side:
+/// a glass or a plate of about their size whole, a wide table not.
+const CONTEXT: f32 = 0.5;
 
 /// A perspective camera with +y up. Positions in m, the field of view in degrees.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -57,9 +66,25 @@ impl Camera {
     /// A camera that frames the box `min..max` (m) from an elevated three-quarter view in
     /// a picture of the given aspect ratio (width / height).
     pub fn framing(min: Vec3, max: Vec3, aspect: f32, field_of_view: f32) -> Camera {
-        let (az, el) = (AUTO_AZIMUTH.to_radians(), AUTO_ELEVATION.to_radians());
-        let toward_eye = Vec3::new(az.sin() * el.cos(), el.sin(), az.cos() * el.cos());
+        let toward_eye = view_direction(AUTO_ELEVATION);
         Camera::framing_from(min, max, aspect, field_of_view, toward_eye)
+    }
+
+    /// A camera that frames the particles that move, `moving` (m: water, ice, snow, rigid
+    /// bodies that are not fixed), among fixed objects whose particles lie in `fixed` (m),
+    /// with as much of the fixed ones as lies within half the moving ones' largest extent
+    /// of them ([`context_box`]). Where the fixed ones surround the moving ones on all
+    /// sides and rise above them (a glass, a tank), it looks down into them over the rim:
+    /// more steeply the deeper the contents lie below it (see [`elevation_into`]).
+    pub fn framing_into(
+        moving: (Vec3, Vec3),
+        fixed: (Vec3, Vec3),
+        aspect: f32,
+        field_of_view: f32,
+    ) -> Camera {
+        let (lo, hi) = context_box(moving, fixed);
+        let toward_eye = view_direction(elevation_into(moving, fixed));
+        Camera::framing_from(lo, hi, aspect, field_of_view, toward_eye)
     }
 
     /// A camera on the ray from the centre of `min..max` along `toward_eye`, just far
@@ -104,12 +129,19 @@ impl Camera {
     /// The camera of a scene's `[render]` table: its keys where given, the automatic
     /// framing of `min..max` (m) for the rest.
     pub fn from_spec(spec: Option<&RenderSpec>, min: Vec3, max: Vec3, aspect: f32) -> Camera {
+        Camera::from_spec_or(spec, |fov| Camera::framing(min, max, aspect, fov))
+    }
+
+    /// The camera of a scene's `[render]` table: its keys where given, and for the rest
+    /// those of `auto(field_of_view)`, the automatic camera for the table's field of view
+    /// (degrees).
+    pub fn from_spec_or(spec: Option<&RenderSpec>, auto: impl FnOnce(f32) -> Camera) -> Camera {
         let v = |a: [f64; 3]| Vec3::new(a[0] as f32, a[1] as f32, a[2] as f32);
         let fov = spec
             .and_then(|s| s.field_of_view)
             .map(|f| (f as f32).clamp(1.0, 170.0))
             .unwrap_or(DEFAULT_FIELD_OF_VIEW);
-        let auto = Camera::framing(min, max, aspect, fov);
+        let auto = auto(fov);
         let position = spec.and_then(|s| s.position).map(v);
         let target = spec.and_then(|s| s.target).map(v);
         match (position, target) {
@@ -134,6 +166,43 @@ impl Camera {
             (None, None) => auto,
         }
     }
+}
+
+/// Unit vector from the target towards the eye of the automatic view at the automatic
+/// azimuth and `elevation` degrees above the horizontal.
+fn view_direction(elevation: f32) -> Vec3 {
+    let (az, el) = (AUTO_AZIMUTH.to_radians(), elevation.to_radians());
+    Vec3::new(az.sin() * el.cos(), el.sin(), az.cos() * el.cos())
+}
+
+/// The box the automatic view of `moving` among `fixed` (boxes, m) frames: `moving`, and
+/// the part of `fixed` within [`CONTEXT`] times `moving`'s largest extent of it.
+pub fn context_box(moving: (Vec3, Vec3), fixed: (Vec3, Vec3)) -> (Vec3, Vec3) {
+    let (lo, hi) = moving;
+    let reach = Vec3::splat(CONTEXT * (hi - lo).max_element().max(0.0));
+    let near_lo = fixed.0.max(lo - reach);
+    let near_hi = fixed.1.min(hi + reach);
+    if near_lo.cmple(near_hi).all() {
+        (lo.min(near_lo), hi.max(near_hi))
+    } else {
+        moving
+    }
+}
+
+/// Elevation of the automatic view of `moving` among `fixed` (boxes, m), degrees: the
+/// usual one, unless the fixed box surrounds the moving one across x and z and rises above
+/// it; then the angle of the line from the rim, `r` above the moving box's top, to the
+/// centre of the fixed box (its half-width `w` away), `atan(r / w)`, plus a margin, between
+/// the usual elevation and 70°.
+pub fn elevation_into(moving: (Vec3, Vec3), fixed: (Vec3, Vec3)) -> f32 {
+    let ((m0, m1), (f0, f1)) = (moving, fixed);
+    let surrounds = f0.x <= m0.x && f0.z <= m0.z && f1.x >= m1.x && f1.z >= m1.z;
+    let rim = f1.y - m1.y;
+    let half = 0.5 * (f1.x - f0.x).min(f1.z - f0.z);
+    if !(surrounds && rim > 0.0 && half > 0.0) {
+        return AUTO_ELEVATION;
+    }
+    (rim.atan2(half).to_degrees() + INTO_MARGIN).clamp(AUTO_ELEVATION, MAX_INTO_ELEVATION)
 }
 
 #[cfg(test)]
@@ -215,5 +284,65 @@ mod tests {
             Camera::from_spec(None, min, max, 1.0),
             Camera::framing(min, max, 1.0, 35.0)
         );
+    }
+
+    #[test]
+    fn the_view_into_a_glass_looks_down_over_its_rim() {
+        // Water up to 5 cm in a glass 8 cm tall and 7.6 cm wide: the line from the rim
+        // over the water to the glass's centre is atan(3 / 3.8) = 38° steep.
+        let water = (Vec3::new(-0.03, 0.008, -0.03), Vec3::new(0.03, 0.05, 0.03));
+        let glass = (
+            Vec3::new(-0.038, 0.0, -0.038),
+            Vec3::new(0.038, 0.08, 0.038),
+        );
+        let el = elevation_into(water, glass);
+        assert!((el - (38.29 + INTO_MARGIN)).abs() < 0.1, "{el}");
+        // A table beside or under the water, or a rim below its top: the usual view.
+        let table = (Vec3::new(-0.5, -0.1, -0.5), Vec3::new(0.5, 0.0, 0.5));
+        assert_eq!(elevation_into(water, table), AUTO_ELEVATION);
+        let beside = (Vec3::new(0.1, 0.0, -0.038), Vec3::new(0.2, 0.08, 0.038));
+        assert_eq!(elevation_into(water, beside), AUTO_ELEVATION);
+        // A deep, narrow tube: no steeper than 70°.
+        let tube = (Vec3::new(-0.031, 0.0, -0.031), Vec3::new(0.031, 1.0, 0.031));
+        assert_eq!(elevation_into(water, tube), MAX_INTO_ELEVATION);
+
+        // The glass is framed whole; of a wide table, only what lies near the water.
+        assert_eq!(context_box(water, glass), glass);
+        let (lo, hi) = context_box(water, table);
+        let want = (Vec3::new(-0.06, -0.022, -0.06), Vec3::new(0.06, 0.05, 0.06));
+        assert!(
+            lo.abs_diff_eq(want.0, 1e-6) && hi.abs_diff_eq(want.1, 1e-6),
+            "{lo} {hi}"
+        );
+        let far = (Vec3::splat(1.0), Vec3::splat(2.0));
+        assert_eq!(context_box(water, far), water);
+
+        let cam = Camera::framing_into(water, glass, 4.0 / 3.0, 35.0);
+        let down = (cam.target - cam.position).normalize();
+        assert!((down.y + el.to_radians().sin()).abs() < 1e-4, "{down}");
+        assert_eq!(cam.target, (glass.0 + glass.1) * 0.5);
+        for i in 0..8 {
+            let c = Vec3::new(
+                if i & 1 == 0 { glass.0.x } else { glass.1.x },
+                if i & 2 == 0 { glass.0.y } else { glass.1.y },
+                if i & 4 == 0 { glass.0.z } else { glass.1.z },
+            );
+            let (x, y) = project(&cam, 4.0 / 3.0, c);
+            assert!(
+                x.abs() <= AUTO_FILL + 1e-4 && y.abs() <= AUTO_FILL + 1e-4,
+                "{c}: {x} {y}"
+            );
+        }
+        // A [render] table still decides where it speaks.
+        let spec = RenderSpec {
+            position: Some([0.05, 0.22, 0.075]),
+            target: Some([0.0, 0.04, 0.0]),
+            field_of_view: None,
+        };
+        let fixed = Camera::from_spec_or(Some(&spec), |fov| {
+            Camera::framing_into(water, glass, 1.0, fov)
+        });
+        assert_eq!(fixed.position, Vec3::new(0.05, 0.22, 0.075));
+        assert_eq!(fixed.target, Vec3::new(0.0, 0.04, 0.0));
     }
 }

@@ -3,6 +3,7 @@
 //! parsers of the renderer's command-line values (`--size`, `--frames`).
 
 use super::RenderError;
+use crate::materials::Phase;
 use crate::output::ply::{PlyTable, read_ply};
 use crate::scene::{RenderSpec, SceneFile};
 use glam::Vec3;
@@ -36,6 +37,9 @@ pub struct ParticleFrame {
     pub phase: Vec<u8>,
     /// Temperatures, K.
     pub temperature: Vec<f32>,
+    /// Index of the scene object each particle came from (the order of `[[object]]`);
+    /// empty when the file does not say.
+    pub object: Vec<i32>,
 }
 
 impl ParticleFrame {
@@ -59,6 +63,19 @@ impl ParticleFrame {
             Some(t) => t.iter().map(|&v| v as f32).collect(),
             None => vec![DEFAULT_MELTING_POINT as f32; table.count],
         };
+        let object = match table.get("object") {
+            Some(o) => o
+                .iter()
+                .map(|&v| {
+                    if v.is_finite() {
+                        v.clamp(-1.0, i32::MAX as f64) as i32
+                    } else {
+                        -1
+                    }
+                })
+                .collect(),
+            None => Vec::new(),
+        };
         let (time, thermal_time) = times_in_comments(&table.comments);
         Ok(ParticleFrame {
             number,
@@ -67,7 +84,36 @@ impl ParticleFrame {
             position,
             phase,
             temperature,
+            object,
         })
+    }
+
+    /// Whether particle `i` belongs to one of the objects `see_through` marks (indexed by
+    /// object): a rigid particle of a fixed rigid object, drawn see-through.
+    pub fn is_see_through(&self, i: usize, see_through: &[bool]) -> bool {
+        self.phase.get(i) == Some(&(Phase::Rigid as u8))
+            && self
+                .object
+                .get(i)
+                .and_then(|&o| usize::try_from(o).ok())
+                .and_then(|o| see_through.get(o))
+                .copied()
+                .unwrap_or(false)
+    }
+
+    /// Smallest boxes holding the finite particle centres that are not see-through and
+    /// those that are (see [`ParticleFrame::is_see_through`]), m; `None` for an empty set.
+    pub fn split_bounds(&self, see_through: &[bool]) -> [Option<(Vec3, Vec3)>; 2] {
+        let mut lo = [Vec3::splat(f32::INFINITY); 2];
+        let mut hi = [Vec3::splat(f32::NEG_INFINITY); 2];
+        for (i, p) in self.position.iter().enumerate() {
+            if p.is_finite() {
+                let k = self.is_see_through(i, see_through) as usize;
+                lo[k] = lo[k].min(*p);
+                hi[k] = hi[k].max(*p);
+            }
+        }
+        [0, 1].map(|k| lo[k].is_finite().then_some((lo[k], hi[k])))
     }
 
     /// Read a frame file.
@@ -172,6 +218,10 @@ pub struct RunInfo {
     pub frame_rate: Option<f64>,
     /// Melting point of ice, K.
     pub melting_point: f64,
+    /// For each scene object (in the order of `[[object]]`, the particles' `object`
+    /// property): whether it is a fixed rigid object, which the pictures draw see-through
+    /// where it hides the rest. Empty when `scene.toml` is missing.
+    pub see_through: Vec<bool>,
     /// Problems met reading `scene.toml` (the picture is still drawn, without its help).
     pub warnings: Vec<String>,
 }
@@ -191,6 +241,11 @@ impl RunInfo {
                 .as_ref()
                 .and_then(|m| m.melting_point)
                 .unwrap_or(DEFAULT_MELTING_POINT),
+            see_through: file
+                .objects
+                .iter()
+                .map(|o| o.fixed && o.material == Phase::Rigid)
+                .collect(),
             warnings: Vec::new(),
         }
     }

@@ -7,6 +7,12 @@
 //! of a true sphere. Particles are sorted nearest first, so most hidden ones are rejected
 //! by the depth test before the intersection. Shading is deferred: a pixel is lit once,
 //! for the sphere that ends up in front.
+//!
+//! Fixed rigid objects (a glass, a tank's walls) are drawn see-through where they hide
+//! the rest: their particles have a depth buffer of their own, and where the nearest of
+//! them lies in front of the nearest other particle, it is blended over that one at
+//! [`SEE_THROUGH_OPACITY`]. Elsewhere (the inside of a glass above the water, its far
+//! wall) they are opaque.
 
 use super::camera::{Basis, Camera};
 use super::colormap::{
@@ -33,6 +39,8 @@ const AMBIENT_LOW: f32 = 0.16;
 const AMBIENT_HIGH: f32 = 0.34;
 /// Strength of the key light, linear.
 const KEY: f32 = 0.85;
+/// Opacity of a fixed rigid object in front of other particles.
+pub const SEE_THROUGH_OPACITY: f32 = 0.3;
 
 /// How particles are coloured, with what the colours need.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -78,6 +86,10 @@ pub struct Renderer {
     pub overlays: bool,
     /// Phases listed in the key of phase pictures (usually those present in the run).
     pub key: Vec<Phase>,
+    /// For each scene object (the particles' `object` property): whether its rigid
+    /// particles are drawn see-through where they hide others (fixed rigid objects; see
+    /// [`ParticleFrame::is_see_through`]). Empty: everything opaque.
+    pub see_through: Vec<bool>,
 }
 
 /// The camera prepared for one picture size: the eye ray of every pixel.
@@ -148,6 +160,8 @@ struct Splat {
     near: f32,
     albedo: [f32; 3],
     finish: Finish,
+    /// Part of a see-through (fixed rigid) object.
+    ghost: bool,
     x0: u32,
     x1: u32,
     y0: u32,
@@ -439,14 +453,23 @@ impl Stage<'_> {
                 colour.push(c);
             }
         }
+        // The nearest particle that is not see-through, and the nearest see-through one
+        // in front of it (a see-through one behind the other is hidden either way).
         let mut hit = vec![u32::MAX; n];
+        let mut ghost_depth = depth.clone();
+        let mut ghost_hit = vec![u32::MAX; n];
         for &k in bin {
             let s = &self.splats[k as usize];
             for y in s.y0.max(y0)..s.y1.min(y1) {
                 let row = (y - y0) as usize * w;
                 for x in s.x0..s.x1 {
                     let i = row + x as usize;
-                    if s.near >= depth[i] {
+                    let limit = if s.ghost {
+                        ghost_depth[i].min(depth[i])
+                    } else {
+                        depth[i]
+                    };
+                    if s.near >= limit {
                         continue;
                     }
                     let d = rays[i];
@@ -456,9 +479,14 @@ impl Stage<'_> {
                         continue;
                     }
                     let t = b - disc.sqrt();
-                    if t > 0.0 && t < depth[i] {
-                        depth[i] = t;
-                        hit[i] = k;
+                    if t > 0.0 && t < limit {
+                        if s.ghost {
+                            ghost_depth[i] = t;
+                            ghost_hit[i] = k;
+                        } else {
+                            depth[i] = t;
+                            hit[i] = k;
+                        }
                     }
                 }
             }
@@ -466,6 +494,15 @@ impl Stage<'_> {
         for i in 0..n {
             if hit[i] != u32::MAX {
                 colour[i] = self.shade(&self.splats[hit[i] as usize], rays[i], depth[i]);
+            }
+            let g = ghost_hit[i];
+            if g != u32::MAX && ghost_depth[i] < depth[i] {
+                let front = self.shade(&self.splats[g as usize], rays[i], ghost_depth[i]);
+                colour[i] = if hit[i] != u32::MAX {
+                    mix(colour[i], front, SEE_THROUGH_OPACITY)
+                } else {
+                    front
+                };
             }
         }
         colour
@@ -488,6 +525,7 @@ impl Renderer {
             coloring: Coloring::Phase,
             overlays: true,
             key: Vec::new(),
+            see_through: Vec::new(),
         }
     }
 
@@ -571,6 +609,7 @@ impl Renderer {
                     near: c.length() - r,
                     albedo: to_linear(albedo),
                     finish,
+                    ghost: frame.is_see_through(i, &self.see_through),
                     x0: xa.max(0.0) as u32,
                     x1: xb.min(w) as u32,
                     y0: ya.max(0.0) as u32,

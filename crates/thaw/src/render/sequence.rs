@@ -26,6 +26,12 @@ pub struct Survey {
     /// set up. (Later frames are not used: a few particles of spray would shrink
     /// everything else to a dot.)
     pub bounds: Option<(Vec3, Vec3)>,
+    /// Box of the first frame's particles that are not see-through (water, ice, snow,
+    /// rigid bodies that move), m; `None` when there are none.
+    pub moving: Option<(Vec3, Vec3)>,
+    /// Box of the first frame's see-through particles (fixed rigid objects; see
+    /// [`RunInfo::see_through`]), m; `None` when there are none.
+    pub fixed: Option<(Vec3, Vec3)>,
     /// Coldest and hottest temperature, K.
     pub temperature: Option<(f64, f64)>,
     /// Which phase codes 0..=3 occur.
@@ -63,8 +69,11 @@ impl Survey {
             })
             .collect::<Result<_, RenderError>>()?;
         let first = ParticleFrame::read(first)?;
+        let [moving, fixed] = first.split_bounds(&info.see_through);
         let mut s = Survey {
             bounds: first.bounds(),
+            moving,
+            fixed,
             temperature: None,
             phases: [false; 4],
             spacing: FALLBACK_SPACING,
@@ -85,7 +94,11 @@ impl Survey {
         Ok(s)
     }
 
-    /// A renderer for pictures of `width`×`height` pixels of these frames.
+    /// A renderer for pictures of `width`×`height` pixels of these frames. Its camera is
+    /// the `[render]` table's where it has one; the automatic one frames the scene or,
+    /// with fixed rigid objects in it, the particles that move among them, looking into
+    /// the fixed ones where they hold the rest ([`Camera::framing_into`]). Fixed rigid
+    /// objects are drawn see-through where they hide the rest.
     pub fn renderer(&self, info: &RunInfo, color: ColorMode, width: u32, height: u32) -> Renderer {
         let radius = 0.5 * self.spacing;
         let (mut lo, mut hi) = self
@@ -100,7 +113,21 @@ impl Survey {
         }
         let aspect = width.max(1) as f32 / height.max(1) as f32;
         let mut r = Renderer::new(width, height, radius, (lo, hi));
-        r.camera = Camera::from_spec(info.render.as_ref(), lo, hi, aspect);
+        r.camera = Camera::from_spec_or(info.render.as_ref(), |fov| {
+            match (self.moving, self.fixed) {
+                (Some((mut mlo, mut mhi)), Some((flo, fhi))) => {
+                    mlo -= Vec3::splat(radius);
+                    mhi += Vec3::splat(radius);
+                    if let Some(g) = ground {
+                        mlo.y = mlo.y.min(g);
+                    }
+                    let fixed = (flo - Vec3::splat(radius), fhi + Vec3::splat(radius));
+                    Camera::framing_into((mlo, mhi), fixed, aspect, fov)
+                }
+                _ => Camera::framing(lo, hi, aspect, fov),
+            }
+        });
+        r.see_through = info.see_through.clone();
         r.ground = ground;
         r.coloring = match color {
             ColorMode::Phase => Coloring::Phase,

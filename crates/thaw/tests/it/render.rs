@@ -50,6 +50,7 @@ fn frame(particles: &[(Vec3, u8, f32)]) -> ParticleFrame {
         position: particles.iter().map(|p| p.0).collect(),
         phase: particles.iter().map(|p| p.1).collect(),
         temperature: particles.iter().map(|p| p.2).collect(),
+        object: Vec::new(),
     }
 }
 
@@ -167,6 +168,35 @@ fn the_nearer_sphere_hides_the_farther() {
     ]);
     let [red, _, _] = px(&r.render(&ice_front), W as f32 / 2.0, H as f32 / 2.0);
     assert!(red > 130, "ice in front: red {red}");
+}
+
+#[test]
+fn fixed_rigid_objects_are_see_through_in_front_of_others_and_opaque_alone() {
+    let mut r = renderer(Coloring::Phase, false);
+    // Object 0 a fixed rigid one, object 1 the water behind it.
+    r.see_through = vec![true, false];
+    let mut f = frame(&[
+        (Vec3::new(0.0, 0.0, 0.2), RIGID, 290.0),
+        (Vec3::new(0.0, 0.0, -0.2), WATER, 280.0),
+    ]);
+    f.object = vec![0, 1];
+    let centre = |img: &RgbImage| px(img, W as f32 / 2.0, H as f32 / 2.0).map(i32::from);
+    let [red, green, blue] = centre(&r.render(&f));
+    assert!(
+        blue > red + 60 && blue > green + 30,
+        "the water shows through: {red} {green} {blue}"
+    );
+    let mut opaque = r.clone();
+    opaque.see_through.clear();
+    let [red, _, blue] = centre(&opaque.render(&f));
+    assert!(
+        blue < red + 25,
+        "an opaque rigid one hides it: {red} {blue}"
+    );
+    // With nothing behind it, the see-through sphere is drawn as an opaque one.
+    let mut alone = frame(&[(Vec3::new(0.0, 0.0, 0.2), RIGID, 290.0)]);
+    alone.object = vec![0];
+    assert_eq!(r.render(&alone), opaque.render(&alone));
 }
 
 /// Pixel of world point `p` seen by `r`'s camera.
@@ -468,4 +498,100 @@ fn bad_input_is_an_input_error_that_says_what_is_wrong() {
     );
     std::fs::remove_dir_all(&dir).unwrap();
     std::fs::remove_dir_all(&empty).unwrap();
+}
+
+/// The run directory of the built-in `ice-in-glass` scene at frame 0 (no simulation), with
+/// the scene's `[render]` camera taken out so the automatic camera frames it.
+fn glass_run(name: &str) -> PathBuf {
+    let src = thaw::scene::builtin_scene_source("ice-in-glass").unwrap();
+    let src = src.split("[render]").next().unwrap();
+    let scene = thaw::scene::parse_scene_str(src, "ice-in-glass.toml", Path::new(".")).unwrap();
+    assert!(scene.file.render.is_none());
+    let sim = thaw::Simulation::new(scene, &thaw::SetupOptions::default()).unwrap();
+    let dir = scratch(name);
+    let mut w = thaw::output::RunWriter::create(&dir, &sim, Default::default()).unwrap();
+    w.write_frame(&sim, &sim.stats(0)).unwrap();
+    w.flush().unwrap();
+    dir
+}
+
+/// `f` without the particles of phase `phase`.
+fn without_phase(f: &ParticleFrame, phase: u8) -> ParticleFrame {
+    let keep: Vec<usize> = (0..f.position.len())
+        .filter(|&i| f.phase[i] != phase)
+        .collect();
+    ParticleFrame {
+        position: keep.iter().map(|&i| f.position[i]).collect(),
+        phase: keep.iter().map(|&i| f.phase[i]).collect(),
+        temperature: keep.iter().map(|&i| f.temperature[i]).collect(),
+        object: keep.iter().map(|&i| f.object[i]).collect(),
+        ..f.clone()
+    }
+}
+
+/// Pixels of `img` that change when the particles of `phase` are taken out of the picture
+/// (`bare`) and that have the look `like` asks for.
+fn shown(img: &RgbImage, bare: &RgbImage, like: impl Fn([i32; 3]) -> bool) -> usize {
+    img.pixels()
+        .zip(bare.pixels())
+        .filter(|(a, b)| a != b && like(a.0.map(i32::from)))
+        .count()
+}
+
+fn icy(p: [i32; 3]) -> bool {
+    let [r, g, b] = p;
+    r >= 110 && g >= 150 && b >= 170 && b >= r + 15
+}
+
+fn watery(p: [i32; 3]) -> bool {
+    let [r, g, b] = p;
+    b > r + 80 && b > g + 40
+}
+
+/// Ice cubes floating in a glass of water, drawn with the automatic camera: the ice and
+/// the water show (the glass is fixed and would hide them), in the preview as in
+/// `thaw render`.
+#[test]
+fn the_automatic_camera_shows_ice_and_water_in_a_glass() {
+    let dir = glass_run("glass");
+    let info = thaw::render::RunInfo::read(&dir);
+    assert!(info.warnings.is_empty(), "{:?}", info.warnings);
+    let frames = thaw::render::list_frames(&dir).unwrap();
+    let survey = thaw::render::Survey::of(&frames, &frames[0], &info).unwrap();
+    let (w, h) = (320, 240);
+    let mut r = survey.renderer(&info, ColorMode::Phase, w, h);
+    r.overlays = false;
+    let f = ParticleFrame::read(&frames[0]).unwrap();
+    let img = r.render(&f);
+    let ice = shown(&img, &r.render(&without_phase(&f, ICE)), icy);
+    let water = shown(&img, &r.render(&without_phase(&f, WATER)), watery);
+    let total = (w * h) as usize;
+    eprintln!("ice-in-glass, automatic camera: {ice} ice and {water} water pixels of {total}");
+    assert!(ice > total / 200, "ice shows: {ice} pixels of {total}");
+    assert!(water > total / 40, "water shows: {water} pixels of {total}");
+
+    // The preview (drawn by the same renderer) shows them too, in the PNG and the GIF.
+    let options = PreviewOptions {
+        gif_size: (160, 120),
+        png_size: (w, h),
+        max_frames: 2,
+        supersample: 2,
+    };
+    let p = write_preview(&dir, &options).unwrap();
+    let png = image::open(&p.png).unwrap().to_rgb8();
+    let blue = png.pixels().filter(|p| watery(p.0.map(i32::from))).count();
+    assert!(blue > total / 40, "water in the preview: {blue} pixels");
+    let mut opts = gif::DecodeOptions::new();
+    opts.set_color_output(gif::ColorOutput::RGBA);
+    let mut d = opts
+        .read_info(std::fs::File::open(&p.gif).unwrap())
+        .unwrap();
+    let f = d.read_next_frame().unwrap().unwrap();
+    let blue = f
+        .buffer
+        .chunks(4)
+        .filter(|p| watery([p[0], p[1], p[2]].map(i32::from)))
+        .count();
+    assert!(blue > 160 * 120 / 40, "water in the GIF: {blue} pixels");
+    std::fs::remove_dir_all(&dir).unwrap();
 }
