@@ -555,49 +555,7 @@ fn run(
         .into());
     }
     let wall = started.elapsed().as_secs_f64();
-    let stages: serde_json::Map<String, serde_json::Value> = thaw::simulation::Stage::ALL
-        .iter()
-        .map(|s| (s.name().to_string(), sim.stage_times.0[*s as usize].into()))
-        .collect();
-    let info = serde_json::json!({
-        "thaw_version": thaw::VERSION,
-        "scene": sim.scene.origin,
-        "threads": rayon::current_num_threads(),
-        "wall_seconds": wall,
-        "particles": sim.particles.len(),
-        "particles_per_object": sim.per_object,
-        "frames": writer.frames(),
-        "steps": sim.steps,
-        "thermal_substeps": sim.thermal_substeps,
-        "neighbor_builds": sim.neighbor_builds,
-        "simulated_seconds": sim.time,
-        "thermal_seconds": sim.time * sim.scene.file.simulation.thermal_time_scale,
-        "stage_seconds": stages,
-        "fluid_seconds": {
-            "gather": sim.fluid.times.neighbors,
-            "densities": sim.fluid.times.densities,
-            "forces": sim.fluid.times.forces,
-            "pressure": sim.fluid.times.pressure,
-            "integration": sim.fluid.times.integration,
-        },
-        "fluid_steps": sim.solver_totals.fluid_steps,
-        "density_iterations": sim.solver_totals.density_iterations,
-        "divergence_iterations": sim.solver_totals.divergence_iterations,
-        // Unbounded (a scene with nothing to hold particles): null.
-        "domain": (!thaw::domain::is_unbounded(&sim.domain)).then(|| serde_json::json!({
-            "min": sim.domain.min.to_array(),
-            "max": sim.domain.max.to_array(),
-        })),
-        "lost_particles": sim.retired.count(),
-        "lost_particles_per_object": sim.retired.per_object(sim.scene.file.objects.len()),
-        "lost_mass": sim.retired.mass,
-        "lost_energy": sim.retired.energy,
-        "lost_exit_bounds": (sim.retired.count() > 0).then(|| {
-            let b = sim.retired.exit_bounds();
-            serde_json::json!({ "min": b.min.to_array(), "max": b.max.to_array() })
-        }),
-        "complete": true,
-    });
+    let info = thaw::run::run_info(&sim, writer.frames(), wall, rayon::current_num_threads());
     writer.finish(&info)?;
     // The summary of the losses, also with --quiet (a warning, like the first one).
     if let Some(m) = sim

@@ -13,6 +13,7 @@
 //! All quantities are SI: m, kg, s, K, J, W.
 
 pub mod bodies;
+pub mod coupling;
 pub mod domain;
 pub mod error;
 pub mod fluid;

@@ -4,7 +4,7 @@
 
 mod builtin;
 mod parse;
-mod validate;
+pub(crate) mod validate;
 
 pub use builtin::{BUILTIN_SCENES, DEFAULT_SCENE, builtin_scene, builtin_scene_source};
 pub use parse::{parse_scene_file, parse_scene_str};

@@ -786,3 +786,15 @@ fn resolve_materials(c: &Checker, file: &SceneFile) -> Result<MaterialTable, Sce
     }
     Ok(t)
 }
+
+/// The scene file's check of a temperature (K), for values set from outside a scene file
+/// ([`crate::coupling`]): the same range and message.
+pub(crate) fn check_temperature(origin: &str, key: &str, v: f64) -> Result<(), SceneError> {
+    Checker { origin }.temperature(key, v)
+}
+
+/// The scene file's check of an object's `velocity` (m/s), for values set from outside a
+/// scene file ([`crate::coupling`]).
+pub(crate) fn check_velocity(origin: &str, key: &str, v: [f64; 3]) -> Result<(), SceneError> {
+    Checker { origin }.magnitude(key, v, SPEED, "m/s")
+}
