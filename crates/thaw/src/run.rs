@@ -164,6 +164,7 @@ pub fn run_info(
         "particles": sim.particles.len(),
         "particles_per_object": sim.per_object,
         "frames": frames,
+        "frame_rate": sim.scene.file.simulation.frame_rate,
         "steps": sim.steps,
         "thermal_substeps": sim.thermal_substeps,
         "neighbor_builds": sim.neighbor_builds,
