@@ -449,3 +449,99 @@ fn the_scene_format_example_checks() {
     assert_eq!(o.status.code(), Some(0), "{}", show(&args, &o));
     assert!(!stdout(&o).contains("warning"), "{}", show(&args, &o));
 }
+
+/// An open container without ground and a blob of water fired over its rim.
+const SPLASH_SCENE: &str = r#"format = 1
+[simulation]
+particle_spacing = 0.01
+duration = 0.5
+frame_rate = 10
+[container]
+min = [0.0, 0.0, 0.0]
+max = [0.1, 0.1, 0.1]
+[[object]]
+name = "pool"
+shape = "box"
+min = [0.0, 0.0, 0.0]
+max = [0.1, 0.03, 0.1]
+material = "water"
+temperature = 293.15
+[[object]]
+name = "blob"
+shape = "box"
+min = [0.04, 0.06, 0.04]
+max = [0.06, 0.08, 0.06]
+material = "water"
+temperature = 293.15
+velocity = [2.0, 1.5, 0.0]
+"#;
+
+#[test]
+fn particles_that_leave_the_domain_are_reported_once_and_in_run_json() {
+    let dir = TempDir::new("splash");
+    let scene = dir.path().join("splash.toml");
+    std::fs::write(&scene, SPLASH_SCENE).expect("write the scene");
+    let out = dir.path().join("result");
+    let args = [
+        "run",
+        scene.to_str().expect("utf-8 temp path"),
+        "-o",
+        out.to_str().expect("utf-8 temp path"),
+        "--quiet",
+        "--no-preview",
+    ];
+    let o = thaw(&args);
+    assert_eq!(o.status.code(), Some(0), "{}", show(&args, &o));
+    let err = stderr(&o);
+    let first: Vec<&str> = err
+        .lines()
+        .filter(|l| l.starts_with("warning: at frame"))
+        .collect();
+    assert_eq!(first.len(), 1, "one warning at the first loss:\n{err}");
+    assert!(
+        first[0].contains("of object 'blob'") && first[0].contains("left the simulation domain"),
+        "{err}"
+    );
+    assert!(
+        err.contains("warning: in all, 8 particles (8 of object 'blob'"),
+        "a summary at the end:\n{err}"
+    );
+    let json = std::fs::read_to_string(out.join("run.json")).expect("read run.json");
+    let info: serde_json::Value = serde_json::from_str(&json).expect("run.json is JSON");
+    assert_eq!(info["lost_particles"].as_u64(), Some(8), "{json}");
+    assert_eq!(
+        info["lost_particles_per_object"][1].as_u64(),
+        Some(8),
+        "{json}"
+    );
+    assert!(info["domain"]["max"][0].as_f64().is_some(), "{json}");
+    let args = ["check", scene.to_str().expect("utf-8 temp path")];
+    let o = thaw(&args);
+    assert!(
+        stdout(&o).contains(
+            "domain: [-0.1000, -0.1000, -0.1000] to [0.2000, 0.3000, 0.2000] m (default)"
+        ),
+        "{}",
+        show(&args, &o)
+    );
+}
+
+/// A folder named like a built-in scene (an earlier `-o dam-break`) does not hide it.
+#[test]
+fn a_folder_named_like_a_built_in_scene_runs_the_built_in() {
+    let dir = TempDir::new("shadow");
+    std::fs::create_dir_all(dir.path().join("dam-break")).expect("make the folder");
+    let args = ["check", "dam-break"];
+    let o = thaw_in(dir.path(), &args);
+    assert_eq!(o.status.code(), Some(0), "{}", show(&args, &o));
+    assert!(
+        stdout(&o).contains("scene builtin:dam-break"),
+        "{}",
+        show(&args, &o)
+    );
+    assert!(
+        stderr(&o).contains("both a folder here and a built-in scene"),
+        "says which was meant: {}",
+        show(&args, &o)
+    );
+}

@@ -141,6 +141,11 @@ fn a_particle_fired_out_of_an_open_container_is_retired_counted_and_booked() {
     for id in first {
         assert_eq!(end.contains(&id), !gone.contains(&id), "particle {id}");
     }
+    // The pictures of frames of changing length.
+    let pictures = thaw::render::write_preview(&dir, &thaw::render::PreviewOptions::default())
+        .unwrap_or_else(|e| panic!("preview of a run that lost particles: {e}"));
+    assert_eq!(pictures.frames, 11);
+    assert!(pictures.png.is_file() && pictures.gif.is_file());
     let _ = std::fs::remove_dir_all(&dir);
 }
 
