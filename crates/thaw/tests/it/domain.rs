@@ -310,3 +310,55 @@ temperature = 263.15
     let sim = Simulation::new(free, &SetupOptions::default()).unwrap();
     assert!(thaw::domain::is_unbounded(&sim.domain));
 }
+
+/// With a domain far larger than the scene, a drop fired out of the container falls freely
+/// until it is faster than the scene's speed bound: the run stops, and the message says it
+/// is in free flight far from the scene (not a pressure solve that is not keeping up) and
+/// names the domain's keys.
+#[test]
+fn a_particle_in_free_fall_is_told_from_a_solver_that_is_not_keeping_up() {
+    let src = r#"format = 1
+[simulation]
+particle_spacing = 0.01
+duration = 3.5
+frame_rate = 10
+domain_min = [-1000.0, -1000.0, -1000.0]
+domain_max = [1000.0, 1000.0, 1000.0]
+[container]
+min = [0.0, 0.0, 0.0]
+max = [0.1, 0.1, 0.1]
+[[object]]
+name = "pool"
+shape = "box"
+min = [0.0, 0.0, 0.0]
+max = [0.1, 0.02, 0.1]
+material = "water"
+temperature = 293.15
+[[object]]
+name = "drop"
+shape = "box"
+min = [0.05, 0.06, 0.05]
+max = [0.06, 0.07, 0.06]
+material = "water"
+temperature = 293.15
+velocity = [0.5, 1.6, 0.0]
+"#;
+    let mut sim = Simulation::new(scene(src), &SetupOptions::default()).unwrap();
+    let e = loop {
+        if sim.time >= 3.5 - 1e-9 {
+            panic!(
+                "the drop fell for 3.5 s without exceeding {} m/s",
+                sim.speed_bound()
+            );
+        }
+        if let Err(e) = sim.step(3.5 - sim.time) {
+            break e.to_string();
+        }
+    };
+    assert!(
+        e.contains("free flight") && e.contains("object 'drop'") && e.contains("domain_min"),
+        "{e}"
+    );
+    assert!(!e.contains("not keeping up"), "{e}");
+    assert_eq!(sim.retired.count(), 0);
+}
