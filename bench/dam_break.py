@@ -11,6 +11,10 @@ Both simulate water with its kinematic viscosity (1e-6 m^2/s, SPlisHSPlasH's sta
 viscosity, thaw's default with its XSPH 0.1) and no surface tension (the SPlisHSPlasH scene
 has none); thaw is also run with its default surface tension (0.05) to show its cost.
 
+SPlisHSPlasH runs at its best for this scene: with the volume maps of Bender et al. 2019
+(boundaryHandlingMethod 2), which its documentation recommends for static walls, read back
+from the run; `--particle-walls` adds a row with its particle walls (method 0).
+
 Reported for each simulator: wall seconds per simulated second, ms per step, pressure
 iterations per step, and (thaw) the mean density error and the share of each stage.
 
@@ -128,6 +132,9 @@ visc.setValueFloat(visc.VISCOSITY_COEFFICIENT, float(sys.argv[4]))
 stats["viscosity"] = visc.getValueFloat(visc.VISCOSITY_COEFFICIENT)
 stats["viscosity_method"] = int(fm.getViscosityMethod())
 stats["surface_tension_method"] = int(fm.getSurfaceTensionMethod())
+# The wall model the run uses, read back (0: particles, Akinci et al. 2012; 1: density
+# maps, Koschier & Bender 2017; 2: volume maps, Bender et al. 2019).
+stats["boundary_handling_method"] = int(sph.Simulation.getCurrent().getBoundaryHandlingMethod())
 n = fm.numActiveParticles()
 t0 = time.perf_counter()
 base.runSimulation()
@@ -138,7 +145,13 @@ print("RESULT " + json.dumps(stats))
 """
 
 
-def sph_scene(edge, duration):
+# SPlisHSPlasH's wall models: particle walls (Akinci et al. 2012) and the volume maps of
+# Bender et al. 2019, which its documentation recommends for static walls.
+PARTICLE_WALLS = 0
+VOLUME_MAPS = 2
+
+
+def sph_scene(edge, duration, boundary=VOLUME_MAPS):
     r = 0.5 / (edge + 1)
     return {
         "Configuration": {
@@ -159,7 +172,7 @@ def sph_scene(edge, duration):
             "maxIterationsV": 100,
             "maxErrorV": 0.1,
             "enableDivergenceSolver": True,
-            "boundaryHandlingMethod": 0,
+            "boundaryHandlingMethod": boundary,
             "stopAt": duration,
             "enablePartioExport": False,
             "enableVTKExport": False,
@@ -183,7 +196,12 @@ def sph_scene(edge, duration):
                 "denseMode": 0,
                 "start": [0.0, 0.0, 0.0],
                 "end": [1.0, 1.0, 1.0],
-                "translation": [0.0, 0.0, 0.0],
+                # SPlisHSPlasH's dense mode 0 puts the first particles' centres at the
+                # block's start, on the walls; shifted by a radius they sit where thaw's
+                # voxel centres do, half a spacing from the walls. Unshifted, its volume
+                # maps see particles on the wall and take 3.5 times the steps (0.3 s: 1,044
+                # against 99).
+                "translation": [r, r, r],
                 "scale": [1, 1, 1],
             }
         ],
@@ -226,13 +244,13 @@ def sph_python():
     return py
 
 
-def run_sph(edge, duration, threads, work):
+def run_sph(edge, duration, threads, work, boundary=VOLUME_MAPS):
     py = sph_python()
-    d = work / "sph"
+    d = work / f"sph-{boundary}"
     d.mkdir(exist_ok=True)
     (d / "UnitBox.obj").write_text(UNIT_BOX)
     scene = d / "dam.json"
-    scene.write_text(json.dumps(sph_scene(edge, duration), indent=1))
+    scene.write_text(json.dumps(sph_scene(edge, duration, boundary), indent=1))
     env = dict(os.environ)
     gldispatch = Path("/lib/x86_64-linux-gnu/libGLdispatch.so.0")
     if gldispatch.exists():
@@ -266,6 +284,11 @@ def main():
         help="the thaw binary to run (default: this checkout's release build, rebuilt first if stale)",
     )
     ap.add_argument("--skip-splishsplash", action="store_true")
+    ap.add_argument(
+        "--particle-walls",
+        action="store_true",
+        help="also run SPlisHSPlasH with particle walls (boundaryHandlingMethod 0), as a second row",
+    )
     ap.add_argument(
         "--skip-surface-tension",
         action="store_true",
@@ -304,9 +327,13 @@ def main():
             tn = run_thaw(native, a.edge, a.duration, a.threads, work)
             rows.append(("thaw, target-cpu=native", tn["particles"], tn["wall"], tn["steps"], tn["iterations"], tn["density_error"]))
         s = None
+        sp = None
         if not a.skip_splishsplash:
             s = run_sph(a.edge, a.duration, a.threads, work)
-            rows.append(("SPlisHSPlasH 2.19", s["particles"], s["wall"], s["steps"], s["iterations"], None))
+            rows.append(("SPlisHSPlasH 2.19, volume maps", s["particles"], s["wall"], s["steps"], s["iterations"], None))
+            if a.particle_walls:
+                sp = run_sph(a.edge, a.duration, a.threads, work, PARTICLE_WALLS)
+                rows.append(("SPlisHSPlasH 2.19, particle walls", sp["particles"], sp["wall"], sp["steps"], sp["iterations"], None))
     print(f"reference dam break, {a.edge}^3 water particles, {a.duration} s simulated, threads {a.threads or 'all'}")
     print("| simulator | particles | wall s per simulated s | ms per step | steps | pressure iterations per step | density error |")
     print("| --- | --- | --- | --- | --- | --- | --- |")
@@ -316,16 +343,24 @@ def main():
         print(f"| {name} | {n} | {wall / a.duration:.1f} | {1000 * wall / max(steps, 1):.1f} | {steps} | {its} | {errs} |")
     if s:
         print(
-            f"SPlisHSPlasH ran with viscosity method {s.get('viscosity_method')} (1: standard), "
+            f"SPlisHSPlasH ran with boundary handling method {s.get('boundary_handling_method')} "
+            f"(2: volume maps), viscosity method {s.get('viscosity_method')} (1: standard), "
             f"viscosity {s.get('viscosity'):.3g} m^2/s, surface tension method "
             f"{s.get('surface_tension_method')} (0: none); thaw with viscosity {VISCOSITY:g} m^2/s, "
             "no surface tension, XSPH 0.1"
         )
-        print(f"thaw / SPlisHSPlasH wall time: {t['wall'] / s['wall']:.2f}")
+        if s.get("boundary_handling_method") != VOLUME_MAPS:
+            sys.exit("SPlisHSPlasH did not run with volume maps: the comparison would not be at its best")
+        print(f"thaw / SPlisHSPlasH (volume maps) wall time: {t['wall'] / s['wall']:.2f}")
+        if sp:
+            print(
+                f"thaw / SPlisHSPlasH (particle walls, boundary method {sp.get('boundary_handling_method')}) "
+                f"wall time: {t['wall'] / sp['wall']:.2f}"
+            )
         if ts:
             print(f"thaw with surface tension 0.05 / SPlisHSPlasH wall time: {ts['wall'] / s['wall']:.2f}")
         if tn:
-            print(f"thaw (target-cpu=native) / SPlisHSPlasH wall time: {tn['wall'] / s['wall']:.2f}")
+            print(f"thaw (target-cpu=native) / SPlisHSPlasH (volume maps) wall time: {tn['wall'] / s['wall']:.2f}")
     if t1:
         print(f"thaw on 1 thread: {t1['wall'] / a.duration:.1f} s per simulated s; speed-up per step to {a.threads or 'all'} threads {(t1['wall'] / t1['steps']) / (t['wall'] / t['steps']):.2f}x")
     print(f"thaw peak memory: {t['bytes_per_particle']:.0f} bytes per particle (peak RSS over particles)")
