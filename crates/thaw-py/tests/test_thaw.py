@@ -240,6 +240,10 @@ def test_keyboard_interrupt_writes_a_checkpoint_and_resumes(tmp_path):
     def interrupt(k, n, st):
         if k == 2:
             os.kill(os.getpid(), signal.SIGINT)
+            # Python handles the signal on the main thread, which polls for it every
+            # 20 ms while the run computes: wait here (without the GIL) until it has,
+            # or a small scene on a fast machine finishes before the poll comes.
+            time.sleep(0.5)
 
     out = tmp_path / "cut"
     with pytest.raises(KeyboardInterrupt, match="the state is saved in"):
