@@ -32,18 +32,19 @@ fn show(args: &[&str], o: &Output) -> String {
     )
 }
 
-/// Water at its melting point in 20 K air, with freezing on, one-second steps and the
-/// thermal clock 10 000 times faster: the heat stage sizes its sub-steps for water, the
-/// water freezes within the first step, and ice conducts about 7.6 times faster than water
-/// did, so the rest of that step is far beyond the stable sub-step and the temperatures
-/// oscillate out of bounds (the water is held still, `[fluid] flow = false`, so that only
-/// the heat stage sets the step). Every value passes validation; the time step is simply far too
-/// large for what happens within it.
+/// Ice at its melting point in 2000 K air, one-second steps and the thermal clock 10 000
+/// times faster, with water's conductivity overridden to 30 W/(m K) (valid: up to 1e4):
+/// the heat stage sizes its sub-steps for the ice, the block melts within the first step,
+/// and its water then conducts about 21 times faster than the ice did, so the rest of that
+/// step is far beyond the stable sub-step and the temperatures oscillate out of bounds
+/// (the water is held still, `[fluid] flow = false`, so that only the heat stage sets the
+/// step). Every value passes validation; the time step is simply far too large for what
+/// happens within it.
 ///
 /// This relies on the heat stage keeping the sub-step it chose at the start of a step when
-/// particles change phase during it. Should that be fixed (re-sizing the sub-steps after a
-/// phase change), the scene will run through and this test must find another way to make
-/// a run unstable from the scene file (the mechanical stages' CFL limit, when they exist).
+/// particles change phase during it, which it bounds only for water that may freeze (the
+/// freezing case this test used before now runs through). Should melting be bounded too,
+/// this test must find another way to make a run unstable from the scene file.
 const UNSTABLE_SCENE: &str = r#"format = 1
 [fluid]
 flow = false
@@ -53,16 +54,17 @@ duration = 3.0
 frame_rate = 1
 thermal_time_scale = 1e4
 max_time_step = 1.0
-freezing = true
 checkpoint_every = 1
 [air]
-temperature = 20.0
+temperature = 2000.0
+[materials.water]
+conductivity = 30.0
 [[object]]
-name = "pond"
+name = "block"
 shape = "box"
 min = [0.0, 0.0, 0.0]
 max = [0.06, 0.06, 0.06]
-material = "water"
+material = "ice"
 temperature = 273.15
 "#;
 
@@ -91,10 +93,10 @@ fn an_unstable_run_exits_1_naming_frame_quantity_particle_and_cause_and_keeps_ea
         "pond.toml",
         "unstable while computing frame 1",
         "the temperature of particle ",
-        "(ice of object 'pond'",
+        "(water of object 'block'",
         "outside the",
         "likely cause",
-        "froze",
+        "216 melted",
         "lower max_time_step or thermal_time_scale",
         "Frames 0 to 0",
     ] {

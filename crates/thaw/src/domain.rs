@@ -151,7 +151,7 @@ pub struct RetiredParticle {
     /// Thermal energy `m e` it carried (zero if held at a fixed temperature, as in the
     /// energy column), J.
     pub energy: f64,
-    /// Melted mass it carried: its mass if water, `m beta` if ice or snow, kg.
+    /// Melted mass it carried: `m beta` (water: its mass, less what froze of it), kg.
     pub melted_mass: f64,
 }
 

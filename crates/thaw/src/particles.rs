@@ -12,6 +12,9 @@ pub mod flags {
     pub const FIXED_TEMPERATURE: u8 = 1 << 1;
     /// The particle melted in this step and has not yet been through a fluid step.
     pub const JUST_MELTED: u8 = 1 << 2;
+    /// The particle froze from water: its place in its body lies off the voxel lattice,
+    /// and it bonds within [`crate::bodies::connectivity::FROZEN_BOND_RADIUS`].
+    pub const FROZEN: u8 = 1 << 3;
 }
 
 /// All particles of a simulation as structure-of-arrays.

@@ -685,6 +685,8 @@ impl Simulation {
             self.ensure_neighbor_rows();
         }
         if self.heat_areas_stale {
+            self.heat
+                .set_body_frames(self.bodies.list().iter().map(|b| b.rotation()));
             self.heat.moved(&self.particles, &self.neighbors);
             self.heat_areas_stale = false;
         }
@@ -823,6 +825,8 @@ impl Simulation {
             // ends the equilibrium rebuilds the list, and with it them.
             self.heat_areas_stale = true;
         } else if self.neighbors.has_rows() {
+            self.heat
+                .set_body_frames(self.bodies.list().iter().map(|b| b.rotation()));
             self.heat.refresh(&self.particles, &self.neighbors);
             self.heat_areas_stale = false;
         } else {
@@ -1188,7 +1192,7 @@ impl Simulation {
         gone.sort_unstable_by_key(|&i| p.id[i]);
         for &i in &gone {
             let melted = match p.phase[i] {
-                Phase::Water => p.mass[i],
+                Phase::Water => p.mass[i] * p.beta[i],
                 Phase::Ice | Phase::Snow => p.mass[i] * p.beta[i],
                 Phase::Rigid => 0.0,
             };
@@ -1467,7 +1471,7 @@ impl Simulation {
         if n + retired != initial
             || lengths.iter().any(|&l| l != n)
             || p.object.iter().any(|&o| o as usize >= objects)
-            || state.bodies.cells.len() != initial
+            || state.bodies.local.len() != initial
             || p.id.iter().any(|&i| i as usize >= initial)
             || p.body.iter().any(|&b| b >= 0 && b as usize >= bodies)
             || (state.verlet.reference.len() != n && !state.verlet.reference.is_empty())

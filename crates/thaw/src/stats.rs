@@ -32,6 +32,7 @@ pub const STATS_COLUMNS: &[&str] = &[
     "lost_particles",
     "lost_mass",
     "lost_energy",
+    "heat_container",
 ];
 
 /// One row of `stats.csv`.
@@ -66,8 +67,9 @@ pub struct FrameStats {
     pub heat_ground: f64,
     /// Cumulative heat from fixed-temperature sources, J.
     pub heat_sources: f64,
-    /// Melted mass: water mass plus `sum m beta` over solids that melt, and the melted mass
-    /// that retired particles carried out of the domain, kg.
+    /// Melted mass: `sum m beta` over water (whose `beta` is 1 unless it is freezing) and
+    /// solids that melt, and the melted mass that retired particles carried out of the
+    /// domain, kg.
     pub melted_mass: f64,
     /// Thermal sub-steps since t = 0.
     pub thermal_substeps: u64,
@@ -81,8 +83,10 @@ pub struct FrameStats {
     /// Their mass, kg.
     pub lost_mass: f64,
     /// The thermal energy `sum m e` they carried out (as in `energy`), J: `energy +
-    /// lost_energy` changes only by the heat from air, ground and sources.
+    /// lost_energy` changes only by the heat from air, ground, container and sources.
     pub lost_energy: f64,
+    /// Cumulative heat from the container's walls and floor, J (zero for adiabatic walls).
+    pub heat_container: f64,
 }
 
 impl FrameStats {
@@ -108,7 +112,7 @@ impl FrameStats {
             }
         });
         let melted = deterministic_sum(n, |i| match p.phase[i] {
-            Phase::Water => p.mass[i],
+            Phase::Water => p.mass[i] * p.beta[i],
             Phase::Ice | Phase::Snow => p.mass[i] * p.beta[i],
             Phase::Rigid => 0.0,
         });
@@ -142,6 +146,7 @@ impl FrameStats {
             lost_particles: sim.retired.count(),
             lost_mass: sim.retired.mass,
             lost_energy: sim.retired.energy,
+            heat_container: sim.heat.totals.container,
         }
     }
 
@@ -175,6 +180,7 @@ impl FrameStats {
             self.lost_particles.to_string(),
             f(self.lost_mass),
             f(self.lost_energy),
+            f(self.heat_container),
         ]
     }
 }

@@ -1,7 +1,7 @@
 //! Mass properties of a rigid body made of voxel particles: mass, centre of mass and the
 //! inertia tensor about it.
 //!
-//! Each particle is a uniform cube of edge `d` and mass `m` centred on its lattice cell, so
+//! Each particle is a uniform cube of edge `d` and mass `m` centred on its place, so
 //! the body's inertia tensor is the point-mass sum plus the cubes' own inertia (parallel
 //! axis theorem, e.g. Goldstein, Classical Mechanics, 3rd ed. 2002, eq. 5.6 and §5.3):
 //! `I = sum_i m_i [(r_i . r_i) E - r_i r_i^T] + sum_i m_i d^2 / 6 E`, `r_i = x_i - c`.

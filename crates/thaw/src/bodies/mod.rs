@@ -1,21 +1,22 @@
-//! Rigid bodies (SPEC §4, issue 5): every face-connected set of solid particles (ice, snow,
-//! rigid) of an object (or of the objects that share a `body` name) moves as one rigid body, feels gravity, external per-particle forces
-//! (the water's, Akinci et al. 2012), the ground, the container and other bodies, and
-//! splits when melting cuts it through.
+//! Rigid bodies (SPEC §4, issue 5): every bonded set of solid particles (ice, snow, rigid)
+//! of an object (or of the objects that share a `body` name) moves as one rigid body, feels
+//! gravity, external per-particle forces (the water's, Akinci et al. 2012), the ground, the
+//! container and other bodies, and splits when melting cuts it through.
 //!
 //! **State.** A body has a mass `M`, a centre of mass `c`, an orientation `q` (unit
 //! quaternion, rotation `R`), a linear velocity `v` and an angular momentum `L` about `c`;
 //! its angular velocity is `w = I_w^-1 L` with `I_w = R I_b R^T` (Goldstein 2002, eq. 5.5
-//! and §5.3), so torque-free motion conserves `L` exactly. Each particle keeps its lattice
-//! cell in its body's frame (integers), so the body stays a rigid lattice and face
-//! connectivity after any motion is exact: particle `i` sits at
-//! `x_i = c + R ((cell_i + 1/2) d - c_f)`, with `c_f` the centre of mass in the lattice
-//! frame, and moves at `v + w x (x_i - c)`.
+//! and §5.3), so torque-free motion conserves `L` exactly. Each particle keeps its place
+//! `l_i` in its body's frame: a voxelised particle the centre of its lattice cell, a
+//! frozen one where it froze. Particle `i` sits at `x_i = c + R (l_i - c_f)`, with `c_f`
+//! the centre of mass in the body's frame, and moves at `v + w x (x_i - c)`. Two particles
+//! of a body are bonded when their places lie within [`connectivity::BOND_RADIUS`]
+//! spacings: on the lattice exactly the face neighbours.
 //!
 //! **A step** ([`Bodies::step`]): (1) particles that melted leave their body (taking the
-//! body's velocity at their place), particles that froze join a body they touch or start
-//! one, and bodies that lost particles are split into their face-connected pieces, each
-//! keeping its particles' velocity; (2) gravity and external forces change `v` and `L`;
+//! body's velocity at their place), particles that froze bond into the bodies they touch
+//! (merging bodies they bridge) or start one, and bodies that lost particles are split
+//! into their bonded pieces, each keeping its particles' velocity; (2) gravity and external forces change `v` and `L`;
 //! (3) contacts are solved by sequential impulses ([`contacts`]); (4) awake bodies are
 //! moved (the rotation by the explicit midpoint rule on the rotation group), pushed out of
 //! any remaining penetration, and their particles' `position` and `velocity` written.
@@ -38,7 +39,7 @@ use crate::scene::Scene;
 use contacts::{Contact, Plane, SolverBody};
 use glam::{DMat3, DQuat, DVec3};
 use serde::{Deserialize, Serialize};
-use std::collections::HashSet;
+use std::collections::HashMap;
 
 /// Default Coulomb friction coefficient of an object (`friction`).
 pub const DEFAULT_FRICTION: f64 = 0.5;
@@ -191,15 +192,15 @@ pub struct Body {
     pub mass: f64,
     /// Centre of mass in the world, m.
     pub com: DVec3,
-    /// Orientation: rotation from the body's lattice frame to the world.
+    /// Orientation: rotation from the body's frame to the world.
     pub orientation: DQuat,
     /// Linear velocity of the centre of mass, m/s.
     pub velocity: DVec3,
     /// Angular momentum about the centre of mass, world frame, kg m^2/s.
     pub angular_momentum: DVec3,
-    /// Inertia tensor about the centre of mass in the lattice frame, kg m^2.
+    /// Inertia tensor about the centre of mass in the body's frame, kg m^2.
     pub inertia: DMat3,
-    /// Centre of mass in the lattice frame, m.
+    /// Centre of mass in the body's frame, m.
     pub frame_com: DVec3,
     /// Largest distance of a particle's centre from the centre of mass, m.
     pub radius: f64,
@@ -252,9 +253,9 @@ impl Body {
 pub struct BodiesState {
     /// The bodies; `Particles::body` indexes this.
     pub bodies: Vec<Body>,
-    /// Per particle id: its lattice cell in its body's frame (the cell it was voxelised
-    /// in, or froze into).
-    pub cells: Vec<[i32; 3]>,
+    /// Per particle id: its place in its body's frame, m (the centre of the lattice cell
+    /// it was voxelised in, or where it froze).
+    pub local: Vec<DVec3>,
 }
 
 /// What membership updates did in a step.
@@ -301,14 +302,14 @@ fn cell_of(x: DVec3, d: f64) -> [i32; 3] {
 }
 
 impl Bodies {
-    /// Make the bodies of freshly voxelised particles: one per face-connected set of solid
+    /// Make the bodies of freshly voxelised particles: one per bonded (face-connected) set of solid
     /// particles of each object. Sets `p.body`.
     pub fn new(params: BodyParams, p: &mut Particles) -> Bodies {
         let d = params.spacing;
         let n = p.len();
-        let mut cells = vec![[0i32; 3]; n];
+        let mut local = vec![DVec3::ZERO; n];
         for i in 0..n {
-            cells[p.id[i] as usize] = cell_of(p.position[i], d);
+            local[p.id[i] as usize] = cell_center(cell_of(p.position[i], d), d);
         }
         let solid: Vec<usize> = (0..n).filter(|&i| p.phase[i] != Phase::Water).collect();
         for &i in &solid {
@@ -319,7 +320,7 @@ impl Bodies {
             params,
             state: BodiesState {
                 bodies: Vec::new(),
-                cells,
+                local,
             },
             start: Vec::new(),
             members: Vec::new(),
@@ -336,11 +337,7 @@ impl Bodies {
                 .copied()
                 .filter(|&i| bodies.params.group_of(p.object[i]) == group)
                 .collect();
-            let cs: Vec<[i32; 3]> = set
-                .iter()
-                .map(|&i| bodies.state.cells[p.id[i] as usize])
-                .collect();
-            let (labels, count) = connectivity::components(&cs);
+            let (labels, count) = bodies.components_of(p, &set);
             for k in 0..count {
                 let part: Vec<usize> = set
                     .iter()
@@ -362,8 +359,8 @@ impl Bodies {
     }
 
     /// A body of particles `part` (indices) at their current positions and velocities,
-    /// with lattice cells already set and orientation `q`: its mass properties from the
-    /// cells, and the momentum of the particles.
+    /// with places already set and orientation `q`: its mass properties from the
+    /// places, and the momentum of the particles.
     fn body_from_particles(
         &self,
         p: &Particles,
@@ -373,10 +370,9 @@ impl Bodies {
         q: DQuat,
     ) -> Body {
         let d = self.params.spacing;
-        let cells = &self.state.cells;
+        let local = &self.state.local;
         let mp = mass::mass_properties(
-            part.iter()
-                .map(|&i| (p.mass[i], cell_center(cells[p.id[i] as usize], d))),
+            part.iter().map(|&i| (p.mass[i], local[p.id[i] as usize])),
             d,
         );
         let Some(mp) = mp else {
@@ -412,7 +408,7 @@ impl Bodies {
         }
         let radius = part
             .iter()
-            .map(|&i| (cell_center(cells[p.id[i] as usize], d) - mp.center).length())
+            .map(|&i| (local[p.id[i] as usize] - mp.center).length())
             .fold(0.0, f64::max);
         Body {
             object,
@@ -453,9 +449,50 @@ impl Bodies {
         self.state = state;
     }
 
-    /// The lattice cell of particle `i` in its body's frame.
-    pub fn cell(&self, p: &Particles, i: usize) -> [i32; 3] {
-        self.state.cells[p.id[i] as usize]
+    /// The place of particle `i` in its body's frame, m.
+    pub fn local(&self, p: &Particles, i: usize) -> DVec3 {
+        self.state.local[p.id[i] as usize]
+    }
+
+    /// The bond radius, m ([`connectivity::BOND_RADIUS`] spacings).
+    pub fn bond_radius(&self) -> f64 {
+        connectivity::BOND_RADIUS * self.params.spacing
+    }
+
+    /// The bond radius of a pair of which one particle froze from water, m
+    /// ([`connectivity::FROZEN_BOND_RADIUS`] spacings).
+    pub fn frozen_bond_radius(&self) -> f64 {
+        connectivity::FROZEN_BOND_RADIUS * self.params.spacing
+    }
+
+    /// True when particle `i` holds its body fixed: a particle of a fixed object, or one
+    /// that froze from water touching the ground or the container's walls or floor (ice
+    /// freezes onto what it touches).
+    fn anchored(&self, p: &Particles, i: usize) -> bool {
+        if p.has(i, flags::FIXED) {
+            return true;
+        }
+        if !p.has(i, flags::FROZEN) {
+            return false;
+        }
+        let d = self.params.spacing;
+        let x = p.position[i];
+        let tol = crate::thermal::exchange::GROUND_CONTACT_TOLERANCE * d;
+        self.params.ground.is_some_and(|g| x.y - 0.5 * d <= g + tol)
+            || self
+                .params
+                .container
+                .is_some_and(|(lo, hi)| crate::thermal::exchange::container_faces(x, d, lo, hi) > 0)
+    }
+
+    /// Components of the bonded particles `part` (indices).
+    fn components_of(&self, p: &Particles, part: &[usize]) -> (Vec<u32>, u32) {
+        let pts: Vec<DVec3> = part
+            .iter()
+            .map(|&i| self.state.local[p.id[i] as usize])
+            .collect();
+        let frozen: Vec<bool> = part.iter().map(|&i| p.has(i, flags::FROZEN)).collect();
+        connectivity::components_mixed(&pts, &frozen, self.bond_radius(), self.frozen_bond_radius())
     }
 
     /// Set the motion of dynamic body `b` (waking it): centre-of-mass velocity `v` (m/s)
@@ -532,10 +569,9 @@ impl Bodies {
     fn refresh_mass_properties(&mut self, p: &Particles, b: usize) {
         let d = self.params.spacing;
         let part = self.of(b).to_vec();
-        let cells = &self.state.cells;
+        let local = &self.state.local;
         let Some(mp) = mass::mass_properties(
-            part.iter()
-                .map(|&i| (p.mass[i], cell_center(cells[p.id[i] as usize], d))),
+            part.iter().map(|&i| (p.mass[i], local[p.id[i] as usize])),
             d,
         ) else {
             self.state.bodies[b].particles = 0;
@@ -543,7 +579,7 @@ impl Bodies {
         };
         let radius = part
             .iter()
-            .map(|&i| (cell_center(cells[p.id[i] as usize], d) - mp.center).length())
+            .map(|&i| (local[p.id[i] as usize] - mp.center).length())
             .fold(0.0, f64::max);
         let body = &mut self.state.bodies[b];
         let w = body.angular_velocity();
@@ -562,9 +598,9 @@ impl Bodies {
         }
     }
 
-    /// Handle phase changes: melted particles leave their bodies, frozen ones join a body
-    /// they touch (face contact, within 1.2 d, SPEC §3.3) or start one, and bodies that
-    /// lost particles are split into face-connected pieces. Cheap (one pass over the
+    /// Handle phase changes: melted particles leave their bodies, frozen ones bond into
+    /// the bodies they touch or start one ([`Bodies::freeze`]), and bodies that lost
+    /// particles are split into their bonded pieces ([`connectivity`]). Cheap (one pass over the
     /// particles' phases) when nothing changed.
     pub fn update_membership(&mut self, p: &mut Particles, nl: &NeighborList) -> Membership {
         let mut report = Membership::default();
@@ -610,11 +646,7 @@ impl Bodies {
         // Split or refresh the bodies that changed.
         for (b, _) in dirty.iter().enumerate().filter(|(_, d)| **d) {
             let part = self.of(b).to_vec();
-            let cs: Vec<[i32; 3]> = part
-                .iter()
-                .map(|&i| self.state.cells[p.id[i] as usize])
-                .collect();
-            let (labels, count) = connectivity::components(&cs);
+            let (labels, count) = self.components_of(p, &part);
             if count > 1 {
                 let parent = self.state.bodies[b].clone();
                 let w = parent.angular_velocity();
@@ -635,7 +667,11 @@ impl Bodies {
                     .chain(first_new..self.state.bodies.len())
                     .collect();
                 for k in pieces {
+                    // A piece of a fixed body stays fixed while it holds a particle of a
+                    // fixed object or ice frozen onto the ground or the container.
+                    let anchored = parent.fixed && self.of(k).iter().any(|&i| self.anchored(p, i));
                     let body = &mut self.state.bodies[k];
+                    body.fixed = anchored;
                     body.velocity = parent.velocity;
                     body.angular_momentum = parent.world_inertia() * w;
                     body.inertia = parent.inertia;
@@ -696,8 +732,16 @@ impl Bodies {
         }
     }
 
-    /// Frozen particles join the body of the nearest touching solid particle, in that
-    /// body's lattice (snapped to its cell), or start a body of their own.
+    /// Water that froze bonds into ice (issue 28): each frozen particle bonds to every
+    /// solid particle and every other frozen particle within the frozen bond radius
+    /// ([`connectivity::FROZEN_BOND_RADIUS`]), and each connected set of bodies and frozen
+    /// particles becomes one body: the frozen particles join a body they touch where they
+    /// are (no snapping to a lattice), bodies they bridge are merged, and those that touch
+    /// nothing solid start a body of their own. A body is fixed if one of its parts was or
+    /// a frozen particle touches the ground or the container ([`Bodies::anchored`]);
+    /// otherwise linear and angular momentum are conserved: the new body's momentum
+    /// and its angular momentum about the origin are the sums of its parts'.
+    /// `members` must be current; afterwards it is not.
     fn freeze(
         &mut self,
         p: &mut Particles,
@@ -707,79 +751,163 @@ impl Bodies {
         report: &mut Membership,
     ) {
         let d = self.params.spacing;
-        let rc2 = (crate::thermal::exchange::CONTACT_RADIUS * d).powi(2);
-        let mut occupied: Vec<Option<HashSet<[i32; 3]>>> = vec![None; self.state.bodies.len()];
+        let rb2 = self.frozen_bond_radius().powi(2);
+        let nb = self.state.bodies.len();
         for &i in frozen {
-            let x = p.position[i];
-            let touching = nl
-                .of(i)
-                .iter()
-                .map(|&j| j as usize)
-                .filter(|&j| p.body[j] >= 0 && p.phase[j] != Phase::Water)
-                .map(|j| (x.distance_squared(p.position[j]), j))
-                .filter(|&(r2, _)| r2 < rc2)
-                .min_by(|a, b| a.0.total_cmp(&b.0));
-            let mut joined = false;
-            if let Some((_, j)) = touching {
-                let b = p.body[j] as usize;
-                let body = &self.state.bodies[b];
-                let local = body.rotation().transpose() * (x - body.com) + body.frame_com;
-                let cell = cell_of(local, d);
-                if occupied.len() <= b {
-                    occupied.resize(b + 1, None);
-                }
-                let set = occupied[b].get_or_insert_with(|| {
-                    (0..p.len())
-                        .filter(|&k| p.body[k] == b as i32)
-                        .map(|k| self.state.cells[p.id[k] as usize])
-                        .collect()
-                });
-                if set.insert(cell) {
-                    // Momentum is conserved: P and J about the origin are unchanged.
-                    let body = &mut self.state.bodies[b];
-                    let snapped =
-                        body.com + body.rotation() * (cell_center(cell, d) - body.frame_com);
-                    let m = p.mass[i];
-                    let vi = if body.fixed {
-                        DVec3::ZERO
-                    } else {
-                        p.velocity[i]
-                    };
-                    let momentum = body.mass * body.velocity + m * vi;
-                    let spin = body.angular_momentum
-                        + body.com.cross(body.mass * body.velocity)
-                        + snapped.cross(m * vi);
-                    let new_com = (body.mass * body.com + m * snapped) / (body.mass + m);
-                    if !body.fixed {
-                        body.velocity = momentum / (body.mass + m);
-                        body.angular_momentum = spin - new_com.cross(momentum);
-                    }
-                    self.state.cells[p.id[i] as usize] = cell;
-                    p.position[i] = snapped;
-                    p.body[i] = b as i32;
-                    dirty[b] = true;
-                    joined = true;
-                }
+            p.flags[i] |= flags::FROZEN;
+        }
+        // Union-find over the bodies (nodes 0..nb) and the frozen particles (nb + k).
+        let slot: HashMap<usize, usize> = frozen.iter().enumerate().map(|(k, &i)| (i, k)).collect();
+        let mut parent: Vec<usize> = (0..nb + frozen.len()).collect();
+        fn find(parent: &mut [usize], mut a: usize) -> usize {
+            while parent[a] != a {
+                parent[a] = parent[parent[a]];
+                a = parent[a];
             }
-            if !joined {
-                let cell = cell_of(x, d);
-                self.state.cells[p.id[i] as usize] = cell;
+            a
+        }
+        for (k, &i) in frozen.iter().enumerate() {
+            let x = p.position[i];
+            for &j in nl.of(i) {
+                let j = j as usize;
+                if p.phase[j] == Phase::Water || x.distance_squared(p.position[j]) >= rb2 {
+                    continue;
+                }
+                let node = match (p.body[j], slot.get(&j)) {
+                    (b, _) if b >= 0 => b as usize,
+                    (_, Some(&kj)) => nb + kj,
+                    _ => continue,
+                };
+                let (a, b) = (find(&mut parent, nb + k), find(&mut parent, node));
+                // The smaller node is the root: a set's root is its first body, if any.
+                parent[a.max(b)] = a.min(b);
+            }
+        }
+        // The sets that hold a frozen particle, by root, in the order of their first one.
+        let mut sets: Vec<(usize, Vec<usize>, Vec<usize>)> = Vec::new();
+        let mut set_of: HashMap<usize, usize> = HashMap::new();
+        for (k, &i) in frozen.iter().enumerate() {
+            let root = find(&mut parent, nb + k);
+            let s = *set_of.entry(root).or_insert_with(|| {
+                sets.push((root, Vec::new(), Vec::new()));
+                sets.len() - 1
+            });
+            sets[s].2.push(i);
+        }
+        for b in 0..nb {
+            let root = find(&mut parent, b);
+            if let Some(&s) = set_of.get(&root) {
+                sets[s].1.push(b);
+            }
+        }
+        for (_, bodies, ice) in sets {
+            report.joined += ice.len();
+            let Some(&first) = bodies.first() else {
+                // Frozen particles that touch no body: a body of their own, whose frame is
+                // the world's (their places are where they are).
+                for &i in &ice {
+                    self.state.local[p.id[i] as usize] = p.position[i];
+                }
                 let b = self.state.bodies.len();
-                p.body[i] = b as i32;
-                let mut body =
-                    self.body_from_particles(p, &[i], p.object[i], false, DQuat::IDENTITY);
-                // The lattice frame is the world's, shifted so the particle stays put.
-                body.frame_com = cell_center(cell, d);
-                body.com = x;
+                for &i in &ice {
+                    p.body[i] = b as i32;
+                }
+                let fixed = ice.iter().any(|&i| self.anchored(p, i));
+                if fixed {
+                    for &i in &ice {
+                        p.velocity[i] = DVec3::ZERO;
+                    }
+                }
+                let body =
+                    self.body_from_particles(p, &ice, p.object[ice[0]], fixed, DQuat::IDENTITY);
                 self.state.bodies.push(body);
                 dirty.push(false);
-                occupied.push(None);
                 report.created += 1;
+                continue;
+            };
+            // The merged body takes the frame of a fixed part, else of the first.
+            let target = bodies
+                .iter()
+                .copied()
+                .find(|&b| self.state.bodies[b].fixed)
+                .unwrap_or(first);
+            let fixed = bodies.iter().any(|&b| self.state.bodies[b].fixed)
+                || ice.iter().any(|&i| self.anchored(p, i));
+            // Momentum and angular momentum about the origin of the parts.
+            let (mut momentum, mut spin) = (DVec3::ZERO, DVec3::ZERO);
+            for &b in &bodies {
+                let body = &self.state.bodies[b];
+                if !body.fixed {
+                    let pb = body.mass * body.velocity;
+                    momentum += pb;
+                    spin += body.angular_momentum + body.com.cross(pb);
+                }
             }
-            report.joined += 1;
+            for &i in &ice {
+                let pi = p.mass[i] * p.velocity[i];
+                momentum += pi;
+                spin += p.position[i].cross(pi);
+            }
+            // Every particle of the set in the target's frame.
+            let (r_t, com_t, frame_t) = {
+                let t = &self.state.bodies[target];
+                (t.rotation(), t.com, t.frame_com)
+            };
+            let to_frame = |x: DVec3| r_t.transpose() * (x - com_t) + frame_t;
+            let mut members: Vec<usize> = self.of(target).to_vec();
+            for &b in bodies.iter().filter(|&&b| b != target) {
+                let part = self.members[self.start[b]..self.start[b + 1]].to_vec();
+                for i in part {
+                    self.state.local[p.id[i] as usize] = to_frame(p.position[i]);
+                    p.body[i] = target as i32;
+                    members.push(i);
+                }
+                self.state.bodies[b].particles = 0;
+                dirty[target] |= dirty[b];
+                dirty[b] = false;
+            }
+            for &i in &ice {
+                self.state.local[p.id[i] as usize] = to_frame(p.position[i]);
+                p.body[i] = target as i32;
+                members.push(i);
+            }
+            if fixed {
+                for &i in &members {
+                    p.velocity[i] = DVec3::ZERO;
+                }
+            }
+            let local = &self.state.local;
+            let Some(mp) = mass::mass_properties(
+                members
+                    .iter()
+                    .map(|&i| (p.mass[i], local[p.id[i] as usize])),
+                d,
+            ) else {
+                continue;
+            };
+            let radius = members
+                .iter()
+                .map(|&i| (local[p.id[i] as usize] - mp.center).length())
+                .fold(0.0, f64::max);
+            let body = &mut self.state.bodies[target];
+            body.com = com_t + r_t * (mp.center - frame_t);
+            body.frame_com = mp.center;
+            body.mass = mp.mass;
+            body.inertia = mp.inertia;
+            body.radius = radius;
+            body.particles = members.len() as u32;
+            body.fixed = fixed;
+            if fixed {
+                body.velocity = DVec3::ZERO;
+                body.angular_momentum = DVec3::ZERO;
+            } else {
+                body.velocity = momentum / mp.mass;
+                body.angular_momentum = spin - body.com.cross(momentum);
+                body.sleeping = false;
+                body.slow_time = 0.0;
+            }
         }
     }
-
     /// One step of the bodies stage, after the thermal stage: membership changes, forces
     /// (gravity and `external_forces`), contacts, motion. `external_forces` (N, one per
     /// particle, e.g. the water's pressure and viscous forces on the solid particles,
@@ -958,12 +1086,11 @@ impl Bodies {
 
     /// Write the positions and velocities of body `b`'s particles from its state.
     fn place(&self, p: &mut Particles, b: usize) {
-        let d = self.params.spacing;
         let body = &self.state.bodies[b];
         let r = body.rotation();
         let w = body.angular_velocity();
         for &i in self.of(b) {
-            let off = r * (cell_center(self.state.cells[p.id[i] as usize], d) - body.frame_com);
+            let off = r * (self.state.local[p.id[i] as usize] - body.frame_com);
             p.position[i] = body.com + off;
             p.velocity[i] = body.velocity + w.cross(off);
         }

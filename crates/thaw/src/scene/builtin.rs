@@ -45,6 +45,11 @@ pub const BUILTIN_SCENES: &[(&str, &str, &str)] = &[
         "two ice cubes at -10 °C floating and melting in 5 °C water in a glass in 25 °C air",
         include_str!("../../scenes/ice-in-glass.toml"),
     ),
+    (
+        "pond",
+        "a shallow pond of 1 °C water freezing over from the top in -15 °C night air",
+        include_str!("../../scenes/pond.toml"),
+    ),
 ];
 
 /// The TOML text of a built-in scene.

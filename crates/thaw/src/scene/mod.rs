@@ -259,7 +259,9 @@ impl Default for GroundSpec {
     }
 }
 
-/// `[container]`: an open-top box of walls, `min` to `max`, m.
+/// `[container]`: an open-top box of walls, `min` to `max`, m. Its walls and floor are
+/// adiabatic (no heat crosses them) unless `temperature` is given: then they exchange heat
+/// with the particles that touch them by Newton's law, as the ground does.
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct ContainerSpec {
@@ -267,6 +269,14 @@ pub struct ContainerSpec {
     pub min: [f64; 3],
     /// Upper corner, m; each component > `min`'s, within -1e6 to 1e6.
     pub max: [f64; 3],
+    /// Temperature of the walls and floor, K; 1 to 10000. Default: none (adiabatic walls).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub temperature: Option<f64>,
+    /// Heat transfer coefficient between a particle and the walls or floor, W/(m^2 K);
+    /// 0 to 1e6, only with `temperature`. Default: the ground's (100 in the `physical`
+    /// preset, the particle's material value in `seed`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub heat_transfer_coefficient: Option<f64>,
 }
 
 /// The geometric primitive of an object.

@@ -418,6 +418,27 @@ pub(super) fn validate(
     }
     if let Some(ct) = &file.container {
         c.min_below_max("container", ct.min, ct.max)?;
+        if let Some(t) = ct.temperature {
+            c.temperature("container.temperature", t)?;
+        }
+        if let Some(h) = ct.heat_transfer_coefficient {
+            c.non_negative_max(
+                "container.heat_transfer_coefficient",
+                h,
+                HEAT_TRANSFER,
+                "W/(m^2 K)",
+            )?;
+            if ct.temperature.is_none() {
+                return Err(c.err(
+                    "container.heat_transfer_coefficient",
+                    format!(
+                        "{} W/(m^2 K) is given without container.temperature; give the \
+                         walls' temperature too (K), or leave both out for adiabatic walls",
+                        num(h)
+                    ),
+                ));
+            }
+        }
     }
     if let Some(r) = &file.render {
         if let Some(p) = r.position {

@@ -3,7 +3,8 @@
 //!
 //! One call of [`HeatModel::substep`] advances every particle's enthalpy by `dt` of
 //! mechanical time, i.e. `S_f dt` of thermal time:
-//! 1. powers `P_i` (W) from neighbours ([`diffusion`]), air and ground ([`exchange`]);
+//! 1. powers `P_i` (W) from neighbours ([`diffusion`]), air, ground and container
+//!    ([`exchange`]);
 //! 2. `e_i += S_f dt P_i / m_i` for particles not held at a fixed temperature;
 //! 3. temperature, `beta` and phase from the enthalpy curve ([`crate::materials`]).
 //!
@@ -37,6 +38,10 @@ pub struct HeatTotals {
     pub air: f64,
     /// From the ground into the particles.
     pub ground: f64,
+    /// From the container's walls and floor into the particles (zero for adiabatic
+    /// walls).
+    #[serde(default)]
+    pub container: f64,
     /// From fixed-temperature particles into the others.
     pub sources: f64,
 }
@@ -55,6 +60,9 @@ pub struct HeatParams {
     pub air_temperature: f64,
     /// Ground plane: height (m), temperature (K), heat transfer coefficient override.
     pub ground: Option<(f64, f64, Option<f64>)>,
+    /// The container: corners (m), and its walls' temperature (K) and heat transfer
+    /// coefficient override if they exchange heat (else adiabatic).
+    pub container: Option<ContainerHeat>,
     pub freezing: bool,
     pub preset: Preset,
 }
@@ -74,10 +82,27 @@ impl HeatParams {
                 .ground
                 .as_ref()
                 .map(|g| (g.height, g.temperature, g.heat_transfer_coefficient)),
+            container: scene.file.container.as_ref().map(|c| ContainerHeat {
+                min: glam::DVec3::from_array(c.min),
+                max: glam::DVec3::from_array(c.max),
+                exchange: c.temperature.map(|t| (t, c.heat_transfer_coefficient)),
+            }),
             freezing: s.freezing,
             preset: s.preset,
         }
     }
+}
+
+/// The container's thermal boundary.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ContainerHeat {
+    /// Lower corner, m.
+    pub min: glam::DVec3,
+    /// Upper corner, m.
+    pub max: glam::DVec3,
+    /// The walls' and floor's temperature (K) and heat transfer coefficient override
+    /// (W/(m^2 K)); `None`: adiabatic.
+    pub exchange: Option<(f64, Option<f64>)>,
 }
 
 /// What limits the thermal step, for messages.
@@ -104,6 +129,10 @@ pub struct HeatModel {
     /// Each particle's thermal conductivity, W/(m K), compact for the conduction loop.
     conductivity: Vec<f64>,
     h_ground: Vec<f64>,
+    h_container: Vec<f64>,
+    /// The rotation of each body (by index), set by [`HeatModel::set_body_frames`]: the
+    /// frames in which its particles' faces are counted.
+    body_frames: Vec<glam::DMat3>,
     areas: ExposedAreas,
     /// Scratch: conduction, air and ground power (W), rates (1/s).
     work: Vec<Powers>,
@@ -126,6 +155,7 @@ struct Powers {
     conduction: f64,
     air: f64,
     ground: f64,
+    container: f64,
     conduction_rate: f64,
     newton_rate: f64,
 }
@@ -150,6 +180,8 @@ impl HeatModel {
             gamma,
             conductivity: Vec::new(),
             h_ground: Vec::new(),
+            h_container: Vec::new(),
+            body_frames: Vec::new(),
             areas: ExposedAreas::default(),
             work: Vec::new(),
             max_rates: (0.0, 0, 0.0, 0),
@@ -164,6 +196,25 @@ impl HeatModel {
     pub fn properties(&self, p: &Particles, i: usize) -> MaterialProperties {
         self.materials
             .properties(p.phase[i], f64::from(p.snow_content[i]))
+    }
+
+    /// Particle `i`'s conductivity, W/(m K), with `pr` its material properties: the
+    /// material's, except for water that is freezing (with `freezing = true`, on its
+    /// plateau, `beta < 1`), which conducts as ice, as a melting solid on its plateau
+    /// does: a particle on the plateau conducts as its solid. Its ice grows on its cold
+    /// side, the way its heat leaves. With water's conductivity the front conducted at a
+    /// quarter of the ice behind it and a one-phase Stefan front on a cold plate froze
+    /// 53 % short of Neumann's depth at 4 d (with the mixture `beta k_water + (1 - beta)
+    /// k_ice`, 19 % at 8 d; as ice, 12 %).
+    #[inline]
+    fn conductivity_of(&self, p: &Particles, i: usize, pr: &MaterialProperties) -> f64 {
+        freezing_conductivity(
+            self.params.freezing,
+            p.phase[i],
+            p.beta[i],
+            pr.conductivity,
+            self.materials.ice.conductivity,
+        )
     }
 
     /// The enthalpy curve of a particle in `phase` with snow content `eta`.
@@ -195,12 +246,13 @@ impl HeatModel {
         self.moved(p, nl);
     }
 
-    /// Drop the per-particle caches (conductivities, ground coefficients, exposed areas and
-    /// the powers' scratch, 72 bytes a particle) while no heat stage will read them (a
+    /// Drop the per-particle caches (conductivities, ground and container coefficients,
+    /// exposed areas and the powers' scratch, 104 bytes a particle) while no heat stage will read them (a
     /// scene in thermal equilibrium); the next computation of powers rebuilds them.
     pub fn release_caches(&mut self) {
         self.conductivity = Vec::new();
         self.h_ground = Vec::new();
+        self.h_container = Vec::new();
         self.areas = ExposedAreas::default();
         self.work = Vec::new();
         self.rates_stale = true;
@@ -213,15 +265,19 @@ impl HeatModel {
     pub fn refresh_properties(&mut self, p: &Particles) {
         let mut conductivity = std::mem::take(&mut self.conductivity);
         let mut h_ground = std::mem::take(&mut self.h_ground);
+        let mut h_container = std::mem::take(&mut self.h_container);
         conductivity.clear();
         h_ground.clear();
+        h_container.clear();
         for i in 0..p.len() {
             let pr = self.properties(p, i);
-            conductivity.push(pr.conductivity);
+            conductivity.push(self.conductivity_of(p, i, &pr));
             h_ground.push(self.ground_htc(&pr));
+            h_container.push(self.container_htc(&pr));
         }
         self.conductivity = conductivity;
         self.h_ground = h_ground;
+        self.h_container = h_container;
         self.rates_stale = true;
         self.conduction_fresh = false;
     }
@@ -230,15 +286,32 @@ impl HeatModel {
     /// for recomputation) after particles moved without being reordered. `nl` must hold
     /// every pair within the heat support of the current positions.
     pub fn moved(&mut self, p: &Particles, nl: &NeighborList) {
+        let frames = &self.body_frames;
+        let body = &p.body;
         exchange::exposed_areas_into(
             &mut self.areas,
             &p.position,
             nl,
             self.params.spacing,
-            self.params.ground.map(|g| g.0),
+            exchange::Surroundings {
+                ground: self.params.ground.map(|g| g.0),
+                container: self.params.container.map(|c| (c.min, c.max)),
+            },
+            |i| {
+                usize::try_from(body[i])
+                    .ok()
+                    .and_then(|b| frames.get(b).copied())
+            },
         );
         self.rates_stale = true;
         self.conduction_fresh = false;
+    }
+
+    /// Set the bodies' rotations (by body index), in whose frames their particles' faces
+    /// are counted by the next [`HeatModel::moved`]; reuses the buffer.
+    pub fn set_body_frames(&mut self, frames: impl Iterator<Item = glam::DMat3>) {
+        self.body_frames.clear();
+        self.body_frames.extend(frames);
     }
 
     /// Recompute the stability rates behind [`HeatModel::time_step_limit`] if a phase
@@ -257,10 +330,27 @@ impl HeatModel {
     fn ground_htc(&self, pr: &MaterialProperties) -> f64 {
         match self.params.ground {
             Some((_, _, Some(h))) => h,
-            _ => match self.params.preset {
-                Preset::Physical => 100.0,
-                Preset::Seed => pr.heat_transfer_coefficient,
-            },
+            _ => self.default_contact_htc(pr),
+        }
+    }
+
+    /// The heat transfer coefficient of a solid surface (ground, container) in contact
+    /// with a particle when the scene gives none, W/(m^2 K): 100 in the `physical` preset,
+    /// the particle's material value in `seed`.
+    fn default_contact_htc(&self, pr: &MaterialProperties) -> f64 {
+        match self.params.preset {
+            Preset::Physical => 100.0,
+            Preset::Seed => pr.heat_transfer_coefficient,
+        }
+    }
+
+    /// The container's heat transfer coefficient with a particle, W/(m^2 K): zero for
+    /// adiabatic walls.
+    fn container_htc(&self, pr: &MaterialProperties) -> f64 {
+        match self.params.container.and_then(|c| c.exchange) {
+            None => 0.0,
+            Some((_, Some(h))) => h,
+            Some((_, None)) => self.default_contact_htc(pr),
         }
     }
 
@@ -303,7 +393,7 @@ impl HeatModel {
             ThermalLimit {
                 dt: dt_n,
                 cause: format!(
-                    "heat exchange with air/ground (heat_transfer_coefficient) with \
+                    "heat exchange with air/ground/container (heat_transfer_coefficient) with \
                      thermal_time_scale = {sf} and particle_spacing = {} m: the step scales as \
                      density * specific_heat * spacing / (thermal_time_scale * h)",
                     self.params.spacing
@@ -403,6 +493,11 @@ impl HeatModel {
         let sf = self.params.thermal_time_scale;
         let t_air = self.params.air_temperature;
         let t_ground = self.params.ground.map_or(0.0, |g| g.1);
+        let t_container = self
+            .params
+            .container
+            .and_then(|c| c.exchange)
+            .map_or(0.0, |e| e.0);
         let pr = self.properties(p, i);
         let (cond, conduction_rate) = match fresh {
             Some(w) => (w.conduction, w.conduction_rate),
@@ -413,13 +508,14 @@ impl HeatModel {
                     gamma: self.gamma,
                 };
                 let (cond, rate) = kernel.power(i, p, nl, &pr, &self.conductivity);
-                (cond, sf * rate)
+                (cond, sf * rate * self.freezing_rate_bound(p.phase[i], &pr))
             }
         };
         let mc = p.mass[i] * pr.specific_heat;
         let ha = pr.heat_transfer_coefficient * self.areas.air[i];
         let hg = self.h_ground[i] * self.areas.ground[i];
-        let newton_rate = (ha + hg) / mc;
+        let hc = self.h_container[i] * self.areas.container[i];
+        let newton_rate = (ha + hg + hc) / mc;
         let curve = self.curve(p.phase[i], p.snow_content[i] as f64);
         // Exact relaxation factor on sensible branches; explicit on the plateau.
         let x = sf * dt * newton_rate;
@@ -433,9 +529,26 @@ impl HeatModel {
             conduction: cond,
             air: ha * (t_air - t) * phi,
             ground: hg * (t_ground - t) * phi,
+            container: hc * (t_container - t) * phi,
             conduction_rate,
             newton_rate: sf * newton_rate,
         }
+    }
+
+    /// Factor on a particle's conduction rate that bounds what it becomes while the step
+    /// lasts: water that may freeze within it conducts and stores heat as ice
+    /// (`k_ice / k c / c_ice`, at least 1; the harmonic pair mean grows by at most the
+    /// ratio of one conductivity), so a thermal step chosen before the water froze stays
+    /// stable after. 1 otherwise.
+    #[inline]
+    fn freezing_rate_bound(&self, phase: Phase, pr: &MaterialProperties) -> f64 {
+        if !self.params.freezing || phase != Phase::Water {
+            return 1.0;
+        }
+        let ice = &self.materials.ice;
+        let k = (ice.conductivity / pr.conductivity).max(1.0);
+        let c = (pr.specific_heat / ice.specific_heat).max(1.0);
+        k * c
     }
 
     /// Advance the thermal state by `dt` mechanical seconds (`S_f dt` thermal seconds).
@@ -446,15 +559,16 @@ impl HeatModel {
         let work = &self.work;
         let held = &p.flags;
         let fixed = |i: usize| held[i] & flags::FIXED_TEMPERATURE != 0;
-        let [air, ground, sources] = deterministic_sums(work.len(), |i| {
+        let [air, ground, container, sources] = deterministic_sums(work.len(), |i| {
             if fixed(i) {
-                [0.0, 0.0, -work[i].conduction]
+                [0.0, 0.0, 0.0, -work[i].conduction]
             } else {
-                [work[i].air, work[i].ground, 0.0]
+                [work[i].air, work[i].ground, work[i].container, 0.0]
             }
         });
         self.totals.air += sdt * air;
         self.totals.ground += sdt * ground;
+        self.totals.container += sdt * container;
         self.totals.sources += sdt * sources;
 
         let this = &*self;
@@ -469,7 +583,7 @@ impl HeatModel {
                     return None;
                 }
                 let w = &work[i];
-                *e += sdt * (w.conduction + w.air + w.ground) / p.mass[i];
+                *e += sdt * (w.conduction + w.air + w.ground + w.container) / p.mass[i];
                 let phase = p.phase[i];
                 let curve = this.curve(phase, p.snow_content[i] as f64);
                 let next = curve.phase_after(phase, *e);
@@ -481,6 +595,23 @@ impl HeatModel {
                 (next != phase).then_some((i, next))
             })
             .collect();
+        if self.params.freezing {
+            // Water that starts to freeze conducts as ice.
+            let (ki, kw) = (
+                self.materials.ice.conductivity,
+                self.materials.water.conductivity,
+            );
+            let mut conductivity = std::mem::take(&mut self.conductivity);
+            conductivity
+                .par_iter_mut()
+                .zip(p.phase.par_iter().zip(p.beta.par_iter()))
+                .for_each(|(k, (&phase, &beta))| {
+                    if phase == Phase::Water {
+                        *k = freezing_conductivity(true, phase, beta, kw, ki);
+                    }
+                });
+            self.conductivity = conductivity;
+        }
         let mut report = PhaseChanges::default();
         self.rates_stale |= !changes.is_empty();
         for (i, next) in changes {
@@ -491,22 +622,31 @@ impl HeatModel {
             }
             p.phase[i] = next;
             let pr = self.properties(p, i);
-            self.conductivity[i] = pr.conductivity;
+            self.conductivity[i] = self.conductivity_of(p, i, &pr);
             self.h_ground[i] = self.ground_htc(&pr);
+            self.h_container[i] = self.container_htc(&pr);
         }
         report
     }
 
     /// True when the particles are in thermal equilibrium with their surroundings: every
     /// particle (those held at a fixed temperature too) at exactly the air's temperature,
-    /// and the ground, if any, at it as well. Then every power of [`HeatModel::substep`] is
-    /// exactly zero (conduction's `T_j - T_i`, the air's `T_air - T_i` and the ground's
-    /// `T_ground - T_i` all vanish), no enthalpy changes, and a sub-step would change
+    /// and the ground and a container that exchanges heat, if any, at it as well. Then every
+    /// power of [`HeatModel::substep`] is exactly zero (conduction's `T_j - T_i`, the air's
+    /// `T_air - T_i`, the ground's `T_ground - T_i` and the container's all vanish), no enthalpy changes, and a sub-step would change
     /// nothing: the stage can be skipped with the same result. A scene of water at the
     /// air's temperature (a dam break) stays so for ever.
     pub fn in_equilibrium(&self, p: &Particles) -> bool {
         let t = self.params.air_temperature;
         if self.params.ground.is_some_and(|g| g.1 != t) {
+            return false;
+        }
+        if self
+            .params
+            .container
+            .and_then(|c| c.exchange)
+            .is_some_and(|e| e.0 != t)
+        {
             return false;
         }
         // Serial: a scene out of equilibrium answers at its first particle, and a scan of
@@ -524,6 +664,18 @@ impl HeatModel {
                 p.mass[i] * p.enthalpy[i]
             }
         })
+    }
+}
+
+/// The conductivity of a particle in `phase` with melted fraction `beta` whose material
+/// conducts `k` (W/(m K)): `k_ice` for water that is freezing, else `k`. See
+/// [`HeatModel::conductivity_of`].
+#[inline]
+fn freezing_conductivity(freezing: bool, phase: Phase, beta: f64, k: f64, k_ice: f64) -> f64 {
+    if freezing && phase == Phase::Water && beta < 1.0 {
+        k_ice
+    } else {
+        k
     }
 }
 

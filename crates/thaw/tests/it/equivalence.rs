@@ -13,7 +13,7 @@ use thaw::neighbors::{NeighborList, brute_force_neighbors};
 use thaw::particles::flags;
 use thaw::scene::parse_scene_str;
 use thaw::thermal::diffusion::pair_conductivity;
-use thaw::thermal::exchange::exposed_areas;
+
 use thaw::{SetupOptions, Simulation};
 
 fn sim(src: &str) -> Simulation {
@@ -442,7 +442,16 @@ temperature = 260.0
         .collect();
     // Exposed areas against the exact list.
     let exact = NeighborList::build(&p.position, support);
-    let areas = exposed_areas(&p.position, &exact, d, None);
+    let mut areas = Default::default();
+    let around = thaw::thermal::exchange::Surroundings {
+        ground: None,
+        container: Some((glam::DVec3::ZERO, glam::DVec3::splat(0.1))),
+    };
+    let frames: Vec<glam::DMat3> = s.bodies.list().iter().map(|b| b.rotation()).collect();
+    thaw::thermal::exchange::exposed_areas_into(&mut areas, &p.position, &exact, d, around, |i| {
+        usize::try_from(p.body[i]).ok().map(|b| frames[b])
+    });
+    let areas: thaw::thermal::exchange::ExposedAreas = areas;
     assert_eq!(s.heat.exposed().air, areas.air);
 
     let dt = 1e-4;

@@ -6,6 +6,7 @@ mod docs;
 mod domain;
 mod equivalence;
 mod fluid;
+mod freezing;
 mod fuzz;
 mod geometry;
 mod instability;

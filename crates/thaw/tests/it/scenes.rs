@@ -76,6 +76,7 @@ fn every_builtin_scene_is_tested_here() {
         "dam-break",
         "ice-in-water",
         "ice-in-glass",
+        "pond",
     ];
     for (name, _, _) in BUILTIN_SCENES {
         assert!(
@@ -98,6 +99,54 @@ fn hot_plate_runs_to_its_end() {
 #[test]
 fn snowman_runs_to_its_end() {
     check("snowman", false);
+}
+
+/// `pond` freezes over: its ice freezes onto the basin's walls and the stone, so every ice
+/// particle is in a fixed body, none is lost, and ice lies above all the water that is
+/// left beneath it.
+#[test]
+fn pond_freezes_over_to_its_end() {
+    let (per_frame, sim) = run_builtin("pond", 2.0);
+    let p = &sim.particles;
+    let ice: Vec<usize> = (0..p.len())
+        .filter(|&i| p.phase[i] == thaw::materials::Phase::Ice)
+        .collect();
+    let water: Vec<usize> = (0..p.len())
+        .filter(|&i| p.phase[i] == thaw::materials::Phase::Water)
+        .collect();
+    eprintln!(
+        "pond: {} frames, {} ice, {} water, {} dynamic bodies",
+        per_frame.len() + 1,
+        ice.len(),
+        water.len(),
+        sim.bodies.dynamic_count()
+    );
+    assert!(
+        !ice.is_empty() && !water.is_empty(),
+        "{} ice, {} water",
+        ice.len(),
+        water.len()
+    );
+    assert_eq!(sim.retired.count(), 0);
+    for &i in &ice {
+        let b = p.body[i];
+        assert!(
+            b >= 0 && sim.bodies.list()[b as usize].fixed,
+            "ice particle {i} in body {b}"
+        );
+    }
+    let top_water = water
+        .iter()
+        .map(|&i| p.position[i].y)
+        .fold(f64::MIN, f64::max);
+    let top_ice = ice
+        .iter()
+        .map(|&i| p.position[i].y)
+        .fold(f64::MIN, f64::max);
+    assert!(
+        top_ice > top_water,
+        "ice tops at {top_ice} m, water at {top_water} m"
+    );
 }
 
 #[test]
