@@ -6,7 +6,7 @@
 //! or output frame, and a record of it joins the [`Retired`] ledger: where and when it
 //! left, its mass, and the thermal energy it carried, so that the energy balance of a run
 //! still closes (`energy + lost_energy - energy(0) = heat_air + heat_ground +
-//! heat_sources`). A rigid body is retired whole, once none of its particles is inside.
+//! heat_sources + heat_radiation`). A rigid body is retired whole, once none of its particles is inside.
 //!
 //! The default domain ([`default_domain`]) is the box of everything that can hold or stop
 //! particles: the particles at the start, the container, and the ground's height. It is

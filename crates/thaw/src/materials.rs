@@ -76,6 +76,11 @@ pub struct MaterialProperties {
     pub heat_transfer_coefficient: f64,
     /// Thermal diffusivity used by the `seed` heat formulation, m^2/s. `None`: `k/(rho c)`.
     pub thermal_diffusivity: Option<f64>,
+    /// Broadband shortwave albedo: the fraction of sunlight reflected, dimensionless.
+    pub albedo: f64,
+    /// Longwave (thermal infrared) emissivity, equal to the absorptivity (Kirchhoff),
+    /// dimensionless.
+    pub emissivity: f64,
 }
 
 impl MaterialProperties {
@@ -93,6 +98,8 @@ impl MaterialProperties {
             specific_heat: l(a.specific_heat, b.specific_heat),
             conductivity: l(a.conductivity, b.conductivity),
             heat_transfer_coefficient: l(a.heat_transfer_coefficient, b.heat_transfer_coefficient),
+            albedo: l(a.albedo, b.albedo),
+            emissivity: l(a.emissivity, b.emissivity),
             thermal_diffusivity: match (a.thermal_diffusivity, b.thermal_diffusivity) {
                 (None, None) => None,
                 _ => Some(l(a.diffusivity(), b.diffusivity())),
@@ -135,6 +142,10 @@ impl MaterialTable {
                 conductivity: 2.22,
                 heat_transfer_coefficient: 10.0,
                 thermal_diffusivity: None,
+                // Clean glacier ice, 0.34 to 0.51: Cuffey & Paterson 2010.
+                albedo: 0.4,
+                // Ice in the 8-14 um window, about 0.97: Hori et al. 2006.
+                emissivity: 0.97,
             },
             snow: MaterialProperties {
                 density: snow_density,
@@ -142,6 +153,12 @@ impl MaterialTable {
                 conductivity: sturm_snow_conductivity(snow_density),
                 heat_transfer_coefficient: 10.0,
                 thermal_diffusivity: None,
+                // Fresh dry snow, 0.75 to 0.98: Cuffey & Paterson 2010 (broadband 0.8 to
+                // 0.9: Warren 1982). Snow of content 0.5 interpolates to 0.625, within old
+                // snow's 0.46 to 0.85 in the same source.
+                albedo: 0.85,
+                // Snow in the 8-14 um window, about 0.99: Hori et al. 2006.
+                emissivity: 0.99,
             },
             water: MaterialProperties {
                 density: 1000.0,
@@ -149,6 +166,10 @@ impl MaterialTable {
                 conductivity: 0.6,
                 heat_transfer_coefficient: 10.0,
                 thermal_diffusivity: None,
+                // Calm water under a high sun, about 0.06 to 0.08: Payne 1972.
+                albedo: 0.07,
+                // Water in the 8-14 um window, 0.97 to 0.99: Masuda et al. 1988.
+                emissivity: 0.97,
             },
             // Soda-lime glass: a cup, a plate, a stone-like solid.
             rigid: MaterialProperties {
@@ -157,6 +178,10 @@ impl MaterialTable {
                 conductivity: 1.0,
                 heat_transfer_coefficient: 10.0,
                 thermal_diffusivity: None,
+                // A grey stone-like solid, rock and concrete 0.1 to 0.35: Oke 1987.
+                albedo: 0.3,
+                // Glass about 0.9 to 0.95: Incropera & DeWitt 2002.
+                emissivity: 0.92,
             },
             latent_heat: 333_550.0,
             melting_point: 273.15,

@@ -32,6 +32,7 @@ pub const STATS_COLUMNS: &[&str] = &[
     "lost_particles",
     "lost_mass",
     "lost_energy",
+    "heat_radiation",
 ];
 
 /// One row of `stats.csv`.
@@ -81,8 +82,10 @@ pub struct FrameStats {
     /// Their mass, kg.
     pub lost_mass: f64,
     /// The thermal energy `sum m e` they carried out (as in `energy`), J: `energy +
-    /// lost_energy` changes only by the heat from air, ground and sources.
+    /// lost_energy` changes only by the heat from air, ground, sources and radiation.
     pub lost_energy: f64,
+    /// Cumulative heat from radiation (absorbed sunlight plus net longwave), J.
+    pub heat_radiation: f64,
 }
 
 impl FrameStats {
@@ -142,6 +145,7 @@ impl FrameStats {
             lost_particles: sim.retired.count(),
             lost_mass: sim.retired.mass,
             lost_energy: sim.retired.energy,
+            heat_radiation: sim.heat.totals.radiation,
         }
     }
 
@@ -175,6 +179,7 @@ impl FrameStats {
             self.lost_particles.to_string(),
             f(self.lost_mass),
             f(self.lost_energy),
+            f(self.heat_radiation),
         ]
     }
 }

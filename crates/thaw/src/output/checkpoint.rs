@@ -27,7 +27,7 @@ use std::path::{Path, PathBuf};
 /// File name of the checkpoint inside a run's output directory.
 pub const CHECKPOINT_FILE: &str = "checkpoint.bin";
 /// Version of the checkpoint layout; a different one is refused.
-pub const FORMAT_VERSION: u32 = 8;
+pub const FORMAT_VERSION: u32 = 9;
 const MAGIC: &[u8; 16] = b"THAW-CHECKPOINT\n";
 
 /// Everything a run needs to continue from a frame.

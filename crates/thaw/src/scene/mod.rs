@@ -36,6 +36,13 @@ pub struct SceneFile {
     /// An open-top box of walls; absent means none.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub container: Option<ContainerSpec>,
+    /// Sunlight; absent means none. With `[sun]` or `[sky]` the particles exchange
+    /// radiation ([`crate::thermal::radiation`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sun: Option<SunSpec>,
+    /// The sky's longwave radiation; absent means none unless `[sun]` is given.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sky: Option<SkySpec>,
     /// The objects, in order; where two claim a voxel the later wins.
     #[serde(default, rename = "object")]
     pub objects: Vec<ObjectSpec>,
@@ -259,6 +266,44 @@ impl Default for GroundSpec {
     }
 }
 
+/// `[sun]`: the sun's direction and irradiance. y is up.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct SunSpec {
+    /// Elevation of the sun above the horizon, degrees. Default 45; 0..=90.
+    pub elevation: f64,
+    /// Azimuth of the sun, degrees, measured in the horizontal plane from +x towards +z.
+    /// Default 0 (the sun in the +x direction); -360..=360.
+    pub azimuth: f64,
+    /// Shortwave irradiance on a surface facing the sun (direct beam plus diffuse sky),
+    /// W/m^2. Default 800 (clear spring noon at mid latitudes); 0..=1e5.
+    pub irradiance: f64,
+    /// Fraction of `irradiance` that arrives as diffuse sky light, dimensionless. Default
+    /// 0.15 (clear sky); 0..=1.
+    pub diffuse_fraction: f64,
+}
+
+impl Default for SunSpec {
+    fn default() -> Self {
+        SunSpec {
+            elevation: 45.0,
+            azimuth: 0.0,
+            irradiance: 800.0,
+            diffuse_fraction: 0.15,
+        }
+    }
+}
+
+/// `[sky]`: the sky's effective longwave radiating temperature.
+#[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct SkySpec {
+    /// Effective sky temperature, K. Default: Swinbank's (1963) clear sky from the air's
+    /// temperature, `0.0552 T_air^1.5`; 1 to 10000.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub temperature: Option<f64>,
+}
+
 /// `[container]`: an open-top box of walls, `min` to `max`, m.
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
@@ -380,6 +425,12 @@ pub struct MaterialOverride {
     /// Thermal diffusivity for the `seed` formulation, m^2/s; 1e-12 to 10.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub thermal_diffusivity: Option<f64>,
+    /// Shortwave albedo (reflected fraction of sunlight), dimensionless; 0 to 1.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub albedo: Option<f64>,
+    /// Longwave emissivity (and absorptivity), dimensionless; 0 to 1.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub emissivity: Option<f64>,
 }
 
 /// `[materials]`: one optional table per material.

@@ -46,6 +46,8 @@ const HEAT_TRANSFER: f64 = 1e6;
 const DIFFUSIVITY: (f64, f64) = (1e-12, 10.0);
 /// Latent heat of fusion, J/kg.
 const LATENT_HEAT: (f64, f64) = (1.0, 1e7);
+/// `[sun] irradiance`, W/m^2 (the solar constant is 1361).
+const IRRADIANCE: f64 = 1e5;
 /// Mesh `scale`, dimensionless.
 const MESH_SCALE: (f64, f64) = (1e-9, 1e9);
 
@@ -419,6 +421,33 @@ pub(super) fn validate(
     if let Some(ct) = &file.container {
         c.min_below_max("container", ct.min, ct.max)?;
     }
+    if let Some(sun) = &file.sun {
+        c.range(
+            "sun.elevation",
+            sun.elevation,
+            0.0,
+            90.0,
+            "degrees above the horizon",
+        )?;
+        c.range(
+            "sun.azimuth",
+            sun.azimuth,
+            -360.0,
+            360.0,
+            "degrees from +x towards +z",
+        )?;
+        c.non_negative_max("sun.irradiance", sun.irradiance, IRRADIANCE, "W/m^2")?;
+        c.range(
+            "sun.diffuse_fraction",
+            sun.diffuse_fraction,
+            0.0,
+            1.0,
+            "(fraction of the irradiance)",
+        )?;
+    }
+    if let Some(t) = file.sky.as_ref().and_then(|s| s.temperature) {
+        c.temperature("sky.temperature", t)?;
+    }
     if let Some(r) = &file.render {
         if let Some(p) = r.position {
             c.point("render.position", p)?;
@@ -728,6 +757,11 @@ fn resolve_materials(c: &Checker, file: &SceneFile) -> Result<MaterialTable, Sce
                 "m^2/s",
             )?;
         }
+        for (k, v) in [("albedo", over.albedo), ("emissivity", over.emissivity)] {
+            if let Some(v) = v {
+                c.range(&key(k), v, 0.0, 1.0, "(dimensionless fraction)")?;
+            }
+        }
         for (k, v) in [
             ("latent_heat", over.latent_heat),
             ("melting_point", over.melting_point),
@@ -769,6 +803,12 @@ fn resolve_materials(c: &Checker, file: &SceneFile) -> Result<MaterialTable, Sce
         }
         if over.thermal_diffusivity.is_some() {
             target.thermal_diffusivity = over.thermal_diffusivity;
+        }
+        if let Some(v) = over.albedo {
+            target.albedo = v;
+        }
+        if let Some(v) = over.emissivity {
+            target.emissivity = v;
         }
         if name == "ice" {
             if let Some(v) = over.latent_heat {

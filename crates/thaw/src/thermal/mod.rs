@@ -14,6 +14,7 @@
 
 pub mod diffusion;
 pub mod exchange;
+pub mod radiation;
 
 use crate::kernels::ViscosityLaplacian;
 use crate::materials::{EnthalpyCurve, MaterialProperties, MaterialTable, Phase, Preset};
@@ -22,6 +23,7 @@ use crate::particles::{Particles, flags};
 use crate::scene::{HeatFormulation, Scene};
 use crate::sum::{deterministic_sum, deterministic_sums};
 use exchange::ExposedAreas;
+use radiation::{RadiationGeometry, RadiationParams, STEFAN_BOLTZMANN};
 use rayon::prelude::*;
 
 /// Fraction of the conduction stability limit `1 / max_i D_i` used as the thermal step
@@ -39,6 +41,9 @@ pub struct HeatTotals {
     pub ground: f64,
     /// From fixed-temperature particles into the others.
     pub sources: f64,
+    /// From radiation: absorbed sunlight plus net longwave exchange.
+    #[serde(default)]
+    pub radiation: f64,
 }
 
 /// Parameters of the thermal stage, resolved from a scene.
@@ -57,6 +62,8 @@ pub struct HeatParams {
     pub ground: Option<(f64, f64, Option<f64>)>,
     pub freezing: bool,
     pub preset: Preset,
+    /// Sun, sky and the walls that shade; `None` without `[sun]` and `[sky]`.
+    pub radiation: Option<RadiationParams>,
 }
 
 impl HeatParams {
@@ -76,6 +83,31 @@ impl HeatParams {
                 .map(|g| (g.height, g.temperature, g.heat_transfer_coefficient)),
             freezing: s.freezing,
             preset: s.preset,
+            radiation: (scene.file.sun.is_some() || scene.file.sky.is_some()).then(|| {
+                let t_air = scene.file.air.temperature;
+                RadiationParams {
+                    sun: scene.file.sun.as_ref().map(|u| {
+                        radiation::Sun::new(
+                            u.elevation,
+                            u.azimuth,
+                            u.irradiance,
+                            u.diffuse_fraction,
+                        )
+                    }),
+                    sky_temperature: scene
+                        .file
+                        .sky
+                        .as_ref()
+                        .and_then(|k| k.temperature)
+                        .unwrap_or_else(|| radiation::swinbank_sky_temperature(t_air)),
+                    container: scene.file.container.as_ref().map(|c| {
+                        (
+                            glam::DVec3::from_array(c.min),
+                            glam::DVec3::from_array(c.max),
+                        )
+                    }),
+                }
+            }),
         }
     }
 }
@@ -105,6 +137,13 @@ pub struct HeatModel {
     conductivity: Vec<f64>,
     h_ground: Vec<f64>,
     areas: ExposedAreas,
+    /// Each particle's surface correction `A_i` of the conduction sum
+    /// ([`diffusion::surface_corrections_into`]), 48 bytes a particle.
+    corrections: Vec<[f64; 6]>,
+    /// True when `corrections` do not describe the current positions.
+    corrections_stale: bool,
+    /// Radiating areas (empty without radiation), 24 bytes a particle.
+    radiation: RadiationGeometry,
     /// Scratch: conduction, air and ground power (W), rates (1/s).
     work: Vec<Powers>,
     /// Stability rates from the latest pass: max conduction rate, its particle; Newton.
@@ -126,6 +165,7 @@ struct Powers {
     conduction: f64,
     air: f64,
     ground: f64,
+    radiation: f64,
     conduction_rate: f64,
     newton_rate: f64,
 }
@@ -151,6 +191,9 @@ impl HeatModel {
             conductivity: Vec::new(),
             h_ground: Vec::new(),
             areas: ExposedAreas::default(),
+            corrections: Vec::new(),
+            corrections_stale: true,
+            radiation: RadiationGeometry::default(),
             work: Vec::new(),
             max_rates: (0.0, 0, 0.0, 0),
             limit_properties: None,
@@ -195,13 +238,16 @@ impl HeatModel {
         self.moved(p, nl);
     }
 
-    /// Drop the per-particle caches (conductivities, ground coefficients, exposed areas and
-    /// the powers' scratch, 72 bytes a particle) while no heat stage will read them (a
+    /// Drop the per-particle caches (conductivities, ground coefficients, exposed areas,
+    /// surface corrections and the powers' scratch, 120 bytes a particle) while no heat stage will read them (a
     /// scene in thermal equilibrium); the next computation of powers rebuilds them.
     pub fn release_caches(&mut self) {
         self.conductivity = Vec::new();
         self.h_ground = Vec::new();
         self.areas = ExposedAreas::default();
+        self.corrections = Vec::new();
+        self.corrections_stale = true;
+        self.radiation = RadiationGeometry::default();
         self.work = Vec::new();
         self.rates_stale = true;
         self.conduction_fresh = false;
@@ -222,6 +268,7 @@ impl HeatModel {
         }
         self.conductivity = conductivity;
         self.h_ground = h_ground;
+        self.corrections_stale = true;
         self.rates_stale = true;
         self.conduction_fresh = false;
     }
@@ -237,6 +284,16 @@ impl HeatModel {
             self.params.spacing,
             self.params.ground.map(|g| g.0),
         );
+        if let Some(r) = &self.params.radiation {
+            radiation::geometry_into(
+                &mut self.radiation,
+                &p.position,
+                self.params.spacing,
+                self.params.ground.map(|g| g.0),
+                r,
+            );
+        }
+        self.corrections_stale = true;
         self.rates_stale = true;
         self.conduction_fresh = false;
     }
@@ -267,6 +324,19 @@ impl HeatModel {
     /// Exposed areas to air and ground of every particle, m^2 (valid after `refresh`).
     pub fn exposed(&self) -> &ExposedAreas {
         &self.areas
+    }
+
+    /// Each particle's surface correction tensor `Q_i` of the conduction sum,
+    /// `[xx, yy, zz, xy, xz, yz]` ([`diffusion::surface_corrections_into`]; the identity
+    /// for a particle with a full neighbourhood). Valid after a heat stage.
+    pub fn surface_corrections(&self) -> &[[f64; 6]] {
+        &self.corrections
+    }
+
+    /// Radiating areas of every particle, m^2 (valid after `refresh`; empty without
+    /// `[sun]` and `[sky]`).
+    pub fn radiating(&self) -> &RadiationGeometry {
+        &self.radiation
     }
 
     /// Largest stable thermal step (mechanical seconds) and what sets it.
@@ -303,8 +373,8 @@ impl HeatModel {
             ThermalLimit {
                 dt: dt_n,
                 cause: format!(
-                    "heat exchange with air/ground (heat_transfer_coefficient) with \
-                     thermal_time_scale = {sf} and particle_spacing = {} m: the step scales as \
+                    "heat exchange with air/ground (heat_transfer_coefficient) and \
+                     longwave radiation with thermal_time_scale = {sf} and particle_spacing = {} m: the step scales as \
                      density * specific_heat * spacing / (thermal_time_scale * h)",
                     self.params.spacing
                 ),
@@ -379,6 +449,16 @@ impl HeatModel {
         if self.areas.air.len() != p.len() {
             self.moved(p, nl);
         }
+        if self.corrections_stale || self.corrections.len() != p.len() {
+            diffusion::surface_corrections_into(
+                &mut self.corrections,
+                p,
+                nl,
+                &self.lap,
+                self.gamma,
+            );
+            self.corrections_stale = false;
+        }
     }
 
     fn set_max_rates(&mut self, p: &Particles, m: (f64, usize, f64, usize)) {
@@ -412,29 +492,93 @@ impl HeatModel {
                     lap: self.lap,
                     gamma: self.gamma,
                 };
-                let (cond, rate) = kernel.power(i, p, nl, &pr, &self.conductivity);
+                let (cond, rate) =
+                    kernel.power(i, p, nl, &pr, &self.conductivity, &self.corrections);
                 (cond, sf * rate)
             }
         };
         let mc = p.mass[i] * pr.specific_heat;
         let ha = pr.heat_transfer_coefficient * self.areas.air[i];
         let hg = self.h_ground[i] * self.areas.ground[i];
-        let newton_rate = (ha + hg) / mc;
         let curve = self.curve(p.phase[i], p.snow_content[i] as f64);
-        // Exact relaxation factor on sensible branches; explicit on the plateau.
-        let x = sf * dt * newton_rate;
-        let phi = if x > 1e-12 && !on_plateau(&curve, p.phase[i], p.enthalpy[i]) {
-            -(-x).exp_m1() / x
-        } else {
-            1.0
-        };
+        let plateau = on_plateau(&curve, p.phase[i], p.enthalpy[i]);
         let t = p.temperature[i];
+        // Exact relaxation factor on sensible branches; explicit on the plateau.
+        let relax = |rate: f64| {
+            let x = sf * dt * rate;
+            if x > 1e-12 && !plateau {
+                -(-x).exp_m1() / x
+            } else {
+                1.0
+            }
+        };
+        let Some(rad) = &self.params.radiation else {
+            let newton_rate = (ha + hg) / mc;
+            let phi = relax(newton_rate);
+            return Powers {
+                conduction: cond,
+                air: ha * (t_air - t) * phi,
+                ground: hg * (t_ground - t) * phi,
+                radiation: 0.0,
+                conduction_rate,
+                newton_rate: sf * newton_rate,
+            };
+        };
+        // Radiation (see [`radiation`]): absorbed sunlight, explicit, and longwave
+        // exchange with the environment at `T_env`, `eps sigma A (T_env^4 - T^4) =
+        // h_r A (T_env - T)` with `h_r = eps sigma (T_env^2 + T^2)(T_env + T)`, relaxed
+        // with the Newton terms. `h_r` is taken at the step's midpoint temperature
+        // predicted from its start (second order in the step).
+        let g = &self.radiation;
+        let (a_faces, a_sky) = (g.faces[i], g.sky[i]);
+        let shortwave = rad.sun.map_or(0.0, |s| {
+            (1.0 - pr.albedo) * (s.direct * g.sun[i] + s.diffuse * a_sky)
+        });
+        let (t_env, hr_area) = if a_faces > 0.0 && pr.emissivity > 0.0 {
+            let sky4 = rad.sky_temperature.powi(4);
+            let air4 = t_air.powi(4);
+            // A sky at the air's temperature leaves the environment exactly at it.
+            let t_env = if rad.sky_temperature == t_air {
+                t_air
+            } else {
+                ((a_sky * sky4 + (a_faces - a_sky) * air4) / a_faces)
+                    .sqrt()
+                    .sqrt()
+            };
+            let hr = |tt: f64| {
+                pr.emissivity * STEFAN_BOLTZMANN * (t_env * t_env + tt * tt) * (t_env + tt)
+            };
+            let hr0 = hr(t) * a_faces;
+            let hr_area = if plateau || dt <= 0.0 {
+                hr0
+            } else {
+                let phi0 = relax((ha + hg + hr0) / mc);
+                let gain =
+                    (ha * (t_air - t) + hg * (t_ground - t) + hr0 * (t_env - t)) * phi0 + shortwave;
+                let t_mid = (t + 0.5 * sf * dt * gain / mc).max(0.5 * t);
+                hr(t_mid) * a_faces
+            };
+            (t_env, hr_area)
+        } else {
+            (t, 0.0)
+        };
+        let phi = relax((ha + hg + hr_area) / mc);
+        // The stability rate takes `h_r` at a fixed temperature, the warmest of the
+        // surroundings and the melting point, so that the thermal step depends on the
+        // positions and materials alone (as without radiation).
+        let t_ref = rad
+            .sky_temperature
+            .max(t_air)
+            .max(self.materials.melting_point)
+            .max(self.params.ground.map_or(0.0, |g| g.1));
+        let hr_ref = 4.0 * pr.emissivity * STEFAN_BOLTZMANN * t_ref.powi(3) * a_faces;
         Powers {
             conduction: cond,
             air: ha * (t_air - t) * phi,
             ground: hg * (t_ground - t) * phi,
+            radiation: shortwave + hr_area * (t_env - t) * phi,
             conduction_rate,
-            newton_rate: sf * newton_rate,
+            newton_rate: sf * (ha + hg + hr_ref) / mc,
         }
     }
 
@@ -446,16 +590,17 @@ impl HeatModel {
         let work = &self.work;
         let held = &p.flags;
         let fixed = |i: usize| held[i] & flags::FIXED_TEMPERATURE != 0;
-        let [air, ground, sources] = deterministic_sums(work.len(), |i| {
+        let [air, ground, sources, radiation] = deterministic_sums(work.len(), |i| {
             if fixed(i) {
-                [0.0, 0.0, -work[i].conduction]
+                [0.0, 0.0, -work[i].conduction, 0.0]
             } else {
-                [work[i].air, work[i].ground, 0.0]
+                [work[i].air, work[i].ground, 0.0, work[i].radiation]
             }
         });
         self.totals.air += sdt * air;
         self.totals.ground += sdt * ground;
         self.totals.sources += sdt * sources;
+        self.totals.radiation += sdt * radiation;
 
         let this = &*self;
         let changes: Vec<(usize, Phase)> = p
@@ -469,7 +614,7 @@ impl HeatModel {
                     return None;
                 }
                 let w = &work[i];
-                *e += sdt * (w.conduction + w.air + w.ground) / p.mass[i];
+                *e += sdt * (w.conduction + w.air + w.ground + w.radiation) / p.mass[i];
                 let phase = p.phase[i];
                 let curve = this.curve(phase, p.snow_content[i] as f64);
                 let next = curve.phase_after(phase, *e);
@@ -499,7 +644,8 @@ impl HeatModel {
 
     /// True when the particles are in thermal equilibrium with their surroundings: every
     /// particle (those held at a fixed temperature too) at exactly the air's temperature,
-    /// and the ground, if any, at it as well. Then every power of [`HeatModel::substep`] is
+    /// the ground, if any, at it as well, no sunlight and a sky (with radiation) at the
+    /// air's temperature. Then every power of [`HeatModel::substep`] is
     /// exactly zero (conduction's `T_j - T_i`, the air's `T_air - T_i` and the ground's
     /// `T_ground - T_i` all vanish), no enthalpy changes, and a sub-step would change
     /// nothing: the stage can be skipped with the same result. A scene of water at the
@@ -507,6 +653,12 @@ impl HeatModel {
     pub fn in_equilibrium(&self, p: &Particles) -> bool {
         let t = self.params.air_temperature;
         if self.params.ground.is_some_and(|g| g.1 != t) {
+            return false;
+        }
+        // Sunlight heats; a sky colder or warmer than the air exchanges longwave.
+        if let Some(r) = &self.params.radiation
+            && (r.sky_temperature != t || r.sun.is_some_and(|s| s.direct + s.diffuse > 0.0))
+        {
             return false;
         }
         // Serial: a scene out of equilibrium answers at its first particle, and a scan of

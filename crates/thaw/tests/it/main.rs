@@ -11,6 +11,7 @@ mod geometry;
 mod instability;
 mod neighbors;
 mod output;
+mod radiation;
 mod render;
 mod scenes;
 mod surface;

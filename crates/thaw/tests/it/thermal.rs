@@ -417,7 +417,10 @@ temperature = 350.0
 
 /// One-phase Stefan problem (SPEC §3a.6): ice at the melting point heated from one end by
 /// a wall held at +10 °C; the front follows `s = 2 lambda sqrt(alpha_l t)`,
-/// `lambda = 0.2453`.
+/// `lambda = 0.2453`. Neumann's solution assumes one density for both phases; the
+/// particles melt in place and keep the ice's mass and volume, so the water's density is
+/// set to the ice's (`alpha_l = k_w / (rho_ice c_w)`; with 1000 kg/m^3 the front would run
+/// 4.4 % ahead of the formula).
 #[test]
 fn one_phase_stefan_front_follows_neumann() {
     let d = 0.002;
@@ -456,6 +459,8 @@ temperature = {TM}
 density = 1000.0
 specific_heat = 4186.0
 conductivity = 0.6
+[materials.water]
+density = 917.0  # melting in place, the water keeps the ice's mass and volume
 "#,
         wall = -4.0 * d,
         len = nx * d,
@@ -487,7 +492,7 @@ conductivity = 0.6
         let rel = (depth - front) / front;
         println!("stefan: front {depth:.5} m vs Neumann {front:.5} m ({rel:+.4})");
         assert!(
-            rel.abs() < 0.05,
+            rel.abs() < 0.02,
             "front {depth} m vs Neumann {front} m ({rel:+.3})"
         );
     }
@@ -601,4 +606,160 @@ fn results_do_not_depend_on_thread_count() {
     assert_eq!(a.1.to_bits(), b.1.to_bits());
     assert_eq!(a.2.to_bits(), b.2.to_bits());
     assert_eq!(a.3.to_bits(), b.3.to_bits());
+}
+
+/// Ice at the melting point in a bar `across` particles square and `len` long along +x,
+/// heated at `x = 0` by a wall of four layers held at +10 °C (rigid, with water's
+/// properties, as in [`one_phase_stefan_front_follows_neumann`]): heat only.
+fn stefan_bar(across: usize, len: usize) -> Simulation {
+    let d = 0.002;
+    let sf = 1000.0;
+    let w = across as f64 * d;
+    sim(&format!(
+        r#"format = 1
+[fluid]
+flow = false  # heat only: the water stays where it is
+[simulation]
+gravity = [0.0, 0.0, 0.0]  # heat only: the particles stay where they are
+particle_spacing = {d}
+duration = 1.0
+thermal_time_scale = {sf}
+max_time_step = 0.01
+[air]
+temperature = 293.15
+heat_transfer_coefficient = 0.0
+[[object]]
+name = "wall"
+shape = "box"
+min = [{wall}, 0.0, 0.0]
+max = [0.0, {w}, {w}]
+material = "rigid"
+temperature = 283.15
+fixed = true
+fixed_temperature = true
+[[object]]
+name = "ice"
+shape = "box"
+min = [0.0, 0.0, 0.0]
+max = [{len}, {w}, {w}]
+material = "ice"
+temperature = {TM}
+[materials.rigid]
+density = 1000.0
+specific_heat = 4186.0
+conductivity = 0.6
+[materials.water]
+density = 917.0  # melting in place, the water keeps the ice's mass and volume
+"#,
+        wall = -4.0 * d,
+        len = len as f64 * d,
+    ))
+}
+
+/// Transient conduction in thin insulated bars (4 to 8 particles across, 20 long), counted
+/// over every particle, edges and ends included: the slowest Fourier mode of the bar,
+/// `T = T0 + a cos(pi x / L)`, decays as `a exp(-alpha pi^2 t / L^2)` (Carslaw & Jaeger
+/// 1959, §3.3, the insulated slab). The amplitude is the projection of every particle's
+/// temperature on the mode; it stays within 2 % of the analytic one down to a quarter.
+#[test]
+fn thin_bar_conduction_decays_as_fourier_mode() {
+    let d = 0.002;
+    let len = 20.0 * d;
+    let sf = 1000.0;
+    for across in [4usize, 6, 8] {
+        let w = across as f64 * d;
+        let mut s = sim(&format!(
+            r#"format = 1
+[simulation]
+gravity = [0.0, 0.0, 0.0]  # heat only: the particles stay where they are
+particle_spacing = {d}
+duration = 1.0
+thermal_time_scale = {sf}
+max_time_step = 0.01
+[air]
+temperature = 258.15
+heat_transfer_coefficient = 0.0
+[[object]]
+name = "bar"
+shape = "box"
+min = [0.0, 0.0, 0.0]
+max = [{len}, {w}, {w}]
+material = "ice"
+temperature = 258.15
+"#
+        ));
+        let (t0, amp) = (258.15, 5.0);
+        let mode = |x: f64| (std::f64::consts::PI * x / len).cos();
+        let set: Vec<f64> = s
+            .particles
+            .position
+            .iter()
+            .map(|x| t0 + amp * mode(x.x))
+            .collect();
+        set_temperatures(&mut s, &set);
+        let ice = s.scene.materials.ice;
+        let alpha = ice.conductivity / (ice.density * ice.specific_heat);
+        let rate = alpha * (std::f64::consts::PI / len).powi(2);
+        let amplitude = |s: &Simulation| {
+            let p = &s.particles;
+            let (mut num, mut den) = (0.0, 0.0);
+            for i in 0..p.len() {
+                let c = mode(p.position[i].x);
+                num += (p.temperature[i] - t0) * c;
+                den += c * c;
+            }
+            num / den
+        };
+        let a0 = amplitude(&s);
+        for decay in [0.5f64, 0.25] {
+            advance(&mut s, -decay.ln() / rate / sf);
+            let exact = (-rate * s.time * sf).exp();
+            let got = amplitude(&s) / a0;
+            let rel = (got - exact) / exact;
+            println!(
+                "thin bar {across} across: mode at {got:.4} of its amplitude vs {exact:.4} \
+                 ({rel:+.4})"
+            );
+            assert!(
+                rel.abs() < 0.02,
+                "{across} across: mode at {got} vs {exact} ({rel:+.3})"
+            );
+        }
+    }
+}
+
+/// The one-phase Stefan problem of [`one_phase_stefan_front_follows_neumann`] in thin bars
+/// (4 to 8 particles across), the melted depth counted over every column, edges included:
+/// within 2 % of Neumann's `s = 2 lambda sqrt(alpha_l t)`.
+#[test]
+fn thin_bar_stefan_front_follows_neumann() {
+    for across in [4usize, 6, 8] {
+        let mut s = stefan_bar(across, 30);
+        let d = s.scene.file.simulation.particle_spacing;
+        let sf = s.scene.file.simulation.thermal_time_scale;
+        let water = s.scene.materials.water;
+        let alpha_l = water.conductivity / (water.density * water.specific_heat);
+        let lambda = 0.2453;
+        for front in [8.0 * d, 14.0 * d] {
+            let t = (front / (2.0 * lambda)).powi(2) / alpha_l;
+            advance(&mut s, t / sf);
+            let melted: f64 = (0..s.particles.len())
+                .filter(|&i| s.particles.position[i].x > 0.0)
+                .map(|i| match s.particles.phase[i] {
+                    Phase::Water => 1.0,
+                    _ => s.particles.beta[i],
+                })
+                .sum();
+            let depth = d * melted / (across * across) as f64;
+            let rel = (depth - front) / front;
+            println!(
+                "thin Stefan {across} across: front {depth:.5} m vs Neumann {front:.5} m \
+                 ({rel:+.4})"
+            );
+            assert!(
+                rel.abs() < 0.02,
+                "{across} across: front {depth} m vs Neumann {front} m ({rel:+.3})"
+            );
+        }
+    }
 }
