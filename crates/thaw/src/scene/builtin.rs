@@ -26,6 +26,11 @@ pub const BUILTIN_SCENES: &[(&str, &str, &str)] = &[
         include_str!("../../scenes/snowman.toml"),
     ),
     (
+        "sunny-snowman",
+        "the snowman of old snow in spring sunshine 40° high: its sunny side melts first",
+        include_str!("../../scenes/sunny-snowman.toml"),
+    ),
+    (
         "dumbbell",
         "two ice blocks joined by a thin neck on 25 °C ground: the neck melts, the top falls",
         include_str!("../../scenes/dumbbell.toml"),

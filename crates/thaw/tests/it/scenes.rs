@@ -72,6 +72,7 @@ fn every_builtin_scene_is_tested_here() {
         "ice-cube",
         "hot-plate",
         "snowman",
+        "sunny-snowman",
         "dumbbell",
         "dam-break",
         "ice-in-water",
@@ -98,6 +99,11 @@ fn hot_plate_runs_to_its_end() {
 #[test]
 fn snowman_runs_to_its_end() {
     check("snowman", false);
+}
+
+#[test]
+fn sunny_snowman_runs_to_its_end() {
+    check("sunny-snowman", false);
 }
 
 #[test]
