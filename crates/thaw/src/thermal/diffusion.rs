@@ -130,9 +130,9 @@ pub fn surface_corrections_into(
             // Tikhonov towards the identity: directions without neighbours keep it.
             let e = SURFACE_REGULARISATION;
             let mut b = IDENTITY;
-            for k in 0..6 {
-                g[k][k] += e;
-                b[k] += e * IDENTITY[k];
+            for (k, (row, bk)) in g.iter_mut().zip(b.iter_mut()).enumerate() {
+                row[k] += e;
+                *bk += e * IDENTITY[k];
             }
             solve6(g, b).unwrap_or(IDENTITY)
         };
@@ -143,10 +143,11 @@ pub fn surface_corrections_into(
 const MULTIPLICITY: [f64; 6] = [1.0, 1.0, 1.0, 2.0, 2.0, 2.0];
 
 /// Solve `a x = b` by Gaussian elimination with partial pivoting; `None` if singular.
+#[allow(clippy::needless_range_loop)] // rows and columns of two arrays at once
 fn solve6(mut a: [[f64; 6]; 6], mut b: [f64; 6]) -> Option<[f64; 6]> {
     for col in 0..6 {
         let pivot = (col..6).max_by(|&r, &s| a[r][col].abs().total_cmp(&a[s][col].abs()))?;
-        if !(a[pivot][col].abs() > 1e-300) {
+        if a[pivot][col].is_nan() || a[pivot][col].abs() <= 1e-300 {
             return None;
         }
         a.swap(col, pivot);

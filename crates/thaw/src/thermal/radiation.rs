@@ -123,12 +123,12 @@ impl Grid {
     #[inline]
     fn index(&self, k: [i64; 3]) -> Option<usize> {
         let mut idx = 0i64;
-        for a in 0..3 {
-            let r = k[a] - self.lo[a];
-            if r < 0 || r >= self.dims[a] {
+        for ((&k, &lo), &n) in k.iter().zip(&self.lo).zip(&self.dims) {
+            let r = k - lo;
+            if r < 0 || r >= n {
                 return None;
             }
-            idx = idx * self.dims[a] + r;
+            idx = idx * n + r;
         }
         Some(idx as usize)
     }

@@ -12,7 +12,7 @@ use thaw::kernels::{CubicSpline, ViscosityLaplacian};
 use thaw::neighbors::{NeighborList, brute_force_neighbors};
 use thaw::particles::flags;
 use thaw::scene::parse_scene_str;
-use thaw::thermal::diffusion::pair_conductivity;
+use thaw::thermal::diffusion::{pair_conductivity, surface_corrections_into};
 use thaw::thermal::exchange::exposed_areas;
 use thaw::{SetupOptions, Simulation};
 
@@ -373,7 +373,8 @@ fn densities_equal_the_sum_over_all_pairs_at_the_start_of_the_frames_last_step()
 }
 
 /// Ice in a tank of warm water, no exchange with the air: the enthalpy change of a heat
-/// sub-step is the conduction power of the conservative formula over all pairs.
+/// sub-step is the conduction power of the conservative formula, with its surface
+/// correction, over all pairs.
 #[test]
 fn heat_powers_equal_the_formula_over_all_pairs() {
     let mut s = sim(r#"format = 1
@@ -423,6 +424,29 @@ temperature = 260.0
         })
         .collect();
     let h2 = support * support;
+    // The surface corrections `Q_i` from the exact list, and the pair weight
+    // `c_ij = e . (Q_i + Q_j) e / 2` clamped to [0, 10] (1 between full neighbourhoods).
+    let exact = NeighborList::build(&p.position, support);
+    let mut q_exact = Vec::new();
+    surface_corrections_into(&mut q_exact, &p, &exact, &lap, gamma);
+    let identity = [1.0, 1.0, 1.0, 0.0, 0.0, 0.0];
+    assert!(
+        q_exact.iter().any(|q| *q != identity),
+        "no surface particle"
+    );
+    let c = |i: usize, j: usize| {
+        let (a, b) = (&q_exact[i], &q_exact[j]);
+        if *a == identity && *b == identity {
+            return 1.0;
+        }
+        let r = p.position[j] - p.position[i];
+        let s: Vec<f64> = a.iter().zip(b).map(|(x, y)| x + y).collect();
+        let q = s[0] * r.x * r.x
+            + s[1] * r.y * r.y
+            + s[2] * r.z * r.z
+            + 2.0 * (s[3] * r.x * r.y + s[4] * r.x * r.z + s[5] * r.y * r.z);
+        (0.5 * q / r.length_squared()).clamp(0.0, 10.0)
+    };
     let power: Vec<f64> = (0..n)
         .map(|i| {
             let mut sum = 0.0;
@@ -434,6 +458,7 @@ temperature = 260.0
                         * pair_conductivity(k[i], k[j])
                         * gamma
                         * lap.lap(r2.sqrt())
+                        * c(i, j)
                         * (p.temperature[j] - p.temperature[i]);
                 }
             }
@@ -441,7 +466,6 @@ temperature = 260.0
         })
         .collect();
     // Exposed areas against the exact list.
-    let exact = NeighborList::build(&p.position, support);
     let areas = exposed_areas(&p.position, &exact, d, None);
     assert_eq!(s.heat.exposed().air, areas.air);
 
@@ -449,6 +473,14 @@ temperature = 260.0
     let mut q = p.clone();
     let nl = s.heat_neighbors().clone();
     s.heat.update_rates(&q, &nl);
+    // The model's corrections, from its own list, are those of the exact list.
+    let model = s.heat.surface_corrections();
+    assert_eq!(model.len(), n);
+    for (a, b) in model.iter().zip(&q_exact) {
+        for (x, y) in a.iter().zip(b) {
+            assert!((x - y).abs() <= 1e-9 * y.abs().max(1.0), "{a:?} vs {b:?}");
+        }
+    }
     s.heat.substep(&mut q, &nl, dt);
     let sdt = s.heat.params.thermal_time_scale * dt;
     let scale = power.iter().map(|x| x.abs()).fold(0.0, f64::max);
