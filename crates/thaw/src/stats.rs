@@ -33,6 +33,7 @@ pub const STATS_COLUMNS: &[&str] = &[
     "lost_mass",
     "lost_energy",
     "heat_container",
+    "heat_radiation",
 ];
 
 /// One row of `stats.csv`.
@@ -83,10 +84,13 @@ pub struct FrameStats {
     /// Their mass, kg.
     pub lost_mass: f64,
     /// The thermal energy `sum m e` they carried out (as in `energy`), J: `energy +
-    /// lost_energy` changes only by the heat from air, ground, container and sources.
+    /// lost_energy` changes only by the heat from air, ground, container, sources and
+    /// radiation.
     pub lost_energy: f64,
     /// Cumulative heat from the container's walls and floor, J (zero for adiabatic walls).
     pub heat_container: f64,
+    /// Cumulative heat from radiation (absorbed sunlight plus net longwave), J.
+    pub heat_radiation: f64,
 }
 
 impl FrameStats {
@@ -147,6 +151,7 @@ impl FrameStats {
             lost_mass: sim.retired.mass,
             lost_energy: sim.retired.energy,
             heat_container: sim.heat.totals.container,
+            heat_radiation: sim.heat.totals.radiation,
         }
     }
 
@@ -181,6 +186,7 @@ impl FrameStats {
             f(self.lost_mass),
             f(self.lost_energy),
             f(self.heat_container),
+            f(self.heat_radiation),
         ]
     }
 }

@@ -72,6 +72,7 @@ fn every_builtin_scene_is_tested_here() {
         "ice-cube",
         "hot-plate",
         "snowman",
+        "sunny-snowman",
         "dumbbell",
         "dam-break",
         "ice-in-water",
@@ -147,6 +148,11 @@ fn pond_freezes_over_to_its_end() {
         top_ice > top_water,
         "ice tops at {top_ice} m, water at {top_water} m"
     );
+}
+
+#[test]
+fn sunny_snowman_runs_to_its_end() {
+    check("sunny-snowman", false);
 }
 
 #[test]
