@@ -62,7 +62,7 @@ fn neumann_lambda(stefan: f64) -> f64 {
 
 /// One-phase Stefan freezing (issue 28): water at the melting point on a plate held at
 /// -10 °C, gravity and flow on, in an adiabatic container. The frozen depth over the
-/// central columns trails Neumann's `2 lambda sqrt(alpha t)` by 12.4 % at 8 d and 8.5 % at
+/// central columns trails Neumann's `2 lambda sqrt(alpha t)` by 11.4 % at 8 d and 6.6 % at
 /// 14 d (bounds 15 % and 10 %; the issue asks 5 %: the enthalpy front, held at the melting
 /// point at its particle's centre, and the plate's half cell cost about 1.3 d of ice's
 /// resistance), and the ice stays put: it freezes onto the plate's body, which is fixed,
@@ -165,9 +165,9 @@ conductivity = 2.22
 /// Lake ice (issue 28): a pond at the melting point in an adiabatic container under air
 /// 20 K colder grows one sheet from its surface down, frozen onto the walls (one fixed
 /// body), whose thickness follows the quasi-steady `s^2/(2 k) + s/h = dT t/(rho L)` within
-/// 10 % at 1.5 d and 2.5 d (measured +2.5 % and +3.2 %; its disordered top exposes 1.05 of
+/// 10 % at 1.5 d and 2.5 d (measured +3.1 % and +4.6 %; its disordered top exposes 1.03 of
 /// its area to the air); once the water has settled from its lattice nothing moves faster
-/// than 0.1 m/s (measured 0.058 m/s as the first layer freezes, where the same pond
+/// than 0.1 m/s (measured 0.063 m/s as the first layer freezes, where the same pond
 /// without freezing stays under 0.026 m/s; the issue asks 0.05); the energy ledger closes
 /// and the frozen mass is the ice's.
 #[test]
