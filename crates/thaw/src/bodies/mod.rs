@@ -477,8 +477,9 @@ impl Bodies {
         }
         let d = self.params.spacing;
         let x = p.position[i];
-        let tol = crate::thermal::exchange::GROUND_CONTACT_TOLERANCE * d;
-        self.params.ground.is_some_and(|g| x.y - 0.5 * d <= g + tol)
+        self.params
+            .ground
+            .is_some_and(|g| crate::thermal::exchange::on_ground(x, d, g))
             || self
                 .params
                 .container

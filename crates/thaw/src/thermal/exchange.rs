@@ -100,14 +100,26 @@ fn face_cover(rows: impl Iterator<Item = DVec3>, rc2: f64, rp2: f64, cos: f64) -
         .sum()
 }
 
+/// True when a particle at `p` (spacing `spacing`, m) has its lower face on the ground
+/// plane at height `g`: within [`GROUND_CONTACT_TOLERANCE`] spacings of it.
+#[inline]
+pub fn on_ground(p: DVec3, spacing: f64, g: f64) -> bool {
+    p.y - 0.5 * spacing <= g + GROUND_CONTACT_TOLERANCE * spacing
+}
+
+/// True when `p` lies over the container's floor (within its footprint, not below it).
+#[inline]
+fn over_floor(p: DVec3, lo: DVec3, hi: DVec3) -> bool {
+    p.x >= lo.x && p.x <= hi.x && p.z >= lo.z && p.z <= hi.z && p.y >= lo.y
+}
+
 /// Faces of a particle at `p` that lie on the container's floor and walls (0 to 5): within
 /// [`GROUND_CONTACT_TOLERANCE`] spacings of an inner plane, inside the box and below its
 /// rim.
 pub fn container_faces(p: DVec3, spacing: f64, lo: DVec3, hi: DVec3) -> usize {
     let h = 0.5 * spacing;
     let tol = GROUND_CONTACT_TOLERANCE * spacing;
-    let inside = p.x >= lo.x && p.x <= hi.x && p.z >= lo.z && p.z <= hi.z && p.y >= lo.y;
-    if !inside || p.y > hi.y {
+    if !over_floor(p, lo, hi) || p.y > hi.y {
         return 0;
     }
     let touches = [
@@ -160,13 +172,10 @@ pub fn exposed_areas_into(
                 .container
                 .map_or(0, |(lo, hi)| container_faces(p, spacing, lo, hi));
             // The container's floor covers the ground beneath it.
-            let on_floor = around.container.is_some_and(|(lo, hi)| {
-                p.x >= lo.x && p.x <= hi.x && p.z >= lo.z && p.z <= hi.z && p.y >= lo.y
-            });
-            let on_ground = !on_floor
-                && around
-                    .ground
-                    .is_some_and(|g| p.y - 0.5 * spacing <= g + GROUND_CONTACT_TOLERANCE * spacing);
+            let on_floor = around
+                .container
+                .is_some_and(|(lo, hi)| over_floor(p, lo, hi));
+            let on_ground = !on_floor && around.ground.is_some_and(|g| on_ground(p, spacing, g));
             let covered = n + f64::from(u8::from(on_ground)) + walls as f64;
             *air = (6.0 - covered).max(0.0) * face;
             *gr = if on_ground { face } else { 0.0 };

@@ -35,7 +35,7 @@
 use glam::DVec3;
 use rayon::prelude::*;
 
-use super::exchange::GROUND_CONTACT_TOLERANCE;
+use super::exchange::on_ground;
 
 /// Stefan–Boltzmann constant, W/(m^2 K^4) (CODATA 2018, exact in the SI).
 pub const STEFAN_BOLTZMANN: f64 = 5.670_374_419e-8;
@@ -281,8 +281,7 @@ pub fn geometry_into(
         .for_each(|(i, ((af, asky), asun))| {
             let x = positions[i];
             let k = cell(x, d);
-            let on_ground =
-                ground.is_some_and(|g| x.y - 0.5 * d <= g + GROUND_CONTACT_TOLERANCE * d);
+            let on_ground = ground.is_some_and(|g| on_ground(x, d, g));
             let (mut f, mut sky, mut lit) = (0.0, 0.0, 0.0);
             for nf in FACES {
                 if grid.occupied([k[0] + nf[0], k[1] + nf[1], k[2] + nf[2]])
