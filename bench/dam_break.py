@@ -67,6 +67,8 @@ def thaw_scene(edge, duration, surface_tension):
         max_iterations = 100
         viscosity = {VISCOSITY!r}
         surface_tension = {surface_tension!r}
+        # SPlisHSPlasH has no contact-line pinning: the same physics.
+        contact_line_pinning = 0.0
 
         [container]
         min = [0.0, 0.0, 0.0]

@@ -1102,6 +1102,13 @@ impl Simulation {
                 .bodies
                 .update_membership(&mut self.particles, &self.neighbors);
             self.positions_changed |= m.joined > 0;
+            if m.drained > 0 {
+                // Meltwater moved out from under its body: the water's lists are rebuilt
+                // before it moves.
+                self.verlet.reference.clear();
+                self.positions_changed = true;
+                self.update_neighbors();
+            }
             self.stage_times.add(Stage::Bodies, t0);
         }
 

@@ -62,6 +62,27 @@ pub const WAKE_FRACTION: f64 = 0.1;
 /// force applied in the previous step).
 pub const WATER_RELAXATION: f64 = 0.5;
 
+/// Reach, in spacings, below a melted particle within which the ground, the container's
+/// floor or another body makes it part of a film under its body that must drain
+/// ([`Bodies::drain`]): two layers melted in one step leave their upper one this far above
+/// the support.
+pub const LOAD_REACH: f64 = 2.5;
+
+/// Least distance, in spacings, from water of the roomiest place a drained particle takes
+/// when the walk finds none with [`WATER_CLEARANCE`] ([`Bodies::drain`]).
+pub const FALLBACK_CLEARANCE: f64 = 0.6;
+
+/// Most a drained particle of meltwater rises, in spacings ([`Bodies::drain`]): from a
+/// sunk bottom layer over a puddle one particle deep.
+pub const DRAIN_RISE: f64 = 2.5;
+
+/// Least distance, in spacings, from a solid particle of a place that drained meltwater
+/// takes ([`Bodies::drain`]).
+pub const SOLID_CLEARANCE: f64 = 0.9;
+/// Least distance, in spacings, from a water particle of a place that drained meltwater
+/// takes ([`Bodies::drain`]): water a spacing apart is at its rest density.
+pub const WATER_CLEARANCE: f64 = 0.9;
+
 /// Passes of the positional correction between bodies per step.
 pub const POSITION_PASSES: usize = 4;
 
@@ -269,6 +290,9 @@ pub struct Membership {
     pub created: usize,
     /// Bodies removed (fully melted).
     pub removed: usize,
+    /// Melted particles moved out from under their body ([`Bodies::drain`]): their
+    /// neighbour lists must be rebuilt before the water moves.
+    pub drained: usize,
 }
 
 /// What the bodies stage did in a step.
@@ -294,6 +318,25 @@ pub struct Bodies {
 
 fn cell_center(c: [i32; 3], d: f64) -> DVec3 {
     (DVec3::new(c[0] as f64, c[1] as f64, c[2] as f64) + 0.5) * d
+}
+
+/// Contact radius of solid particle `i` against the ground and the container at spacing
+/// `d`, m: half a spacing, less the spacing times its melted fraction. A melting particle
+/// carries its body's load in proportion to what is left of it: a body resting on its
+/// melting layer sinks by that layer's melted fraction of a spacing (its particles into
+/// the ground, `-d / 2` when melted through), and comes to rest on the next layer just as
+/// the last one melts, where the one-spacing lattice would drop it a spacing onto its own
+/// meltwater (and squeeze that out as jets). The meltwater leaves through the hand-over
+/// ([`Bodies::drain`]). Between particles of two bodies the contact distance stays one
+/// spacing: a shrinking particle would slip between the other body's particles (through
+/// a lattice face it needs less than `d / sqrt 2`), and one sunk into another body would
+/// conduct heat across an ever shorter distance (the ground's exchange through a face
+/// does not depend on it). A body resting on another drops by its melted layer once that
+/// has drained.
+#[inline]
+fn contact_radius(p: &Particles, i: usize, d: f64) -> f64 {
+    let beta = if p.phase[i].melts() { p.beta[i] } else { 0.0 };
+    (0.5 - beta) * d
 }
 
 fn cell_of(x: DVec3, d: f64) -> [i32; 3] {
@@ -608,12 +651,16 @@ impl Bodies {
         let nb = self.state.bodies.len();
         let mut dirty: Vec<bool> = Vec::new();
         let mut frozen = Vec::new();
+        let mut loaded = Vec::new();
         for i in 0..p.len() {
             let b = p.body[i];
             let solid = p.phase[i] != Phase::Water;
             if b >= 0 && !solid {
                 if dirty.is_empty() {
                     dirty = vec![false; nb];
+                }
+                if self.carries_load(p, nl, i) {
+                    loaded.push((b as usize, i));
                 }
                 let body = &self.state.bodies[b as usize];
                 // Melting hand-over: the water leaves with the body's velocity there.
@@ -640,6 +687,10 @@ impl Bodies {
         }
         dirty.resize(nb, false);
         self.index_members(p);
+        if !loaded.is_empty() {
+            loaded.sort_unstable_by_key(|&(b, i)| (b, p.id[i]));
+            report.drained = self.drain(p, nl, &loaded);
+        }
         if !frozen.is_empty() {
             self.freeze(p, nl, &frozen, &mut dirty, &mut report);
             self.index_members(p);
@@ -706,6 +757,189 @@ impl Bodies {
             }
         }
         report
+    }
+
+    /// Whether solid particle `i` of a body that can move rests, through what is left of
+    /// it, on the ground, the container's floor or another body: its centre within
+    /// [`LOAD_REACH`] spacings of the plane (or below it as it sinks while melting,
+    /// [`contact_radius`]), or of a particle of another body not above it.
+    fn carries_load(&self, p: &Particles, nl: &NeighborList, i: usize) -> bool {
+        let Ok(b) = usize::try_from(p.body[i]) else {
+            return false;
+        };
+        if self.state.bodies[b].fixed {
+            return false;
+        }
+        let d = self.params.spacing;
+        let x = p.position[i];
+        let reach = LOAD_REACH * d;
+        if self
+            .planes
+            .iter()
+            .any(|pl| pl.normal.y > 0.5 && pl.gap(x, d).is_some_and(|g| g < reach - 0.5 * d))
+        {
+            return true;
+        }
+        let mut below = false;
+        nl.grid().for_each_candidate(x, |j| {
+            let j = j as usize;
+            if j < p.len()
+                && p.body[j] >= 0
+                && p.body[j] != p.body[i]
+                && x.y - p.position[j].y >= -0.3 * d
+                && p.position[j].distance_squared(x) < reach * reach
+            {
+                below = true;
+            }
+        });
+        below
+    }
+
+    /// Drain the meltwater of particles that melted under their body's load (`loaded`:
+    /// body and particle, already out of the body, with ice of the body above them): each
+    /// goes to the nearest place outside the body, the first lattice cell of the body's
+    /// frame, in a breadth-first walk over the body's cells, the cells under it and the
+    /// water around it, that is not below a plane, at most [`DRAIN_RISE`] spacings above
+    /// where it melted, and at least [`SOLID_CLEARANCE`] from every solid and
+    /// [`WATER_CLEARANCE`] from every water particle (one placed closer would raise its
+    /// neighbours' densities at once, and the pressure solve fling them); failing that
+    /// (the walk is bounded), the roomiest outside place it saw, at least
+    /// [`FALLBACK_CLEARANCE`] from water; it keeps its place if there is none. The film of meltwater under real ice is microns thick and
+    /// drains to the rim as it forms; at a spacing `d` a melted layer would be a film one
+    /// spacing thick under the body, which the body's weight squeezes out as jets. Returns
+    /// how many moved.
+    fn drain(&self, p: &mut Particles, nl: &NeighborList, loaded: &[(usize, usize)]) -> usize {
+        use std::collections::VecDeque;
+        let d = self.params.spacing;
+        let mut moved = 0;
+        let mut taken: Vec<DVec3> = Vec::new();
+        let mut k = 0;
+        while k < loaded.len() {
+            let b = loaded[k].0;
+            let end = k + loaded[k..].iter().take_while(|(c, _)| *c == b).count();
+            let body = &self.state.bodies[b];
+            let rot = body.rotation();
+            let world = |c: [i32; 3]| body.com + rot * (cell_center(c, d) - body.frame_com);
+            // The axis of the body's frame nearest the world's up, and its sign.
+            let up_body = rot.transpose() * DVec3::Y;
+            let up_axis = (0..3)
+                .max_by(|&a, &b| up_body[a].abs().total_cmp(&up_body[b].abs()))
+                .unwrap_or(1);
+            let up_step = if up_body[up_axis] >= 0.0 { 1 } else { -1 };
+            let limit = 4 * self.of(b).len() + 1024;
+            let mut cells: std::collections::HashSet<[i32; 3]> = self
+                .of(b)
+                .iter()
+                .map(|&j| cell_of(self.state.local[p.id[j] as usize], d))
+                .collect();
+            let solid = cells.clone();
+            for &(_, i) in &loaded[k..end] {
+                cells.insert(cell_of(self.state.local[p.id[i] as usize], d));
+            }
+            let height = (2.0 * body.radius / d).ceil() as i32 + 2;
+            // Whether ice of the body lies anywhere above cell `c`.
+            let under = |c: [i32; 3]| {
+                (1..=height).any(|h| {
+                    let mut a = c;
+                    a[up_axis] += h * up_step;
+                    solid.contains(&a)
+                })
+            };
+            for &(_, i) in &loaded[k..end] {
+                let start = cell_of(self.state.local[p.id[i] as usize], d);
+                // Only water under its body (ice left above it) is a film to drain.
+                if !under(start) {
+                    continue;
+                }
+                // The water leaves sideways, rising at most [`DRAIN_RISE`] spacings (over
+                // a puddle): not up through its body, which would give it potential energy.
+                let ceiling = world(start).y + DRAIN_RISE * d;
+                let mut seen = std::collections::HashSet::from([start]);
+                let mut queue = VecDeque::from([start]);
+                let mut found = None;
+                // The roomiest place the walk saw, should it find none with the clearance.
+                let mut best = ((FALLBACK_CLEARANCE * d).powi(2), DVec3::ZERO);
+                'walk: while let Some(c) = queue.pop_front() {
+                    for (ax, s) in [(0, 1), (0, -1), (2, 1), (2, -1), (1, 1), (1, -1)] {
+                        let mut n = c;
+                        n[ax] += s;
+                        if !seen.insert(n) {
+                            continue;
+                        }
+                        let w = world(n);
+                        if cells.contains(&n) {
+                            if w.y <= ceiling {
+                                queue.push_back(n);
+                            }
+                            continue;
+                        }
+                        if seen.len() > limit
+                            || w.y > ceiling
+                            || self
+                                .planes
+                                .iter()
+                                .any(|pl| pl.gap(w, d).is_some_and(|g| g < -0.25 * d))
+                        {
+                            continue;
+                        }
+                        // A cell under the body (ice of it anywhere above: where its
+                        // particles melted before, or a hole in it) is still under its
+                        // load: walked through, not taken.
+                        if under(n) {
+                            queue.push_back(n);
+                            continue;
+                        }
+                        // The nearest water and whether a solid is too close.
+                        let mut water = f64::INFINITY;
+                        let mut solid = false;
+                        nl.grid().for_each_candidate(w, |j| {
+                            let j = j as usize;
+                            if j == i || j >= p.len() {
+                                return;
+                            }
+                            let r2 = p.position[j].distance_squared(w);
+                            if p.phase[j] == Phase::Water && p.body[j] < 0 {
+                                water = water.min(r2);
+                            } else {
+                                solid |= r2 < (SOLID_CLEARANCE * d).powi(2);
+                            }
+                        });
+                        if solid {
+                            continue;
+                        }
+                        // Places taken by this call's earlier particles (the lists do not
+                        // know them yet).
+                        let near_taken = taken
+                            .iter()
+                            .any(|t| t.distance_squared(w) < (WATER_CLEARANCE * d).powi(2));
+                        if !near_taken && water >= (WATER_CLEARANCE * d).powi(2) {
+                            found = Some(w);
+                            break 'walk;
+                        }
+                        if !near_taken && water > best.0 {
+                            best = (water, w);
+                        }
+                        // Taken by water: walked over (a puddle around the body).
+                        queue.push_back(n);
+                    }
+                }
+                if found.is_none() && best.1 != DVec3::ZERO {
+                    found = Some(best.1);
+                }
+                if let Some(w) = found {
+                    taken.push(w);
+                    p.position[i] = w;
+                    p.velocity[i] = if body.sleeping {
+                        DVec3::ZERO
+                    } else {
+                        body.velocity_at(w)
+                    };
+                    moved += 1;
+                }
+            }
+            k = end;
+        }
+        moved
     }
 
     /// Remove the bodies `gone[b]` (their particles have already been removed from `p`)
@@ -1130,10 +1364,14 @@ impl Bodies {
                     for c in &pairs[k..end] {
                         if let Some(pb) = c.particle_b {
                             let dx = p.position[c.particle_a] - p.position[pb];
-                            let pen = d - dx.length();
+                            let (pen, n) = if c.vertical {
+                                (c.reach - dx.y.abs(), c.normal)
+                            } else {
+                                (d - dx.length(), dx.normalize_or(c.normal))
+                            };
                             if pen > depth {
                                 depth = pen;
-                                normal = dx.normalize_or(c.normal);
+                                normal = n;
                             }
                         }
                     }
@@ -1163,7 +1401,7 @@ impl Bodies {
             for plane in &self.planes {
                 let mut depth: f64 = 0.0;
                 for &i in self.of(b) {
-                    if let Some(gap) = plane.gap(p.position[i], d) {
+                    if let Some(gap) = plane.gap(p.position[i], 2.0 * contact_radius(p, i, d)) {
                         depth = depth.max(-gap);
                     }
                 }
@@ -1186,6 +1424,43 @@ impl Bodies {
         }
     }
 
+    /// Contact distance of solid particles `i` and `j` of two bodies, m, and whether it is
+    /// measured along the vertical: a spacing, except where the upper one is melting and
+    /// rests on the other's top face (within 45 degrees of above it, or sunk into it, and
+    /// no particle of the lower one's body above that one): there it is `(1 - beta) d`
+    /// vertically, so a body sinks into what it rests on by its melting layer's melted
+    /// fraction, as on the ground ([`contact_radius`]). Only the top face: a shrinking
+    /// sphere would slip through the other body's lattice.
+    fn pair_reach(&self, p: &Particles, nl: &NeighborList, i: usize, j: usize) -> (f64, bool) {
+        let d = self.params.spacing;
+        let (up, low) = if p.position[i].y >= p.position[j].y {
+            (i, j)
+        } else {
+            (j, i)
+        };
+        let beta = if p.phase[up].melts() { p.beta[up] } else { 0.0 };
+        if beta <= 0.0 {
+            return (d, false);
+        }
+        let r = p.position[up] - p.position[low];
+        let rl = r.length();
+        if rl > 0.3 * d && r.y < std::f64::consts::FRAC_1_SQRT_2 * rl {
+            return (d, false);
+        }
+        let xl = p.position[low];
+        let covered = nl.of(low).iter().any(|&k| {
+            let k = k as usize;
+            p.body[k] == p.body[low]
+                && k != low
+                && p.position[k].y - xl.y > 0.7 * d
+                && p.position[k].distance_squared(xl) < (1.3 * d) * (1.3 * d)
+        });
+        if covered {
+            return (d, false);
+        }
+        ((1.0 - beta) * d, true)
+    }
+
     /// Contacts of the particles of dynamic bodies with the planes and with particles of
     /// other bodies, within [`contacts::CONTACT_MARGIN`] spacings, sorted by group.
     fn detect(&self, p: &Particles, nl: &NeighborList) -> Vec<Contact> {
@@ -1206,7 +1481,8 @@ impl Bodies {
             for (k, plane) in self.planes.iter().enumerate() {
                 for &i in self.of(b) {
                     let x = p.position[i];
-                    if let Some(gap) = plane.gap(x, d)
+                    let r = contact_radius(p, i, d);
+                    if let Some(gap) = plane.gap(x, 2.0 * r)
                         && gap < margin
                     {
                         out.push(Contact::new(
@@ -1214,7 +1490,7 @@ impl Bodies {
                             None,
                             i,
                             None,
-                            x - plane.normal * (0.5 * d),
+                            x - plane.normal * r,
                             plane.normal,
                             gap,
                             mu,
@@ -1293,7 +1569,14 @@ impl Bodies {
                     };
                     let dx = p.position[pa] - p.position[pb];
                     let dist = r2.sqrt();
-                    let normal = if dist > 0.0 { dx / dist } else { DVec3::Y };
+                    let (reach, vertical) = self.pair_reach(p, nl, pa, pb);
+                    let (normal, gap) = if vertical {
+                        (DVec3::Y * dx.y.signum(), dx.y.abs() - reach)
+                    } else if dist > 0.0 {
+                        (dx / dist, dist - d)
+                    } else {
+                        (DVec3::Y, -d)
+                    };
                     let mu = (self.params.friction_of(bodies[a].object)
                         * self.params.friction_of(bodies[b].object))
                     .sqrt();
@@ -1301,18 +1584,20 @@ impl Bodies {
                         .params
                         .restitution_of(bodies[a].object)
                         .max(self.params.restitution_of(bodies[b].object));
-                    out.push(Contact::new(
+                    let mut c = Contact::new(
                         a,
                         Some(b),
                         pa,
                         Some(pb),
                         0.5 * (p.position[pa] + p.position[pb]),
                         normal,
-                        dist - d,
+                        gap,
                         mu,
                         e,
                         (a.min(b), a.max(b)),
-                    ));
+                    );
+                    (c.reach, c.vertical) = (reach, vertical);
+                    out.push(c);
                 }
             }
         }

@@ -134,6 +134,16 @@ impl Default for SimulationSpec {
     }
 }
 
+/// Default contact-line pinning of the ground and container walls, N/m: water's surface
+/// tension 0.072 N/m times `cos theta_R - cos theta_A` of about 0.28, a contact-angle
+/// hysteresis typical of water on everyday floors, tiles, wood and plastics (receding
+/// 40 to 50 degrees, advancing 70 to 80; Furmidge 1962's retention force of a sliding
+/// drop, de Gennes 1985 for the hysteresis of common surfaces). About 0.01 on clean glass,
+/// up to 0.04 on rough paint. It holds a particle-sized bead of meltwater on a level floor
+/// (without it the beads of a melting cube glide for metres); at the spacings of a dam
+/// break (centimetres) its deceleration, `pin / (rho_0 d^2)`, is a few cm/s^2.
+pub const DEFAULT_CONTACT_LINE_PINNING: f64 = 0.02;
+
 /// `[fluid]`: the water, an incompressible SPH fluid solved with DFSPH (Bender & Koschier
 /// 2017); see `docs/model.md` for the equations and `docs/scene-format.md` for each key.
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
@@ -169,8 +179,7 @@ pub struct FluidSpec {
     /// ([`crate::fluid`]'s `CONTACT_LINE_GRADIENT` tells the surface), so its tangential
     /// velocity along the wall loses up to `pin d / m` m/s^2 (Coulomb-like: it never
     /// reverses): beads and thin sheets come to rest on a level floor rather than glide
-    /// away. Default 0 (off); 0..=1. About 0.01 for water on clean glass, 0.02 to 0.04 on
-    /// painted or plastic floors.
+    /// away. Default 0.02 ([`DEFAULT_CONTACT_LINE_PINNING`]); 0 turns it off; 0..=1.
     pub contact_line_pinning: f64,
     /// XSPH velocity smoothing (Monaghan 1989), dimensionless, an artificial viscosity for
     /// stability. Default 0.1; 0..=1.
@@ -208,7 +217,7 @@ impl Default for FluidSpec {
             viscosity: 1.0e-6,
             boundary_viscosity: 1.0e-6,
             wall_friction: 0.005,
-            contact_line_pinning: 0.0,
+            contact_line_pinning: DEFAULT_CONTACT_LINE_PINNING,
             xsph: 0.1,
             surface_tension: 0.05,
             adhesion: 1.0,

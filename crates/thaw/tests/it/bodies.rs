@@ -47,6 +47,14 @@ fn mat_err(a: DMat3, b: DMat3) -> f64 {
     (0..3).map(|k| (a.col(k) - b.col(k)).length()).sum::<f64>() / b.col(0).length()
 }
 
+/// Contact radius of a solid particle against the ground: half a spacing less the spacing
+/// times its melted fraction (a melting particle carries its body's load in proportion to
+/// what is left of it, so a body sinks into its melting layer).
+fn radius(p: &Particles, i: usize, d: f64) -> f64 {
+    let beta = if p.phase[i].melts() { p.beta[i] } else { 0.0 };
+    (0.5 - beta) * d
+}
+
 /// Smallest distance between particles of different bodies, in spacings (brute force).
 fn min_body_gap(p: &Particles, d: f64) -> f64 {
     let mut best = f64::INFINITY;
@@ -60,11 +68,12 @@ fn min_body_gap(p: &Particles, d: f64) -> f64 {
     best
 }
 
-/// Deepest penetration of a solid particle below the ground `y = 0`, in spacings.
+/// Deepest penetration of a solid particle's contact radius below the ground `y = 0`, in
+/// spacings.
 fn ground_penetration(p: &Particles, d: f64) -> f64 {
     (0..p.len())
         .filter(|&i| p.body[i] >= 0)
-        .map(|i| (0.5 * d - p.position[i].y) / d)
+        .map(|i| (radius(p, i, d) - p.position[i].y) / d)
         .fold(0.0, f64::max)
 }
 

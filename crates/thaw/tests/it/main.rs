@@ -10,6 +10,7 @@ mod freezing;
 mod fuzz;
 mod geometry;
 mod instability;
+mod meltwater;
 mod neighbors;
 mod output;
 mod radiation;

@@ -1,0 +1,243 @@
+//! Meltwater that oozes (issue 26): ice resting on its melting layer sinks into it as it
+//! melts and its meltwater drains out from under it, so nothing is squeezed out as jets;
+//! bodies of a few particles melting in warm water and meltwater on the corners of a
+//! coarse cube run to their end.
+
+use std::path::Path;
+use thaw::materials::Phase;
+use thaw::scene::{builtin_scene, parse_scene_str};
+use thaw::{SetupOptions, Simulation};
+
+const G: f64 = 9.81;
+
+/// Frame interval of the checks, s (50 frames a second).
+const FRAME: f64 = 0.02;
+
+/// What [`run_checked`] measured.
+struct Melt {
+    /// Bound on any speed, m/s: `sqrt(2 g H)`, `H` the scene's height at the start.
+    bound: f64,
+    /// Fastest water particle at any frame, m/s, and when, s.
+    max_speed: f64,
+    at: f64,
+    /// Largest ratio of the water's kinetic energy to the potential energy released.
+    ke_ratio: f64,
+    sim: Simulation,
+}
+
+/// Run `sim` to `end` s, checking at every frame the water's fastest particle and its
+/// kinetic energy against the potential energy the whole system has released (over the
+/// particles still there, by id: retired ones, which took theirs with them, are left out),
+/// or a millionth of the scene's `M g H` until that much has been released.
+fn run_checked(mut sim: Simulation, end: f64) -> Melt {
+    let p = &sim.particles;
+    let ys = || p.position.iter().map(|x| x.y);
+    let height = ys().fold(f64::MIN, f64::max) - ys().fold(f64::MAX, f64::min);
+    let mut y0 = vec![0.0; p.len()];
+    for i in 0..p.len() {
+        y0[p.id[i] as usize] = p.position[i].y;
+    }
+    let bound = (2.0 * G * height).sqrt();
+    // Until a millionth of the scene's potential energy `M g H` has been released, the
+    // kinetic energy is held to that.
+    let floor = 1e-6 * p.mass.iter().sum::<f64>() * G * height;
+    let (mut max_speed, mut at, mut ke_ratio) = (0.0, 0.0, 0.0_f64);
+    let frames = (end / FRAME).round() as usize;
+    for k in 1..=frames {
+        let target = k as f64 * FRAME;
+        while target - sim.time > thaw::simulation::SLIVER * target.max(1.0) {
+            let remaining = target - sim.time;
+            if let Err(e) = sim.step(remaining) {
+                panic!("frame {k} (t = {:.4} s): {e}", sim.time);
+            }
+        }
+        sim.time = target;
+        let p = &sim.particles;
+        let (mut ke, mut released) = (0.0, 0.0);
+        for i in 0..p.len() {
+            released += p.mass[i] * G * (y0[p.id[i] as usize] - p.position[i].y);
+            if p.phase[i] == Phase::Water {
+                let v2 = p.velocity[i].length_squared();
+                ke += 0.5 * p.mass[i] * v2;
+                if v2.sqrt() > max_speed {
+                    (max_speed, at) = (v2.sqrt(), target);
+                }
+            }
+        }
+        if ke > 0.0 {
+            ke_ratio = ke_ratio.max(ke / released.max(floor));
+        }
+    }
+    Melt {
+        bound,
+        max_speed,
+        at,
+        ke_ratio,
+        sim,
+    }
+}
+
+/// `ice-cube` without contact-line pinning (the case that threw 3.7 m/s water when a
+/// melted bottom layer let the cube drop a spacing onto its meltwater): over its 10
+/// seconds at 50 frames a second no water particle is faster than free fall from the
+/// cube's top, and the water's kinetic energy never exceeds the potential energy released.
+#[test]
+fn ice_cube_meltwater_never_outruns_free_fall() {
+    let mut scene = builtin_scene("ice-cube").unwrap_or_else(|e| panic!("{e}"));
+    scene.file.fluid.contact_line_pinning = 0.0;
+    let end = scene.file.simulation.duration;
+    let sim = Simulation::new(scene, &SetupOptions::default()).unwrap_or_else(|e| panic!("{e}"));
+    let m = run_checked(sim, end);
+    let melted = m
+        .sim
+        .particles
+        .phase
+        .iter()
+        .filter(|&&ph| ph == Phase::Water)
+        .count();
+    eprintln!(
+        "ice-cube without pinning: fastest water {:.3} m/s at t = {:.2} s (bound {:.3}); \
+         kinetic energy at most {:.3} of the potential energy released; {melted} of {} \
+         particles melted",
+        m.max_speed,
+        m.at,
+        m.bound,
+        m.ke_ratio,
+        m.sim.particles.len()
+    );
+    assert!(melted > 1000, "only {melted} particles melted");
+    assert!(
+        m.max_speed <= m.bound,
+        "water at {:.3} m/s at t = {:.2} s, faster than free fall from the top ({:.3} m/s)",
+        m.max_speed,
+        m.at,
+        m.bound
+    );
+    assert!(
+        m.ke_ratio <= 1.0,
+        "kinetic energy {:.3} of that released",
+        m.ke_ratio
+    );
+}
+
+/// A hundred 2 x 2 x 2-particle ice chips (1 cm at d = 5 mm) dropped into and floating in
+/// 30 °C water melt to their end: every chip melts, nothing is lost, no water is faster
+/// than free fall from the highest chip, and the mass is conserved.
+#[test]
+fn a_hundred_ice_chips_melt_to_their_end_in_warm_water() {
+    let d = 0.005;
+    let mut src = format!(
+        r#"format = 1
+[simulation]
+particle_spacing = {d}
+duration = 3.0
+frame_rate = 50
+thermal_time_scale = 1000.0
+preset = "physical"
+[air]
+temperature = 293.15
+[container]
+min = [0.0, 0.0, 0.0]
+max = [0.12, 0.1, 0.12]
+[[object]]
+name = "water"
+shape = "box"
+min = [0.0, 0.0, 0.0]
+max = [0.12, 0.04, 0.12]
+material = "water"
+temperature = 303.15
+"#
+    );
+    for i in 0..10 {
+        for j in 0..10 {
+            let (x, z) = (0.005 + 0.011 * i as f64, 0.005 + 0.011 * j as f64);
+            let y = if (i + j) % 2 == 0 { 0.03 } else { 0.045 };
+            src += &format!(
+                "[[object]]\nname = \"chip{}\"\nshape = \"box\"\nmin = [{x}, {y}, {z}]\n\
+                 max = [{}, {}, {}]\nmaterial = \"ice\"\ntemperature = 268.15\n",
+                10 * i + j,
+                x + 0.01,
+                y + 0.01,
+                z + 0.01
+            );
+        }
+    }
+    let scene = parse_scene_str(&src, "chips", Path::new(".")).unwrap_or_else(|e| panic!("{e}"));
+    let sim = Simulation::new(scene, &SetupOptions::default()).unwrap_or_else(|e| panic!("{e}"));
+    let mass0: f64 = sim.particles.mass.iter().sum();
+    let ice0 = sim
+        .particles
+        .phase
+        .iter()
+        .filter(|&&ph| ph == Phase::Ice)
+        .count();
+    let bodies0 = sim.bodies.dynamic_count();
+    let m = run_checked(sim, 3.0);
+    let p = &m.sim.particles;
+    let ice = p.phase.iter().filter(|&&ph| ph == Phase::Ice).count();
+    let mass: f64 = p.mass.iter().sum();
+    eprintln!(
+        "chips: {bodies0} bodies of {ice0} particles; {ice} ice left after 3 s; fastest water \
+         {:.3} m/s at t = {:.2} s (bound {:.3}); kinetic energy at most {:.3} of the released; \
+         mass {mass:.6e} of {mass0:.6e} kg",
+        m.max_speed, m.at, m.bound, m.ke_ratio
+    );
+    assert_eq!(bodies0, 100);
+    assert_eq!(ice, 0, "{ice} of {ice0} chip particles still ice");
+    assert_eq!(m.sim.retired.count(), 0);
+    assert!((mass - mass0).abs() <= 1e-12 * mass0);
+    assert!(m.max_speed <= m.bound, "water at {:.3} m/s", m.max_speed);
+    assert!(
+        m.ke_ratio <= 1.0,
+        "kinetic energy {:.3} of that released",
+        m.ke_ratio
+    );
+}
+
+/// The case that blew up at a coarse spacing: an 8 cm ice cube at d = 1 cm (512 particles)
+/// melting on 20 °C ground, whose meltwater adhesion pulls into the cube's corners, runs
+/// until it has melted through, with no water faster than free fall from its top.
+#[test]
+fn a_coarse_ice_cube_melts_through_on_warm_ground() {
+    let src = r#"format = 1
+[simulation]
+particle_spacing = 0.01
+duration = 8.0
+frame_rate = 50
+thermal_time_scale = 2000.0
+preset = "physical"
+[air]
+temperature = 293.15
+[ground]
+height = 0.0
+temperature = 293.15
+[[object]]
+name = "cube"
+shape = "box"
+min = [-0.04, 0.0, -0.04]
+max = [0.04, 0.08, 0.04]
+material = "ice"
+temperature = 268.15
+"#;
+    let scene = parse_scene_str(src, "coarse", Path::new(".")).unwrap_or_else(|e| panic!("{e}"));
+    let sim = Simulation::new(scene, &SetupOptions::default()).unwrap_or_else(|e| panic!("{e}"));
+    let m = run_checked(sim, 8.0);
+    let p = &m.sim.particles;
+    let ice = p.phase.iter().filter(|&&ph| ph == Phase::Ice).count();
+    eprintln!(
+        "coarse cube: {ice} of {} particles still ice after 8 s; fastest water {:.3} m/s at \
+         t = {:.2} s (bound {:.3}); kinetic energy at most {:.3} of the released",
+        p.len(),
+        m.max_speed,
+        m.at,
+        m.bound,
+        m.ke_ratio
+    );
+    assert!(ice < p.len() / 4, "{ice} of {} still ice", p.len());
+    assert!(m.max_speed <= m.bound, "water at {:.3} m/s", m.max_speed);
+    assert!(
+        m.ke_ratio <= 1.0,
+        "kinetic energy {:.3} of that released",
+        m.ke_ratio
+    );
+}
