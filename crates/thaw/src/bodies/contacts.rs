@@ -97,10 +97,6 @@ pub struct Contact {
     pub restitution: f64,
     /// Key of the pair or plane this contact belongs to (for manifold reduction).
     pub group: (usize, usize),
-    /// Between particles: their contact distance, m, and whether it is measured along the
-    /// vertical (a melting particle on the top face of another body, which it sinks into).
-    pub reach: f64,
-    pub vertical: bool,
     ra: DVec3,
     rb: DVec3,
     normal_mass: f64,
@@ -135,8 +131,6 @@ impl Contact {
             friction,
             restitution,
             group,
-            reach: 0.0,
-            vertical: false,
             ra: DVec3::ZERO,
             rb: DVec3::ZERO,
             normal_mass: 0.0,

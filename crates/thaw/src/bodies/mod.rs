@@ -62,10 +62,9 @@ pub const WAKE_FRACTION: f64 = 0.1;
 /// force applied in the previous step).
 pub const WATER_RELAXATION: f64 = 0.5;
 
-/// Reach, in spacings, below a melted particle within which the ground, the container's
-/// floor or another body makes it part of a film under its body that must drain
-/// ([`Bodies::drain`]): two layers melted in one step leave their upper one this far above
-/// the support.
+/// Reach, in spacings, below a melted particle within which the ground or the container's
+/// floor makes it part of a film under its body that must drain ([`Bodies::drain`]): two
+/// layers melted in one step leave their upper one this far above the plane.
 pub const LOAD_REACH: f64 = 2.5;
 
 /// Least distance, in spacings, from water of the roomiest place a drained particle takes
@@ -659,7 +658,7 @@ impl Bodies {
                 if dirty.is_empty() {
                     dirty = vec![false; nb];
                 }
-                if self.carries_load(p, nl, i) {
+                if self.carries_load(p, i) {
                     loaded.push((b as usize, i));
                 }
                 let body = &self.state.bodies[b as usize];
@@ -760,10 +759,11 @@ impl Bodies {
     }
 
     /// Whether solid particle `i` of a body that can move rests, through what is left of
-    /// it, on the ground, the container's floor or another body: its centre within
-    /// [`LOAD_REACH`] spacings of the plane (or below it as it sinks while melting,
-    /// [`contact_radius`]), or of a particle of another body not above it.
-    fn carries_load(&self, p: &Particles, nl: &NeighborList, i: usize) -> bool {
+    /// it, on the ground or the container's floor: its centre within [`LOAD_REACH`]
+    /// spacings of the plane, or below it as it sinks while melting ([`contact_radius`]).
+    /// A body resting on another body drops by its melted layer instead, onto meltwater
+    /// that stays where it melted (a known limit: `hot-plate` still squeezes it out).
+    fn carries_load(&self, p: &Particles, i: usize) -> bool {
         let Ok(b) = usize::try_from(p.body[i]) else {
             return false;
         };
@@ -773,26 +773,9 @@ impl Bodies {
         let d = self.params.spacing;
         let x = p.position[i];
         let reach = LOAD_REACH * d;
-        if self
-            .planes
+        self.planes
             .iter()
             .any(|pl| pl.normal.y > 0.5 && pl.gap(x, d).is_some_and(|g| g < reach - 0.5 * d))
-        {
-            return true;
-        }
-        let mut below = false;
-        nl.grid().for_each_candidate(x, |j| {
-            let j = j as usize;
-            if j < p.len()
-                && p.body[j] >= 0
-                && p.body[j] != p.body[i]
-                && x.y - p.position[j].y >= -0.3 * d
-                && p.position[j].distance_squared(x) < reach * reach
-            {
-                below = true;
-            }
-        });
-        below
     }
 
     /// Drain the meltwater of particles that melted under their body's load (`loaded`:
@@ -1364,14 +1347,10 @@ impl Bodies {
                     for c in &pairs[k..end] {
                         if let Some(pb) = c.particle_b {
                             let dx = p.position[c.particle_a] - p.position[pb];
-                            let (pen, n) = if c.vertical {
-                                (c.reach - dx.y.abs(), c.normal)
-                            } else {
-                                (d - dx.length(), dx.normalize_or(c.normal))
-                            };
+                            let pen = d - dx.length();
                             if pen > depth {
                                 depth = pen;
-                                normal = n;
+                                normal = dx.normalize_or(c.normal);
                             }
                         }
                     }
@@ -1422,43 +1401,6 @@ impl Bodies {
                 }
             }
         }
-    }
-
-    /// Contact distance of solid particles `i` and `j` of two bodies, m, and whether it is
-    /// measured along the vertical: a spacing, except where the upper one is melting and
-    /// rests on the other's top face (within 45 degrees of above it, or sunk into it, and
-    /// no particle of the lower one's body above that one): there it is `(1 - beta) d`
-    /// vertically, so a body sinks into what it rests on by its melting layer's melted
-    /// fraction, as on the ground ([`contact_radius`]). Only the top face: a shrinking
-    /// sphere would slip through the other body's lattice.
-    fn pair_reach(&self, p: &Particles, nl: &NeighborList, i: usize, j: usize) -> (f64, bool) {
-        let d = self.params.spacing;
-        let (up, low) = if p.position[i].y >= p.position[j].y {
-            (i, j)
-        } else {
-            (j, i)
-        };
-        let beta = if p.phase[up].melts() { p.beta[up] } else { 0.0 };
-        if beta <= 0.0 {
-            return (d, false);
-        }
-        let r = p.position[up] - p.position[low];
-        let rl = r.length();
-        if rl > 0.3 * d && r.y < std::f64::consts::FRAC_1_SQRT_2 * rl {
-            return (d, false);
-        }
-        let xl = p.position[low];
-        let covered = nl.of(low).iter().any(|&k| {
-            let k = k as usize;
-            p.body[k] == p.body[low]
-                && k != low
-                && p.position[k].y - xl.y > 0.7 * d
-                && p.position[k].distance_squared(xl) < (1.3 * d) * (1.3 * d)
-        });
-        if covered {
-            return (d, false);
-        }
-        ((1.0 - beta) * d, true)
     }
 
     /// Contacts of the particles of dynamic bodies with the planes and with particles of
@@ -1569,14 +1511,7 @@ impl Bodies {
                     };
                     let dx = p.position[pa] - p.position[pb];
                     let dist = r2.sqrt();
-                    let (reach, vertical) = self.pair_reach(p, nl, pa, pb);
-                    let (normal, gap) = if vertical {
-                        (DVec3::Y * dx.y.signum(), dx.y.abs() - reach)
-                    } else if dist > 0.0 {
-                        (dx / dist, dist - d)
-                    } else {
-                        (DVec3::Y, -d)
-                    };
+                    let normal = if dist > 0.0 { dx / dist } else { DVec3::Y };
                     let mu = (self.params.friction_of(bodies[a].object)
                         * self.params.friction_of(bodies[b].object))
                     .sqrt();
@@ -1584,20 +1519,18 @@ impl Bodies {
                         .params
                         .restitution_of(bodies[a].object)
                         .max(self.params.restitution_of(bodies[b].object));
-                    let mut c = Contact::new(
+                    out.push(Contact::new(
                         a,
                         Some(b),
                         pa,
                         Some(pb),
                         0.5 * (p.position[pa] + p.position[pb]),
                         normal,
-                        gap,
+                        dist - d,
                         mu,
                         e,
                         (a.min(b), a.max(b)),
-                    );
-                    (c.reach, c.vertical) = (reach, vertical);
-                    out.push(c);
+                    ));
                 }
             }
         }

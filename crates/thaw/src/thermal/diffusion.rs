@@ -48,16 +48,7 @@ pub struct Diffusion {
     pub formulation: HeatFormulation,
     pub lap: ViscosityLaplacian,
     pub gamma: f64,
-    /// Shortest distance a pair conducts across, m ([`MIN_CONDUCTION_DISTANCE`] spacings).
-    pub min_distance: f64,
 }
-
-/// Shortest distance a pair conducts across, in spacings: a pair closer than this conducts
-/// as at this distance. Particles of the lattice and of water at its rest density are at
-/// least about a spacing apart; a melting particle that sinks into the body it rests on
-/// (its contact distance shrinks as it melts, [`crate::bodies`]) would otherwise conduct
-/// across an ever shorter distance, up to twice as well, and melt the faster for it.
-pub const MIN_CONDUCTION_DISTANCE: f64 = 0.9;
 
 /// Harmonic-mean pair conductivity `2 k_i k_j / (k_i + k_j)`, symmetric in its arguments
 /// bit for bit (0 when both are 0). Equal conductivities (most pairs: one material) give
@@ -306,9 +297,8 @@ impl Diffusion {
         w: &mut [f64; BATCH],
     ) {
         let h2 = self.lap.support() * self.lap.support();
-        let m2 = self.min_distance * self.min_distance;
         for (r2, &j) in r2.iter_mut().zip(batch) {
-            *r2 = xi.distance_squared(p.position[j as usize]).max(m2);
+            *r2 = xi.distance_squared(p.position[j as usize]);
         }
         for (w, &r2) in w.iter_mut().zip(r2.iter()) {
             *w = self.gamma * self.lap.lap(r2.sqrt()) * inside(r2, h2);

@@ -587,7 +587,6 @@ impl HeatModel {
                     formulation: self.params.formulation,
                     lap: self.lap,
                     gamma: self.gamma,
-                    min_distance: diffusion::MIN_CONDUCTION_DISTANCE * self.params.spacing,
                 };
                 let (cond, rate) =
                     kernel.power(i, p, nl, &pr, &self.conductivity, &self.corrections);

@@ -187,7 +187,16 @@ fn resting_column() -> (Simulation, [f64; 3]) {
 /// re-dividing at each dip turned the last step of a frame into two halves.
 #[test]
 fn steps_stay_equal_through_a_frame_when_the_limit_dips() {
-    let (mut s, cmax) = resting_column();
+    // The resting column without contact-line pinning, whose hold on the walls' surface
+    // particles leaves the column too calm for its limit to dip.
+    let (d, w, h) = (0.005, 0.05, 0.1);
+    let cmax = [w, 0.2, w];
+    let mut s = sim(&container_scene(
+        d,
+        cmax,
+        [w, h, w],
+        "contact_line_pinning = 0.0",
+    ));
     advance(&mut s, 0.5, [0.0; 3], cmax);
     let (mut dips, mut steps) = (0, 0);
     for frame in 1..=10 {

@@ -77,33 +77,24 @@ fn run_checked(mut sim: Simulation, end: f64) -> Melt {
     }
 }
 
-/// `ice-cube` without contact-line pinning (the case that threw 3.7 m/s water when a
-/// melted bottom layer let the cube drop a spacing onto its meltwater): over its 10
-/// seconds at 50 frames a second no water particle is faster than free fall from the
-/// cube's top, and the water's kinetic energy never exceeds the potential energy released.
+/// `ice-cube` as shipped (contact-line pinning 0.02 N/m, the default): over its 10 seconds
+/// at 50 frames a second no water particle is faster than free fall from the cube's top,
+/// and the water's kinetic energy never exceeds the potential energy released. Before
+/// the meltwater drained from under the cube, a melted bottom layer let it drop a spacing
+/// onto its meltwater and squeeze it out at 2.5 m/s.
 #[test]
 fn ice_cube_meltwater_never_outruns_free_fall() {
-    let mut scene = builtin_scene("ice-cube").unwrap_or_else(|e| panic!("{e}"));
-    scene.file.fluid.contact_line_pinning = 0.0;
+    let scene = builtin_scene("ice-cube").unwrap_or_else(|e| panic!("{e}"));
     let end = scene.file.simulation.duration;
     let sim = Simulation::new(scene, &SetupOptions::default()).unwrap_or_else(|e| panic!("{e}"));
     let m = run_checked(sim, end);
-    let melted = m
-        .sim
-        .particles
-        .phase
-        .iter()
-        .filter(|&&ph| ph == Phase::Water)
-        .count();
+    let p = &m.sim.particles;
+    let melted =
+        p.phase.iter().filter(|&&ph| ph == Phase::Water).count() + m.sim.retired.count() as usize;
     eprintln!(
-        "ice-cube without pinning: fastest water {:.3} m/s at t = {:.2} s (bound {:.3}); \
-         kinetic energy at most {:.3} of the potential energy released; {melted} of {} \
-         particles melted",
-        m.max_speed,
-        m.at,
-        m.bound,
-        m.ke_ratio,
-        m.sim.particles.len()
+        "ice-cube: fastest water {:.3} m/s at t = {:.2} s (bound {:.3}); kinetic energy at \
+         most {:.3} of the potential energy released; {melted} particles melted",
+        m.max_speed, m.at, m.bound, m.ke_ratio
     );
     assert!(melted > 1000, "only {melted} particles melted");
     assert!(
@@ -121,8 +112,10 @@ fn ice_cube_meltwater_never_outruns_free_fall() {
 }
 
 /// A hundred 2 x 2 x 2-particle ice chips (1 cm at d = 5 mm) dropped into and floating in
-/// 30 °C water melt to their end: every chip melts, nothing is lost, no water is faster
-/// than free fall from the highest chip, and the mass is conserved.
+/// 30 °C water melt to their end (the case that blew up: a moving body of a few particles
+/// in water): every chip melts, nothing is lost, the mass is conserved, no water is faster
+/// than free fall from the highest chip and the water's kinetic energy never exceeds the
+/// potential energy released.
 #[test]
 fn a_hundred_ice_chips_melt_to_their_end_in_warm_water() {
     let d = 0.005;
@@ -179,13 +172,20 @@ temperature = 303.15
     eprintln!(
         "chips: {bodies0} bodies of {ice0} particles; {ice} ice left after 3 s; fastest water \
          {:.3} m/s at t = {:.2} s (bound {:.3}); kinetic energy at most {:.3} of the released; \
-         mass {mass:.6e} of {mass0:.6e} kg",
-        m.max_speed, m.at, m.bound, m.ke_ratio
+         mass {mass:.6e} of {mass0:.6e} kg, {} particles left the domain",
+        m.max_speed,
+        m.at,
+        m.bound,
+        m.ke_ratio,
+        m.sim.retired.count()
     );
     assert_eq!(bodies0, 100);
     assert_eq!(ice, 0, "{ice} of {ice0} chip particles still ice");
     assert_eq!(m.sim.retired.count(), 0);
-    assert!((mass - mass0).abs() <= 1e-12 * mass0);
+    assert!(
+        (mass - mass0).abs() <= 1e-12 * mass0,
+        "mass {mass} of {mass0} kg"
+    );
     assert!(m.max_speed <= m.bound, "water at {:.3} m/s", m.max_speed);
     assert!(
         m.ke_ratio <= 1.0,
