@@ -18,6 +18,8 @@ pub mod domain;
 pub mod error;
 pub mod fluid;
 pub mod geometry;
+#[cfg(feature = "gpu")]
+pub mod gpu;
 pub mod kernels;
 pub mod materials;
 pub mod neighbors;

@@ -244,7 +244,19 @@ pub struct Simulation {
     /// ([`Simulation::search_radius`]). Only a caller that sets temperatures itself ends
     /// it; the next step then rebuilds the lists to the heat's support.
     equilibrium_since_start: bool,
+    /// Why the run is on the CPU although a GPU was considered (`--device auto` with a
+    /// scene the GPU backend does not run yet), for the log and run.json; `None` otherwise.
+    pub device_note: Option<String>,
+    /// Wall-clock seconds of the steps run on the GPU backend.
+    pub device_seconds: f64,
+    /// The water's solver on the GPU, when the simulation runs there
+    /// ([`Simulation::attach_gpu`]).
+    #[cfg(feature = "gpu")]
+    gpu: Option<Box<crate::gpu::GpuFluid>>,
 }
+
+#[cfg(feature = "gpu")]
+mod gpu_step;
 
 /// The heat stage runs every this many steps (and in every step that ends at the caller's
 /// target time, a frame), over the time since its last run, sub-stepped to its own
@@ -623,6 +635,10 @@ impl Simulation {
             heat_neighbors: NeighborList::default(),
             heat_areas_stale: false,
             heat_pending: 0.0,
+            device_note: None,
+            device_seconds: 0.0,
+            #[cfg(feature = "gpu")]
+            gpu: None,
         };
         sim.update_neighbors();
         sim.update_densities();
@@ -945,11 +961,14 @@ impl Simulation {
             .simulation
             .max_time_step
             .min(self.bodies.time_step_limit());
-        if self.has_water() {
-            s.min(self.fluid.time_step_limit(&self.particles))
-        } else {
-            s
+        if !self.has_water() {
+            return s;
         }
+        #[cfg(feature = "gpu")]
+        if let Some(g) = &self.gpu {
+            return s.min(self.fluid.time_step_limit_at(g.max_speed));
+        }
+        s.min(self.fluid.time_step_limit(&self.particles))
     }
 
     /// True while any particle is water and the water flows (`[fluid] flow`).
@@ -1008,6 +1027,17 @@ impl Simulation {
 
     /// Advance by one step of at most `max_dt` seconds.
     pub fn step(&mut self, max_dt: f64) -> Result<StepReport, SimError> {
+        #[cfg(feature = "gpu")]
+        if self.gpu.is_some() {
+            return self.step_gpu(max_dt);
+        }
+        let dt = self.step_dt(max_dt)?;
+        self.step_cpu(max_dt, dt)
+    }
+
+    /// The length of the next step towards `max_dt` ahead ([`Simulation::step_length`]),
+    /// or the error that no step may be taken.
+    fn step_dt(&self, max_dt: f64) -> Result<f64, SimError> {
         // DFSPH removes the water's density error within one step, with velocities of
         // about the error over the step: a sliver of a step (the clock a rounding error
         // short of a frame time) would fling the water apart.
@@ -1037,6 +1067,11 @@ impl Simulation {
                 self.fluid.last.max_speed
             )));
         }
+        Ok(dt)
+    }
+
+    /// [`Simulation::step`] on the CPU, with the step length `dt` towards `max_dt`.
+    fn step_cpu(&mut self, max_dt: f64, dt: f64) -> Result<StepReport, SimError> {
         if self.equilibrium_since_start && !self.heat.in_equilibrium(&self.particles) {
             // A caller set temperatures: conduction needs its support in the lists.
             self.equilibrium_since_start = false;
@@ -1505,7 +1540,30 @@ impl Simulation {
         // next frame.
         self.positions_changed = true;
         self.densities_stale = true;
+        #[cfg(feature = "gpu")]
+        if let Some(g) = &mut self.gpu {
+            g.invalidate();
+        }
         Ok(state.writer)
+    }
+
+    /// The device the water's step runs on, for run.json: `"cpu"`, or the GPU adapter's
+    /// name, backend, driver and type.
+    pub fn device_json(&self) -> serde_json::Value {
+        #[cfg(feature = "gpu")]
+        if let Some(g) = &self.gpu {
+            return g.device().describe();
+        }
+        serde_json::Value::from("cpu")
+    }
+
+    /// Bring the CPU's particle arrays up to the device's state (the GPU backend keeps
+    /// them there between frames): before a checkpoint written between frames. Does
+    /// nothing on the CPU backend.
+    pub fn sync_device(&mut self) -> Result<(), SimError> {
+        #[cfg(feature = "gpu")]
+        self.sync_from_gpu()?;
+        Ok(())
     }
 
     /// Statistics of the current state.

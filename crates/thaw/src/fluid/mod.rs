@@ -130,6 +130,33 @@ const MELT_RELAXATION_TIME: f64 = 0.1;
 /// Fewest iterations of the density solve (Bender & Koschier 2017, algorithm 2).
 const MIN_DENSITY_ITERATIONS: u32 = 2;
 
+/// The constants of [`Fluid`] the GPU backend's shaders take ([`Fluid::gpu_constants`]).
+#[derive(Clone, Copy, Debug)]
+pub struct GpuConstants {
+    /// Kernel support `2 d`, m.
+    pub h: f64,
+    /// Particle spacing, m.
+    pub d: f64,
+    /// Rest density of water, kg/m^3.
+    pub rest_density: f64,
+    /// m/s^2.
+    pub gravity: DVec3,
+    /// Ground height, m.
+    pub ground: Option<f64>,
+    /// The container, m.
+    pub container: Option<Aabb>,
+    /// `MIN_NEIGHBORS_FOR_DIVERGENCE`.
+    pub min_neighbors: usize,
+    /// `FULL_STEP_ITERATIONS`.
+    pub full_iterations: u32,
+    /// `MIN_DENSITY_ITERATIONS`.
+    pub min_density_iterations: u32,
+    /// `RELAX`.
+    pub relax: f64,
+    /// `CONFINE`, in spacings.
+    pub confine: f64,
+}
+
 /// What the last fluid step did.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct FluidReport {
@@ -363,6 +390,12 @@ impl Fluid {
             .filter(|&i| p.phase[i] == Phase::Water)
             .map(|i| p.velocity[i].length())
             .reduce(|| 0.0, f64::max);
+        self.time_step_limit_at(vmax)
+    }
+
+    /// [`Fluid::time_step_limit`] for the fastest water particle's speed `vmax`, m/s (the
+    /// rule both backends use).
+    pub fn time_step_limit_at(&self, vmax: f64) -> f64 {
         let cfl = if vmax > 0.0 {
             self.spec.cfl_factor * self.spacing / vmax
         } else {
@@ -380,6 +413,35 @@ impl Fluid {
     pub fn gravity_limit(&self) -> f64 {
         let a = self.gravity.length().max(self.max_acceleration).max(9.81);
         (GRAVITY_COMPRESSION * self.spacing / a).sqrt()
+    }
+
+    /// Share of the previous step's coefficients the solves of a step of `dt` start from:
+    /// half of them (as Bender & Koschier's reference implementation does), scaled to
+    /// this step's length, never enlarged; none in a first step.
+    pub fn warm_ratio(&self, dt: f64) -> f64 {
+        if self.dt_prev > 0.0 {
+            WARM_START * (dt / self.dt_prev).min(1.0)
+        } else {
+            0.0
+        }
+    }
+
+    /// The constants of the water's step that the GPU backend's shaders take
+    /// ([`crate::gpu`]), from the one place they are defined.
+    pub fn gpu_constants(&self) -> GpuConstants {
+        GpuConstants {
+            h: self.kernel.support(),
+            d: self.spacing,
+            rest_density: self.rest_density,
+            gravity: self.gravity,
+            ground: self.ground,
+            container: self.container,
+            min_neighbors: MIN_NEIGHBORS_FOR_DIVERGENCE,
+            full_iterations: FULL_STEP_ITERATIONS,
+            min_density_iterations: MIN_DENSITY_ITERATIONS,
+            relax: RELAX,
+            confine: CONFINE,
+        }
     }
 
     /// Gather this step's water, solid and wall neighbours and cache the kernel gradients.
@@ -1035,13 +1097,7 @@ impl Fluid {
         }
         self.times.densities += t0.elapsed().as_secs_f64();
 
-        // Warm starts: half the previous step's coefficients (as Bender & Koschier's
-        // reference implementation does), scaled to this step's length, never enlarged.
-        let ratio = if self.dt_prev > 0.0 {
-            WARM_START * (dt / self.dt_prev).min(1.0)
-        } else {
-            0.0
-        };
+        let ratio = self.warm_ratio(dt);
         let scale = if self.dt_prev > 0.0 {
             dt / self.dt_prev
         } else {

@@ -1,0 +1,165 @@
+// Declarations shared by thaw's compute shaders: prepended to every stage's source by
+// `gpu/fluid.rs`, which also writes `Params` (its layout is `fluid::Params`, field by
+// field). Positions are relative to the scene's centre, a multiple of the particle
+// spacing `d`, so the lattice of the wall particles, `(k + 1/2) d`, is the same there.
+// Units SI throughout (m, s, kg).
+
+struct Params {
+    gravity: vec4<f32>,    // m/s^2
+    cont_min: vec4<f32>,   // container, relative position, m
+    cont_max: vec4<f32>,
+    dom_min: vec4<f32>,    // simulation domain, relative position, m
+    dom_max: vec4<f32>,
+    n: u32,                // particles (all water)
+    table_mask: u32,       // hash-table buckets minus one (a power of two minus one)
+    max_iterations: u32,   // iteration cap of each solve
+    has_container: u32,
+    has_ground: u32,
+    min_neighbors: u32,    // fewer neighbours: no divergence solve (Bender & Koschier 2017, 4.2)
+    full_iters: u32,       // unrelaxed Jacobi iterations before `relax`
+    min_den_iters: u32,    // fewest density iterations
+    h: f32,                // kernel support 2 d, m
+    d: f32,                // particle spacing, m
+    dt: f32,               // this step, s
+    warm_ratio: f32,       // share of the previous coefficients the solves start from
+    ground: f32,           // ground height, relative, m
+    rest_density: f32,     // kg/m^3
+    kernel_k: f32,         // cubic spline 8 / (pi h^3)
+    kernel_l: f32,         // its gradient's 48 / (pi h^3)
+    nu: f32,               // kinematic viscosity, m^2/s
+    nub: f32,              // boundary viscosity, m^2/s
+    gamma: f32,            // surface tension (Akinci et al. 2013)
+    beta_wall: f32,        // wall adhesion (Akinci et al. 2013)
+    kw: f32,               // interfacial tension between water particles (Iwasaki et al. 2010)
+    cf: f32,               // skin-friction coefficient
+    pin: f32,              // contact-line pinning, N/m
+    xsph: f32,             // XSPH coefficient
+    tol_div: f32,          // divergence tolerance
+    tol_den: f32,          // density tolerance
+    alpha_eps: f32,        // smallest DFSPH denominator, 1e-9 / d^2
+    speed_bound: f32,      // m/s
+    coh_k: f32,            // cohesion kernel 32 / (pi h^9)
+    coh_c: f32,            // and h^6 / 64
+    adh_k: f32,            // adhesion kernel 0.007 / h^3.25
+    vb: f32,               // boundary particle volume d^3
+    relax: f32,            // relaxation of the later Jacobi iterations
+    confine: f32,          // confinement distance from ground and container planes, m
+    interf_eps2: f32,      // (d / 2)^2 of the interfacial weight
+    pad0: u32,
+}
+
+@group(0) @binding(0) var<uniform> P: Params;
+// xyz: position (relative), w: mass.
+@group(0) @binding(1) var<storage, read_write> pos: array<vec4<f32>>;
+// The particles' velocities between steps.
+@group(0) @binding(2) var<storage, read_write> vel: array<vec4<f32>>;
+// Velocities being solved for within a step.
+@group(0) @binding(3) var<storage, read_write> vs: array<vec4<f32>>;
+// Velocities the forces see, then XSPH's output.
+@group(0) @binding(4) var<storage, read_write> vt: array<vec4<f32>>;
+// Scalar fields, field * n + particle (the F_* constants).
+@group(0) @binding(5) var<storage, read_write> sf: array<f32>;
+// Vector fields, field * n + particle (the V_* constants).
+@group(0) @binding(6) var<storage, read_write> vf: array<vec4<f32>>;
+// Bucket counts [0, T) and scatter cursors [T, 2 T).
+@group(0) @binding(7) var<storage, read_write> cells: array<atomic<u32>>;
+// Keys [0, n), bucket starts [n, n + T + 1), sorted particles, neighbour counts.
+@group(0) @binding(8) var<storage, read_write> ints: array<u32>;
+// Each particle's water neighbours (MAXN slots) and their `V_j F(r)`.
+@group(0) @binding(9) var<storage, read_write> nbj: array<u32>;
+@group(0) @binding(10) var<storage, read_write> nbf: array<f32>;
+// Control words (the C_* constants); floats as their bits.
+@group(0) @binding(11) var<storage, read_write> ctl: array<atomic<u32>>;
+// Per-workgroup partial reductions.
+@group(0) @binding(12) var<storage, read_write> partials: array<f32>;
+// Block sums of the bucket scan.
+@group(0) @binding(13) var<storage, read_write> blocks: array<u32>;
+
+const MAXN: u32 = 64u;
+const WG: u32 = 64u;
+const RWG: u32 = 256u;
+
+const F_RHO: u32 = 0u;    // rho^ = rho / rho_0, with the walls
+const F_ALPHA: u32 = 1u;  // DFSPH factor
+const F_C: u32 = 2u;      // this iteration's coefficient
+const F_ERR: u32 = 3u;    // this iteration's error
+const F_DIVC: u32 = 4u;   // accumulated divergence coefficients
+const F_DENC: u32 = 5u;   // accumulated density coefficients
+const F_WDIV: u32 = 6u;   // warm start of the divergence solve (previous step's)
+const F_WDEN: u32 = 7u;   // warm start of the density solve
+const F_DOUT: u32 = 8u;   // SPH density sum_j m_j W_ij, kg/m^3 (the output's)
+const F_AMAG: u32 = 9u;   // non-pressure acceleration, m/s^2
+const F_SPEED: u32 = 10u; // speed after the step, m/s
+const N_SCALAR_FIELDS: u32 = 11u;
+
+const V_BGRAD: u32 = 0u;  // sum_b V_b grad W_kb (w: 1 if in the divergence solve)
+const V_WGRAD: u32 = 1u;  // sum_j V_j grad W_kj (w: wall neighbours)
+const N_VECTOR_FIELDS: u32 = 2u;
+
+const C_PHASE: u32 = 0u;
+const C_DIV_IT: u32 = 1u;
+const C_DEN_IT: u32 = 2u;
+const C_DEN_ERR: u32 = 3u;
+const C_DIV_ERR: u32 = 4u;
+const C_AMAX: u32 = 5u;
+const C_VMAX: u32 = 6u;
+const C_FLAGS: u32 = 7u;
+
+// Phases of a step: each guarded pass runs only in its phase, so the tail of a step can
+// be submitted again when a solve needs more iterations than one submission holds.
+const PH_DIV: u32 = 1u;
+const PH_FORCES: u32 = 2u;
+const PH_DEN: u32 = 3u;
+const PH_INTEGRATE: u32 = 4u;
+const PH_DONE: u32 = 5u;
+
+const FLAG_BAD: u32 = 1u;       // a non-finite or too fast particle
+const FLAG_OUTSIDE: u32 = 2u;   // a particle left the domain
+const FLAG_OVERFLOW: u32 = 4u;  // more than MAXN water neighbours
+
+fn sfi(field: u32, i: u32) -> u32 { return field * P.n + i; }
+fn vfi(field: u32, i: u32) -> u32 { return field * P.n + i; }
+fn table_size() -> u32 { return P.table_mask + 1u; }
+fn starts_at() -> u32 { return P.n; }
+fn sorted_at() -> u32 { return P.n + table_size() + 1u; }
+fn nbcount_at() -> u32 { return 2u * P.n + table_size() + 1u; }
+fn phase() -> u32 { return atomicLoad(&ctl[C_PHASE]); }
+
+// Cubic spline (Monaghan 1992), support h:
+// W = 8/(pi h^3) {6(q^3 - q^2) + 1 for q <= 1/2; 2(1 - q)^3 for q <= 1}, q = r/h.
+fn kernel_w(r: f32) -> f32 {
+    let q = r / P.h;
+    if (q >= 1.0) { return 0.0; }
+    if (q <= 0.5) { return P.kernel_k * (6.0 * q * q * (q - 1.0) + 1.0); }
+    let a = 1.0 - q;
+    return P.kernel_k * 2.0 * a * a * a;
+}
+
+// `s` with grad W(r) = r s (the same spline), 1/m^5.
+fn kernel_s(r: f32) -> f32 {
+    let q = r / P.h;
+    if (q >= 1.0 || r <= 1e-12 * P.h) { return 0.0; }
+    var gq: f32;
+    if (q <= 0.5) { gq = q * (3.0 * q - 2.0); } else { let a = 1.0 - q; gq = -a * a; }
+    return P.kernel_l / P.h * gq / r;
+}
+
+fn normalize_or_zero(v: vec3<f32>) -> vec3<f32> {
+    let l = length(v);
+    if (l > 0.0 && l < 3.0e38) { return v / l; }
+    return vec3<f32>(0.0);
+}
+
+fn is_finite(x: f32) -> bool {
+    return (bitcast<u32>(x) & 0x7f800000u) != 0x7f800000u;
+}
+
+fn cell_of(x: vec3<f32>) -> vec3<i32> {
+    return vec3<i32>(floor(x / P.h));
+}
+
+// Bucket of a grid cell (cells of size h, hashed into the table).
+fn bucket(c: vec3<i32>) -> u32 {
+    let u = bitcast<vec3<u32>>(c);
+    return ((u.x * 73856093u) ^ (u.y * 19349663u) ^ (u.z * 83492791u)) & P.table_mask;
+}

@@ -1,0 +1,755 @@
+//! The water's step on the device: buffers, pipelines and the encoding of one step.
+//!
+//! The particle state (positions relative to the scene's centre, velocities, the solves'
+//! warm starts) stays in device buffers between steps; a step reads back only its control
+//! words (iterations, errors, the largest speed and acceleration, flags), and a frame the
+//! particle arrays ([`GpuFluid::read_back`]). The stages and their shaders:
+//!
+//! | stage | shader | CPU counterpart |
+//! | --- | --- | --- |
+//! | counting sort by grid cell | `neighbors.wgsl` | [`crate::neighbors`] |
+//! | densities, DFSPH factors, neighbour rows | `density.wgsl` | `Fluid::gather`, `Fluid::densities` |
+//! | divergence and density solves | `dfsph.wgsl` | `Fluid::solve` |
+//! | non-pressure forces, XSPH | `forces.wgsl` | `Fluid::accelerate`, `Fluid::smooth_velocities` |
+//! | integration, confinement | `integrate.wgsl` | `Fluid::step`, `Fluid::confine` |
+//! | fixed-order reductions | `reduce.wgsl` | [`crate::sum`] |
+//!
+//! The ground and container walls (`boundary.wgsl`) are the CPU's [`crate::fluid::boundary`].
+
+use super::{GpuDevice, GpuError};
+use crate::fluid;
+use crate::particles::Particles;
+use glam::DVec3;
+use wgpu::util::DeviceExt;
+
+const COMMON: &str = include_str!("common.wgsl");
+const BOUNDARY: &str = include_str!("boundary.wgsl");
+
+/// Water neighbours a particle may have on the device (`MAXN` in `common.wgsl`); more
+/// stops the run with an error naming it.
+pub const MAX_NEIGHBORS: u64 = 64;
+/// Scalar and vector fields of `common.wgsl` (`N_SCALAR_FIELDS`, `N_VECTOR_FIELDS`).
+const SCALAR_FIELDS: u64 = 11;
+const VECTOR_FIELDS: u64 = 2;
+const F_RHO: u64 = 0;
+const F_ALPHA: u64 = 1;
+const F_WDIV: u64 = 6;
+const F_WDEN: u64 = 7;
+const F_DOUT: u64 = 8;
+/// Control words (`C_*` in `common.wgsl`).
+const CONTROL_WORDS: usize = 8;
+const PH_DIV: u32 = 1;
+const PH_DONE: u32 = 5;
+/// Flags of the control word `C_FLAGS`.
+pub const FLAG_BAD: u32 = 1;
+pub const FLAG_OUTSIDE: u32 = 2;
+pub const FLAG_OVERFLOW: u32 = 4;
+/// Iterations of each solve encoded per submission: the passes of iterations past a
+/// solve's end do nothing, and a solve that needs more gets another submission.
+const ITERATIONS_PER_SUBMIT: u32 = 6;
+
+/// The uniform parameters of the shaders: `Params` of `common.wgsl`, field by field.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, bytemuck::Pod, bytemuck::Zeroable)]
+struct Params {
+    gravity: [f32; 4],
+    cont_min: [f32; 4],
+    cont_max: [f32; 4],
+    dom_min: [f32; 4],
+    dom_max: [f32; 4],
+    n: u32,
+    table_mask: u32,
+    max_iterations: u32,
+    has_container: u32,
+    has_ground: u32,
+    min_neighbors: u32,
+    full_iters: u32,
+    min_den_iters: u32,
+    h: f32,
+    d: f32,
+    dt: f32,
+    warm_ratio: f32,
+    ground: f32,
+    rest_density: f32,
+    kernel_k: f32,
+    kernel_l: f32,
+    nu: f32,
+    nub: f32,
+    gamma: f32,
+    beta_wall: f32,
+    kw: f32,
+    cf: f32,
+    pin: f32,
+    xsph: f32,
+    tol_div: f32,
+    tol_den: f32,
+    alpha_eps: f32,
+    speed_bound: f32,
+    coh_k: f32,
+    coh_c: f32,
+    adh_k: f32,
+    vb: f32,
+    relax: f32,
+    confine: f32,
+    interf_eps2: f32,
+    pad0: u32,
+}
+
+/// What one device step reported.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct GpuStepReport {
+    pub divergence_iterations: u32,
+    pub density_iterations: u32,
+    /// Mean density error after the density solve.
+    pub density_error: f64,
+    /// Largest non-pressure acceleration, m/s^2.
+    pub max_acceleration: f64,
+    /// Largest speed after the step, m/s.
+    pub max_speed: f64,
+    /// `FLAG_*` bits.
+    pub flags: u32,
+}
+
+/// The scene's constants of the water's step, as the CPU's [`fluid::Fluid`] has them.
+#[derive(Clone, Copy, Debug)]
+pub struct SceneConstants {
+    /// The scene's centre, m, a multiple of the spacing: positions on the device are
+    /// relative to it.
+    pub centre: DVec3,
+    /// Domain, m (particles outside are retired by the CPU).
+    pub domain: crate::geometry::Aabb,
+    /// Speed no particle of a sound run reaches, m/s.
+    pub speed_bound: f64,
+}
+
+struct Buffers {
+    n: u64,
+    table: u64,
+    pos: wgpu::Buffer,
+    vel: wgpu::Buffer,
+    sf: wgpu::Buffer,
+    ints: wgpu::Buffer,
+    cells: wgpu::Buffer,
+    ctl: wgpu::Buffer,
+    ctl_staging: wgpu::Buffer,
+    staging: wgpu::Buffer,
+    bind: wgpu::BindGroup,
+}
+
+struct Pipelines {
+    map: Vec<(&'static str, wgpu::ComputePipeline)>,
+}
+
+impl Pipelines {
+    fn get(&self, name: &str) -> &wgpu::ComputePipeline {
+        // Every name used below is in STAGES: a missing one is a bug of this file.
+        match self.map.iter().find(|(n, _)| *n == name) {
+            Some((_, p)) => p,
+            None => panic!("no compute pipeline {name}"),
+        }
+    }
+}
+
+/// Each stage's shader and its entry points.
+const STAGES: [(&str, &str, &[&str]); 6] = [
+    (
+        "neighbors",
+        include_str!("neighbors.wgsl"),
+        &[
+            "grid_count",
+            "scan_blocks",
+            "scan_top",
+            "scan_add",
+            "grid_scatter",
+            "grid_sort",
+        ],
+    ),
+    ("density", include_str!("density.wgsl"), &["densities"]),
+    (
+        "dfsph",
+        include_str!("dfsph.wgsl"),
+        &[
+            "div_warm",
+            "div_apply_total",
+            "div_coef",
+            "div_apply_iter",
+            "den_warm",
+            "den_apply_total",
+            "den_coef",
+            "den_apply_iter",
+            "div_finish",
+            "den_finish",
+        ],
+    ),
+    (
+        "forces",
+        include_str!("forces.wgsl"),
+        &["copy_vs_vt", "copy_vt_vs", "forces", "xsph", "forces_done"],
+    ),
+    ("integrate", include_str!("integrate.wgsl"), &["integrate"]),
+    (
+        "reduce",
+        include_str!("reduce.wgsl"),
+        &[
+            "reduce_err",
+            "reduce_amag",
+            "reduce_speed",
+            "amax_finish",
+            "vmax_finish",
+        ],
+    ),
+];
+
+const BINDINGS: u32 = 14;
+
+/// The water's solver on the device.
+pub struct GpuFluid {
+    dev: GpuDevice,
+    layout: wgpu::BindGroupLayout,
+    pipelines: Pipelines,
+    params_buf: wgpu::Buffer,
+    params: Params,
+    bufs: Option<Buffers>,
+    consts: SceneConstants,
+    /// False until the particles are on the device, and after [`GpuFluid::invalidate`].
+    uploaded: bool,
+    /// The largest water speed at the start of the next step, m/s (for its CFL limit).
+    pub max_speed: f64,
+}
+
+fn ceil_div(a: u64, b: u64) -> u32 {
+    a.div_ceil(b) as u32
+}
+
+impl GpuFluid {
+    /// Compile the shaders and set the scene's constants (`fluid`'s parameters, the walls).
+    pub fn new(
+        dev: GpuDevice,
+        fluid: &fluid::Fluid,
+        consts: SceneConstants,
+    ) -> Result<GpuFluid, GpuError> {
+        let device = &dev.device;
+        let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let entries: Vec<wgpu::BindGroupLayoutEntry> = (0..BINDINGS)
+            .map(|b| wgpu::BindGroupLayoutEntry {
+                binding: b,
+                visibility: wgpu::ShaderStages::COMPUTE,
+                ty: wgpu::BindingType::Buffer {
+                    ty: if b == 0 {
+                        wgpu::BufferBindingType::Uniform
+                    } else {
+                        wgpu::BufferBindingType::Storage { read_only: false }
+                    },
+                    has_dynamic_offset: false,
+                    min_binding_size: None,
+                },
+                count: None,
+            })
+            .collect();
+        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("thaw water"),
+            entries: &entries,
+        });
+        let pl = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("thaw water"),
+            bind_group_layouts: &[Some(&layout)],
+            immediate_size: 0,
+        });
+        let mut map = Vec::new();
+        for (name, src, points) in STAGES {
+            let source = format!("{COMMON}\n{BOUNDARY}\n{src}");
+            let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+                label: Some(name),
+                source: wgpu::ShaderSource::Wgsl(source.into()),
+            });
+            for &p in points {
+                let pipe = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                    label: Some(p),
+                    layout: Some(&pl),
+                    module: &module,
+                    entry_point: Some(p),
+                    compilation_options: Default::default(),
+                    cache: None,
+                });
+                map.push((p, pipe));
+            }
+        }
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(GpuError::Device(format!(
+                "the water's compute shaders do not build on {}: {e}",
+                dev.info.name
+            )));
+        }
+        let params = Self::scene_params(fluid, &consts);
+        let params_buf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("thaw params"),
+            contents: bytemuck::bytes_of(&params),
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+        });
+        Ok(GpuFluid {
+            dev,
+            layout,
+            pipelines: Pipelines { map },
+            params_buf,
+            params,
+            bufs: None,
+            consts,
+            uploaded: false,
+            max_speed: 0.0,
+        })
+    }
+
+    /// The adapter this runs on.
+    pub fn device(&self) -> &GpuDevice {
+        &self.dev
+    }
+
+    fn scene_params(f: &fluid::Fluid, c: &SceneConstants) -> Params {
+        let k = f.gpu_constants();
+        let rel = |x: DVec3| {
+            let r = x - c.centre;
+            [r.x as f32, r.y as f32, r.z as f32, 0.0]
+        };
+        let (cmin, cmax) = k
+            .container
+            .map(|b| (rel(b.min), rel(b.max)))
+            .unwrap_or_default();
+        let h = k.h;
+        let pi = std::f64::consts::PI;
+        let s = &f.spec;
+        Params {
+            gravity: [k.gravity.x as f32, k.gravity.y as f32, k.gravity.z as f32, 0.0],
+            cont_min: cmin,
+            cont_max: cmax,
+            dom_min: rel(c.domain.min),
+            dom_max: rel(c.domain.max),
+            n: 0,
+            table_mask: 0,
+            max_iterations: s.max_iterations,
+            has_container: u32::from(k.container.is_some()),
+            has_ground: u32::from(k.ground.is_some()),
+            min_neighbors: k.min_neighbors as u32,
+            full_iters: k.full_iterations,
+            min_den_iters: k.min_density_iterations,
+            h: h as f32,
+            d: k.d as f32,
+            dt: 0.0,
+            warm_ratio: 0.0,
+            ground: k.ground.map(|g| (g - c.centre.y) as f32).unwrap_or(0.0),
+            rest_density: k.rest_density as f32,
+            kernel_k: (8.0 / (pi * h * h * h)) as f32,
+            kernel_l: (48.0 / (pi * h * h * h)) as f32,
+            nu: s.viscosity as f32,
+            nub: s.boundary_viscosity as f32,
+            gamma: s.surface_tension as f32,
+            beta_wall: s.wall_adhesion as f32,
+            kw: s.interfacial_tension_water as f32,
+            cf: s.wall_friction as f32,
+            pin: s.contact_line_pinning as f32,
+            xsph: s.xsph as f32,
+            tol_div: s.max_divergence_error as f32,
+            tol_den: s.max_density_error as f32,
+            alpha_eps: (1e-9 / (k.d * k.d)) as f32,
+            speed_bound: c.speed_bound as f32,
+            coh_k: (32.0 / (pi * h.powi(9))) as f32,
+            coh_c: (h.powi(6) / 64.0) as f32,
+            adh_k: (0.007 / h.powf(3.25)) as f32,
+            vb: fluid::boundary::boundary_volume(k.d) as f32,
+            relax: k.relax as f32,
+            confine: (k.confine * k.d) as f32,
+            interf_eps2: (0.25 * k.d * k.d) as f32,
+            pad0: 0,
+        }
+    }
+
+    /// Mark the device's particles stale: the next step uploads them again (after the
+    /// CPU changed the particle arrays: a restore, retired particles).
+    pub fn invalidate(&mut self) {
+        self.uploaded = false;
+    }
+
+    /// True while the device holds the particles.
+    pub fn is_uploaded(&self) -> bool {
+        self.uploaded
+    }
+
+    fn storage(&self, label: &str, size: u64, extra: wgpu::BufferUsages) -> wgpu::Buffer {
+        self.dev.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some(label),
+            size: size.max(16),
+            usage: wgpu::BufferUsages::STORAGE
+                | wgpu::BufferUsages::COPY_DST
+                | wgpu::BufferUsages::COPY_SRC
+                | extra,
+            mapped_at_creation: false,
+        })
+    }
+
+    /// Put the particles on the device (every one must be water). Buffers are made for
+    /// this count, and kept while it does not change.
+    pub fn upload(&mut self, p: &Particles) -> Result<(), GpuError> {
+        let n = p.len() as u64;
+        let table = (2 * n).next_power_of_two().max(256);
+        if self.bufs.as_ref().is_none_or(|b| b.n != n) {
+            self.bufs = Some(self.make_buffers(n, table));
+        }
+        let c = self.consts.centre;
+        let pos: Vec<[f32; 4]> = (0..p.len())
+            .map(|i| {
+                let r = p.position[i] - c;
+                [r.x as f32, r.y as f32, r.z as f32, p.mass[i] as f32]
+            })
+            .collect();
+        let vel: Vec<[f32; 4]> = p
+            .velocity
+            .iter()
+            .map(|v| [v.x as f32, v.y as f32, v.z as f32, 0.0])
+            .collect();
+        let mut sf = vec![0f32; (SCALAR_FIELDS * n) as usize];
+        let nu = n as usize;
+        for i in 0..nu {
+            sf[F_WDIV as usize * nu + i] = p.warm_divergence[i] as f32;
+            sf[F_WDEN as usize * nu + i] = p.warm_density[i] as f32;
+        }
+        let Some(b) = &self.bufs else {
+            return Err(GpuError::Device("no device buffers".into()));
+        };
+        let q = &self.dev.queue;
+        q.write_buffer(&b.pos, 0, bytemuck::cast_slice(&pos));
+        q.write_buffer(&b.vel, 0, bytemuck::cast_slice(&vel));
+        q.write_buffer(&b.sf, 0, bytemuck::cast_slice(&sf));
+        self.params.n = n as u32;
+        self.params.table_mask = (table - 1) as u32;
+        self.max_speed = p
+            .velocity
+            .iter()
+            .map(|v| v.length())
+            .fold(0.0, f64::max);
+        self.uploaded = true;
+        Ok(())
+    }
+
+    fn make_buffers(&self, n: u64, table: u64) -> Buffers {
+        let read = wgpu::BufferUsages::empty();
+        let pos = self.storage("pos", 16 * n, read);
+        let vel = self.storage("vel", 16 * n, read);
+        let vs = self.storage("vs", 16 * n, read);
+        let vt = self.storage("vt", 16 * n, read);
+        let sf = self.storage("scalars", 4 * SCALAR_FIELDS * n, read);
+        let vf = self.storage("vectors", 16 * VECTOR_FIELDS * n, read);
+        let cells = self.storage("cells", 8 * table, read);
+        let ints = self.storage("ints", 4 * (3 * n + table + 1), read);
+        let nbj = self.storage("nbj", 4 * MAX_NEIGHBORS * n, read);
+        let nbf = self.storage("nbf", 4 * MAX_NEIGHBORS * n, read);
+        let ctl = self.storage("control", 4 * CONTROL_WORDS as u64, read);
+        let partials = self.storage("partials", 4 * n.div_ceil(256), read);
+        let blocks = self.storage("blocks", 4 * (table / 256), read);
+        let ctl_staging = self.dev.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("control staging"),
+            size: 4 * CONTROL_WORDS as u64,
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let staging = self.dev.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("frame staging"),
+            size: (16 + 16 + 4 * SCALAR_FIELDS + 4) * n.max(1),
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let all = [
+            &self.params_buf,
+            &pos,
+            &vel,
+            &vs,
+            &vt,
+            &sf,
+            &vf,
+            &cells,
+            &ints,
+            &nbj,
+            &nbf,
+            &ctl,
+            &partials,
+            &blocks,
+        ];
+        let entries: Vec<wgpu::BindGroupEntry> = all
+            .iter()
+            .enumerate()
+            .map(|(i, b)| wgpu::BindGroupEntry {
+                binding: i as u32,
+                resource: b.as_entire_binding(),
+            })
+            .collect();
+        let bind = self
+            .dev
+            .device
+            .create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("thaw water"),
+                layout: &self.layout,
+                entries: &entries,
+            });
+        Buffers {
+            n,
+            table,
+            pos,
+            vel,
+            sf,
+            ints,
+            cells,
+            ctl,
+            ctl_staging,
+            staging,
+            bind,
+        }
+    }
+
+    /// One step of `dt` seconds; `warm_ratio` is the share of the previous coefficients
+    /// the solves start from (the CPU's rule, [`fluid::Fluid::warm_ratio`]).
+    pub fn step(&mut self, dt: f64, warm_ratio: f64) -> Result<GpuStepReport, GpuError> {
+        let Some(b) = &self.bufs else {
+            return Err(GpuError::Device(
+                "the particles are not on the device".into(),
+            ));
+        };
+        if !self.uploaded {
+            return Err(GpuError::Device(
+                "the particles are not on the device".into(),
+            ));
+        }
+        self.params.dt = dt as f32;
+        self.params.warm_ratio = warm_ratio as f32;
+        let q = &self.dev.queue;
+        q.write_buffer(&self.params_buf, 0, bytemuck::bytes_of(&self.params));
+        let mut ctl = [0u32; CONTROL_WORDS];
+        ctl[0] = PH_DIV;
+        q.write_buffer(&b.ctl, 0, bytemuck::cast_slice(&ctl));
+        let n = b.n;
+        let pg = ceil_div(n, 64);
+        let mut enc = self
+            .dev
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("step") });
+        enc.clear_buffer(&b.cells, 0, None);
+        {
+            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some("neighbours and densities"),
+                timestamp_writes: None,
+            });
+            pass.set_bind_group(0, &b.bind, &[]);
+            let mut run = |name: &str, groups: u32| {
+                pass.set_pipeline(self.pipelines.get(name));
+                pass.dispatch_workgroups(groups, 1, 1);
+            };
+            run("grid_count", pg);
+            run("scan_blocks", (b.table / 256) as u32);
+            run("scan_top", 1);
+            run("scan_add", (b.table / 256) as u32);
+            run("grid_scatter", pg);
+            run("grid_sort", ceil_div(b.table, 64));
+            run("densities", pg);
+            run("div_warm", pg);
+            run("div_apply_total", pg);
+        }
+        self.encode_tail(&mut enc, b);
+        let mut ctl = self.submit_and_read_control(enc, b)?;
+        let mut rounds = 1u32;
+        while ctl[0] != PH_DONE {
+            // Each round runs at least ITERATIONS_PER_SUBMIT iterations of an unfinished
+            // solve, and each solve ends at its iteration cap.
+            let cap = 2 * self.params.max_iterations / ITERATIONS_PER_SUBMIT + 4;
+            if rounds > cap {
+                return Err(GpuError::Device(format!(
+                    "the water's step did not finish on the device after {rounds} \
+                     submissions (phase {})",
+                    ctl[0]
+                )));
+            }
+            let mut enc = self
+                .dev
+                .device
+                .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("step") });
+            self.encode_tail(&mut enc, b);
+            ctl = self.submit_and_read_control(enc, b)?;
+            rounds += 1;
+        }
+        let f = |w: u32| f64::from(f32::from_bits(w));
+        let report = GpuStepReport {
+            divergence_iterations: ctl[1],
+            density_iterations: ctl[2],
+            density_error: f(ctl[3]),
+            max_acceleration: f(ctl[5]),
+            max_speed: f(ctl[6]),
+            flags: ctl[7],
+        };
+        self.max_speed = report.max_speed;
+        Ok(report)
+    }
+
+    /// The solves, forces and integration, each pass guarded by the step's phase.
+    fn encode_tail(&self, enc: &mut wgpu::CommandEncoder, b: &Buffers) {
+        let n = b.n;
+        let pg = ceil_div(n, 64);
+        let rg = ceil_div(n, 256);
+        let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
+            label: Some("solves"),
+            timestamp_writes: None,
+        });
+        pass.set_bind_group(0, &b.bind, &[]);
+        let mut run = |name: &str, groups: u32| {
+            pass.set_pipeline(self.pipelines.get(name));
+            pass.dispatch_workgroups(groups, 1, 1);
+        };
+        for _ in 0..ITERATIONS_PER_SUBMIT {
+            run("div_coef", pg);
+            run("reduce_err", rg);
+            run("div_finish", 1);
+            run("div_apply_iter", pg);
+        }
+        run("copy_vs_vt", pg);
+        run("forces", pg);
+        if self.params.xsph > 0.0 {
+            run("xsph", pg);
+            run("copy_vt_vs", pg);
+        }
+        run("reduce_amag", rg);
+        run("amax_finish", 1);
+        run("den_warm", pg);
+        run("den_apply_total", pg);
+        run("forces_done", 1);
+        for _ in 0..ITERATIONS_PER_SUBMIT {
+            run("den_coef", pg);
+            run("reduce_err", rg);
+            run("den_finish", 1);
+            run("den_apply_iter", pg);
+        }
+        run("integrate", pg);
+        run("reduce_speed", rg);
+        run("vmax_finish", 1);
+    }
+
+    fn wait_map(&self, buf: &wgpu::Buffer) -> Result<(), GpuError> {
+        let (tx, rx) = std::sync::mpsc::channel();
+        buf.slice(..).map_async(wgpu::MapMode::Read, move |r| {
+            let _ = tx.send(r);
+        });
+        self.dev
+            .device
+            .poll(wgpu::PollType::wait_indefinitely())
+            .map_err(|e| GpuError::Device(format!("waiting for the device: {e}")))?;
+        match rx.recv() {
+            Ok(Ok(())) => Ok(()),
+            Ok(Err(e)) => Err(GpuError::Device(format!("reading back from the device: {e}"))),
+            Err(_) => Err(GpuError::Device(
+                "reading back from the device: no answer".into(),
+            )),
+        }
+    }
+
+    fn submit_and_read_control(
+        &self,
+        mut enc: wgpu::CommandEncoder,
+        b: &Buffers,
+    ) -> Result<[u32; CONTROL_WORDS], GpuError> {
+        enc.copy_buffer_to_buffer(&b.ctl, 0, &b.ctl_staging, 0, None);
+        self.dev.queue.submit([enc.finish()]);
+        self.wait_map(&b.ctl_staging)?;
+        let mut out = [0u32; CONTROL_WORDS];
+        {
+            let view = b
+                .ctl_staging
+                .get_mapped_range(..)
+                .map_err(|e| GpuError::Device(format!("reading back from the device: {e}")))?;
+            out.copy_from_slice(bytemuck::cast_slice(&view));
+        }
+        b.ctl_staging.unmap();
+        Ok(out)
+    }
+
+    /// Everything a frame (or a comparison) needs from the device.
+    pub fn read_state(&self) -> Result<DeviceState, GpuError> {
+        let Some(b) = &self.bufs else {
+            return Err(GpuError::Device(
+                "the particles are not on the device".into(),
+            ));
+        };
+        let n = b.n;
+        let mut enc = self
+            .dev
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("read") });
+        let sfb = 4 * SCALAR_FIELDS * n;
+        if n > 0 {
+            enc.copy_buffer_to_buffer(&b.pos, 0, &b.staging, 0, 16 * n);
+            enc.copy_buffer_to_buffer(&b.vel, 0, &b.staging, 16 * n, 16 * n);
+            enc.copy_buffer_to_buffer(&b.sf, 0, &b.staging, 32 * n, sfb);
+            // Neighbour counts: after keys, starts and sorted indices in `ints`.
+            enc.copy_buffer_to_buffer(&b.ints, 4 * (2 * n + b.table + 1), &b.staging, 32 * n + sfb, 4 * n);
+        }
+        self.dev.queue.submit([enc.finish()]);
+        self.wait_map(&b.staging)?;
+        let nu = n as usize;
+        let state = {
+            let view = b
+                .staging
+                .get_mapped_range(..)
+                .map_err(|e| GpuError::Device(format!("reading back from the device: {e}")))?;
+            let words: &[u32] = bytemuck::cast_slice(&view);
+            let fl = |k: usize| f32::from_bits(words[k]);
+            let c = self.consts.centre;
+            let v3 = |k: usize| DVec3::new(fl(k).into(), fl(k + 1).into(), fl(k + 2).into());
+            let sfo = 8 * nu;
+            let field = |f: u64, i: usize| f64::from(fl(sfo + f as usize * nu + i));
+            let nbo = sfo + SCALAR_FIELDS as usize * nu;
+            DeviceState {
+                position: (0..nu).map(|i| c + v3(4 * i)).collect(),
+                velocity: (0..nu).map(|i| v3(4 * nu + 4 * i)).collect(),
+                density: (0..nu).map(|i| field(F_DOUT, i)).collect(),
+                rho_hat: (0..nu).map(|i| field(F_RHO, i)).collect(),
+                alpha: (0..nu).map(|i| field(F_ALPHA, i)).collect(),
+                warm_divergence: (0..nu).map(|i| field(F_WDIV, i)).collect(),
+                warm_density: (0..nu).map(|i| field(F_WDEN, i)).collect(),
+                neighbors: (0..nu).map(|i| words[nbo + i]).collect(),
+            }
+        };
+        b.staging.unmap();
+        Ok(state)
+    }
+
+    /// Copy the device's particle state into the CPU's arrays (positions, velocities, the
+    /// output's SPH densities, the solves' warm starts).
+    pub fn read_back(&self, p: &mut Particles) -> Result<(), GpuError> {
+        let s = self.read_state()?;
+        if s.position.len() != p.len() {
+            return Err(GpuError::Device(format!(
+                "the device holds {} particles, the simulation {}",
+                s.position.len(),
+                p.len()
+            )));
+        }
+        p.position.copy_from_slice(&s.position);
+        p.velocity.copy_from_slice(&s.velocity);
+        p.density.copy_from_slice(&s.density);
+        p.warm_divergence.copy_from_slice(&s.warm_divergence);
+        p.warm_density.copy_from_slice(&s.warm_density);
+        Ok(())
+    }
+}
+
+/// The particle state on the device, in the particles' order, in double precision.
+#[derive(Clone, Debug, Default)]
+pub struct DeviceState {
+    /// m (absolute, the centre added back).
+    pub position: Vec<DVec3>,
+    /// m/s.
+    pub velocity: Vec<DVec3>,
+    /// SPH density `sum_j m_j W_ij` at the last step's start, kg/m^3.
+    pub density: Vec<f64>,
+    /// `rho / rho_0` with the walls, at the last step's start.
+    pub rho_hat: Vec<f64>,
+    /// DFSPH factors of the last step, m^... (volume form, dimensionless times m^2).
+    pub alpha: Vec<f64>,
+    pub warm_divergence: Vec<f64>,
+    pub warm_density: Vec<f64>,
+    /// Water neighbours within the kernel support at the last step's start.
+    pub neighbors: Vec<u32>,
+}

@@ -1,0 +1,125 @@
+// The water's non-pressure forces (crate::fluid's `accelerate`, `water_forces` and
+// `smooth_velocities`), for water among the ground and container walls:
+// - viscosity, Monaghan (1992, eq. 4.8) in the form of Akinci et al. (2012, eq. 13):
+//   a_k = 10 nu sum_j V_j (v_kj . x_kj) / (|x_kj|^2 + 0.01 h^2) grad W_kj, and the same
+//   with the walls (boundary_viscosity);
+// - surface tension, Akinci et al. (2013, eqs. 1-5): cohesion -gamma m_k m_j C(r) x^_kj
+//   and curvature -gamma m_k (n_k - n_j), n = h sum_j V_j grad W, times
+//   K_kj = 2 / (rho^_k + rho^_j);
+// - interfacial tension between water particles, Iwasaki et al. (2010), regularised:
+//   -k_w x_kj (1 - r^2/h^2)^2 / (r^2 + (d/2)^2);
+// - wall adhesion, Akinci et al. (2013, eq. 6);
+// - skin friction of the walls, a = -c_f |v_t| v_t (sum_b V_b W_kb) / d (Dressler 1952),
+//   never reversing v_t within a step;
+// - contact-line pinning (Furmidge 1962) at wall particles on the free surface;
+// - XSPH smoothing (Monaghan 1989, eq. 2.4): v_k + eps sum_j 2 V_j W_kj / (rho^_k + rho^_j)
+//   (v_j - v_k).
+
+// Akinci et al. (2013, eq. 2) cohesion kernel over r, as forces.rs's `c_over_r`.
+fn cohesion_over_r(r: f32) -> f32 {
+    let u = P.h - r;
+    let a = u * u * u * r * r * r;
+    if (2.0 * r <= P.h) { return P.coh_k * (2.0 * a - P.coh_c) / r; }
+    return P.coh_k * a / r;
+}
+
+// Iwasaki et al. (2010) interfacial weight, as forces.rs's InterfacialWeight.
+fn interfacial_w(r2: f32) -> f32 {
+    let h2 = P.h * P.h;
+    if (r2 >= h2) { return 0.0; }
+    let s = 1.0 - r2 / h2;
+    return s * s / (r2 + P.interf_eps2);
+}
+
+@compute @workgroup_size(64)
+fn copy_vs_vt(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let k = gid.x;
+    if (k >= P.n || phase() != PH_FORCES) { return; }
+    vt[k] = vs[k];
+}
+
+@compute @workgroup_size(64)
+fn copy_vt_vs(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let k = gid.x;
+    if (k >= P.n || phase() != PH_FORCES) { return; }
+    vs[k] = vt[k];
+}
+
+@compute @workgroup_size(64)
+fn forces(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let k = gid.x;
+    if (k >= P.n || phase() != PH_FORCES) { return; }
+    let xk = pos[k].xyz;
+    let mk = pos[k].w;
+    let vk = vt[k].xyz;
+    let rhok = sf[sfi(F_RHO, k)];
+    let nk = vf[vfi(V_WGRAD, k)].xyz;
+    let bg = vf[vfi(V_BGRAD, k)].xyz;
+    let h = P.h;
+    let reg = 0.01 * h * h;
+    let dt = P.dt;
+    var visc = vec3<f32>(0.0);
+    var f = vec3<f32>(0.0);
+    let base = k * MAXN;
+    let m = ints[nbcount_at() + k];
+    for (var e = 0u; e < m; e++) {
+        let j = nbj[base + e];
+        let pj = pos[j];
+        let r = xk - pj.xyz;
+        let r2 = dot(r, r);
+        visc += r * (nbf[base + e] * (dot(vk - vt[j].xyz, r) / (r2 + reg)));
+        if (P.gamma != 0.0 && r2 > 0.0) {
+            let rl = sqrt(max(r2, 1e-24 * h * h));
+            let kij = 2.0 / (rhok + sf[sfi(F_RHO, j)]);
+            let cohesion = r * (-P.gamma * mk * pj.w * cohesion_over_r(rl));
+            let curvature = (nk - vf[vfi(V_WGRAD, j)].xyz) * (P.gamma * mk * h);
+            f += (cohesion + curvature) * kij;
+        }
+        if (P.kw != 0.0) { f -= r * (P.kw * interfacial_w(r2)); }
+    }
+    let wl = walls(xk, vk, mk);
+    f += wl.adh;
+    var shear = vec3<f32>(0.0);
+    if (P.cf > 0.0 && wl.w > 0.0) {
+        let nrm = -normalize_or_zero(bg);
+        let vtan = vk - nrm * dot(vk, nrm);
+        let ft = min(dt * P.cf * length(vtan) * wl.w / P.d, 1.0);
+        shear = -vtan * (ft / dt);
+    }
+    var a = P.gravity.xyz + 10.0 * P.nu * visc + 10.0 * P.nub * wl.fric + shear + f / mk;
+    if (P.pin > 0.0 && wl.count > 0u && length(nk + bg) * h >= 0.5) {
+        let nrm = -normalize_or_zero(bg);
+        let vnew = vk + dt * a;
+        let vtan = vnew - nrm * dot(vnew, nrm);
+        let cut = min(P.pin * P.d / mk * dt, length(vtan));
+        a -= normalize_or_zero(vtan) * (cut / dt);
+    }
+    vs[k] = vec4<f32>(vk + dt * a, 0.0);
+    sf[sfi(F_AMAG, k)] = length(a);
+}
+
+@compute @workgroup_size(64)
+fn xsph(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let k = gid.x;
+    if (k >= P.n || phase() != PH_FORCES) { return; }
+    let xk = pos[k].xyz;
+    let vk = vs[k].xyz;
+    let rhok = sf[sfi(F_RHO, k)];
+    let base = k * MAXN;
+    let m = ints[nbcount_at() + k];
+    var dv = vec3<f32>(0.0);
+    for (var e = 0u; e < m; e++) {
+        let j = nbj[base + e];
+        let pj = pos[j];
+        let r = xk - pj.xyz;
+        let c = pj.w / P.rest_density / (rhok + sf[sfi(F_RHO, j)]) * 2.0
+            * kernel_w(sqrt(dot(r, r)));
+        dv += (vs[j].xyz - vk) * c;
+    }
+    vt[k] = vec4<f32>(vk + P.xsph * dv, 0.0);
+}
+
+@compute @workgroup_size(1)
+fn forces_done() {
+    if (phase() == PH_FORCES) { atomicStore(&ctl[C_PHASE], PH_DEN); }
+}

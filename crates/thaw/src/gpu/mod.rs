@@ -1,0 +1,269 @@
+//! The GPU backend (cargo feature `gpu`): the water's step in WGSL compute shaders on a
+//! wgpu adapter (Vulkan, Metal or DX12), the particle state resident on the device between
+//! frames. See docs/gpu.md for what runs there and what is refused.
+//!
+//! [`select`] picks the adapter for a [`DeviceRequest`]; [`unsupported`] names the first
+//! part of a scene the device does not run yet; [`crate::simulation::Simulation::attach_gpu`]
+//! moves a simulation's water onto the device. The shaders compute in single precision with
+//! positions relative to the scene's centre; parameters, kernels and the step-size rule
+//! come from the CPU's code ([`crate::fluid::Fluid`]).
+
+pub mod fluid;
+
+use crate::materials::Phase;
+use crate::simulation::Simulation;
+
+pub use fluid::{DeviceState, GpuFluid, GpuStepReport};
+
+/// Which device a run asks for (`thaw run --device`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum DeviceRequest {
+    /// The CPU backend.
+    Cpu,
+    /// A GPU adapter, hardware or software (lavapipe); an error if there is none.
+    Gpu,
+    /// A hardware GPU adapter (discrete or integrated) if there is one, else the CPU.
+    Auto,
+}
+
+impl std::str::FromStr for DeviceRequest {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "cpu" => Ok(DeviceRequest::Cpu),
+            "gpu" => Ok(DeviceRequest::Gpu),
+            "auto" => Ok(DeviceRequest::Auto),
+            _ => Err(format!("unknown device '{s}': cpu, gpu or auto")),
+        }
+    }
+}
+
+/// Errors of the GPU backend.
+#[derive(Debug, thiserror::Error)]
+pub enum GpuError {
+    /// No adapter at all.
+    #[error(
+        "no GPU adapter found (looked for {looked_for} adapters, hardware or software); on \
+         Linux without a GPU, Mesa's software Vulkan driver lavapipe (Debian/Ubuntu package \
+         mesa-vulkan-drivers) provides one; or run with --device cpu"
+    )]
+    NoAdapter { looked_for: String },
+    /// The scene uses something the device does not run yet.
+    #[error(
+        "{key}: {what} is not on the GPU backend yet; --device cpu runs this scene (and \
+         --device auto runs it on the CPU)"
+    )]
+    Unsupported { key: String, what: String },
+    /// The device failed.
+    #[error("GPU: {0}")]
+    Device(String),
+}
+
+/// An opened adapter: its device and queue, and what it is.
+pub struct GpuDevice {
+    pub device: wgpu::Device,
+    pub queue: wgpu::Queue,
+    pub info: wgpu::AdapterInfo,
+}
+
+impl GpuDevice {
+    /// `{name, backend, driver, type}` of the adapter, for run.json.
+    pub fn describe(&self) -> serde_json::Value {
+        describe_info(&self.info)
+    }
+}
+
+fn describe_info(i: &wgpu::AdapterInfo) -> serde_json::Value {
+    serde_json::json!({
+        "name": i.name,
+        "backend": i.backend.to_str(),
+        "driver": format!("{} {}", i.driver, i.driver_info).trim().to_string(),
+        "type": format!("{:?}", i.device_type),
+    })
+}
+
+/// One line naming an adapter: `NAME (BACKEND, DRIVER, TYPE)`.
+pub fn adapter_line(i: &wgpu::AdapterInfo) -> String {
+    format!(
+        "{} ({}, {} {}, {:?})",
+        i.name,
+        i.backend.to_str(),
+        i.driver,
+        i.driver_info,
+        i.device_type
+    )
+}
+
+/// The backends this build looks for adapters on.
+pub fn backends() -> wgpu::Backends {
+    wgpu::Backends::VULKAN | wgpu::Backends::METAL | wgpu::Backends::DX12
+}
+
+/// Names of [`backends`], for messages.
+pub fn backend_names() -> String {
+    "Vulkan, Metal and DX12".to_string()
+}
+
+fn instance() -> wgpu::Instance {
+    let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
+    desc.backends = backends();
+    wgpu::Instance::new(desc)
+}
+
+fn hardware(t: wgpu::DeviceType) -> bool {
+    matches!(
+        t,
+        wgpu::DeviceType::DiscreteGpu | wgpu::DeviceType::IntegratedGpu
+    )
+}
+
+/// Preference among adapters: discrete, integrated, virtual, software (`Cpu`), other.
+fn rank(t: wgpu::DeviceType) -> u8 {
+    match t {
+        wgpu::DeviceType::DiscreteGpu => 0,
+        wgpu::DeviceType::IntegratedGpu => 1,
+        wgpu::DeviceType::VirtualGpu => 2,
+        wgpu::DeviceType::Cpu => 3,
+        wgpu::DeviceType::Other => 4,
+    }
+}
+
+/// The adapter a request picks, if any: for `Auto` only a hardware one, for `Gpu` the best
+/// of any kind; `None` for `Cpu`.
+fn pick(req: DeviceRequest) -> Option<wgpu::Adapter> {
+    if req == DeviceRequest::Cpu {
+        return None;
+    }
+    let inst = instance();
+    let adapters = pollster::block_on(inst.enumerate_adapters(backends()));
+    adapters
+        .into_iter()
+        .filter(|a| req == DeviceRequest::Gpu || hardware(a.get_info().device_type))
+        .min_by_key(|a| rank(a.get_info().device_type))
+}
+
+/// What `--device auto` would run on: the adapter's line, or `None` for the CPU.
+pub fn auto_choice() -> Option<String> {
+    pick(DeviceRequest::Auto).map(|a| adapter_line(&a.get_info()))
+}
+
+/// Every adapter found, one line each (for `thaw check`).
+pub fn adapters() -> Vec<String> {
+    let inst = instance();
+    pollster::block_on(inst.enumerate_adapters(backends()))
+        .iter()
+        .map(|a| adapter_line(&a.get_info()))
+        .collect()
+}
+
+/// Open the adapter a request picks: `Ok(None)` for the CPU (asked for, or `Auto` without
+/// a hardware adapter), [`GpuError::NoAdapter`] for `Gpu` without any adapter.
+pub fn select(req: DeviceRequest) -> Result<Option<GpuDevice>, GpuError> {
+    let Some(adapter) = pick(req) else {
+        return match req {
+            DeviceRequest::Gpu => Err(GpuError::NoAdapter {
+                looked_for: backend_names(),
+            }),
+            _ => Ok(None),
+        };
+    };
+    open(adapter).map(Some)
+}
+
+fn open(adapter: wgpu::Adapter) -> Result<GpuDevice, GpuError> {
+    let info = adapter.get_info();
+    let limits = adapter.limits();
+    let need = 13;
+    if limits.max_storage_buffers_per_shader_stage < need {
+        return Err(GpuError::Device(format!(
+            "{} allows {} storage buffers per shader stage; the water's shaders need {need}",
+            info.name, limits.max_storage_buffers_per_shader_stage
+        )));
+    }
+    let desc = wgpu::DeviceDescriptor {
+        label: Some("thaw"),
+        required_features: wgpu::Features::empty(),
+        required_limits: limits,
+        ..Default::default()
+    };
+    let (device, queue) = pollster::block_on(adapter.request_device(&desc))
+        .map_err(|e| GpuError::Device(format!("cannot open {}: {e}", info.name)))?;
+    Ok(GpuDevice {
+        device,
+        queue,
+        info,
+    })
+}
+
+/// The first part of a simulation the GPU backend does not run yet, as `(scene key, what)`;
+/// `None` when all of it runs there: water only (any shape), flowing, in thermal
+/// equilibrium (every particle, the ground, the container and the sky at the air's
+/// temperature, no sun), so that no heat stage runs, as on the CPU.
+pub fn unsupported(sim: &Simulation) -> Option<(String, String)> {
+    let f = &sim.scene.file;
+    if !f.fluid.flow {
+        return Some((
+            "fluid.flow".into(),
+            "water that does not flow (flow = false)".into(),
+        ));
+    }
+    for (i, o) in f.objects.iter().enumerate() {
+        let name = sim.scene.object_name(i);
+        if o.material != Phase::Water {
+            return Some((
+                format!("{name}.material"),
+                format!(
+                    "{} (only water runs on the GPU: solids, bodies, melting and freezing \
+                     do not yet)",
+                    o.material.name()
+                ),
+            ));
+        }
+        if o.fixed {
+            return Some((format!("{name}.fixed"), "a fixed object".into()));
+        }
+        if o.fixed_temperature {
+            return Some((
+                format!("{name}.fixed_temperature"),
+                "a fixed-temperature source".into(),
+            ));
+        }
+        if o.temperature != f.air.temperature {
+            return Some((
+                format!("{name}.temperature"),
+                format!(
+                    "water at {} K in air at {} K (heat conduction and exchange with the \
+                     air)",
+                    o.temperature, f.air.temperature
+                ),
+            ));
+        }
+    }
+    if !sim.bodies.list().is_empty() {
+        return Some(("object".into(), "rigid bodies".into()));
+    }
+    if let Some(g) = &f.ground
+        && g.temperature != f.air.temperature
+    {
+        return Some((
+            "ground.temperature".into(),
+            "a ground warmer or colder than the air (heat exchange with the ground)".into(),
+        ));
+    }
+    if f.sun.is_some() || f.sky.is_some() {
+        let key = if f.sun.is_some() { "sun" } else { "sky" };
+        if !sim.heat.in_equilibrium(&sim.particles) {
+            return Some((key.into(), "radiation".into()));
+        }
+    }
+    if !sim.heat.in_equilibrium(&sim.particles) {
+        return Some((
+            "container".into(),
+            "heat exchange (the scene is not in thermal equilibrium)".into(),
+        ));
+    }
+    if sim.particles.phase.iter().any(|&p| p != Phase::Water) {
+        return Some(("object".into(), "particles other than water".into()));
+    }
+    None
+}
