@@ -4,7 +4,7 @@
 // removed. Flags a non-finite state, a speed beyond the scene's bound (inside the
 // domain) and a particle that left the domain.
 
-fn confine(from: vec3<f32>, xin: vec3<f32>, vin: vec3<f32>) -> array<vec3<f32>, 2> {
+fn confine(start: vec3<f32>, xin: vec3<f32>, vin: vec3<f32>) -> array<vec3<f32>, 2> {
     var x = xin;
     var v = vin;
     let r = P.confine;
@@ -15,8 +15,8 @@ fn confine(from: vec3<f32>, xin: vec3<f32>, vin: vec3<f32>) -> array<vec3<f32>, 
     if (P.has_container != 0u) {
         let cmin = P.cont_min.xyz;
         let cmax = P.cont_max.xyz;
-        let held = from.x >= cmin.x && from.x <= cmax.x && from.z >= cmin.z && from.z <= cmax.z;
-        if (held && x.y <= cmax.y && from.y >= cmin.y) {
+        let held = start.x >= cmin.x && start.x <= cmax.x && start.z >= cmin.z && start.z <= cmax.z;
+        if (held && x.y <= cmax.y && start.y >= cmin.y) {
             for (var a = 0; a < 3; a++) {
                 if (x[a] < cmin[a] + r) {
                     x[a] = cmin[a] + r;

@@ -9,6 +9,8 @@ mod fluid;
 mod freezing;
 mod fuzz;
 mod geometry;
+#[cfg(feature = "gpu")]
+mod gpu;
 mod instability;
 mod neighbors;
 mod output;

@@ -1,0 +1,284 @@
+//! The GPU backend against the CPU one (run on any wgpu adapter; in CI Mesa's software
+//! Vulkan driver lavapipe): each stage on the same particles, a short dam break, two GPU
+//! runs bit for bit, and the refusal of scenes the device does not run yet. Without any
+//! adapter these tests fail, saying which driver is missing.
+
+use std::path::Path;
+use thaw::gpu::{DeviceRequest, GpuDevice, GpuError, select, unsupported};
+use thaw::output::checkpoint::{self, WriterState};
+use thaw::scene::{Scene, parse_scene_str};
+use thaw::simulation::SLIVER;
+use thaw::{SetupOptions, Simulation};
+
+/// The adapter the tests run on; a test fails without one.
+fn device() -> GpuDevice {
+    match select(DeviceRequest::Gpu) {
+        Ok(Some(d)) => d,
+        Ok(None) => panic!("--device gpu picked no adapter and reported no error"),
+        Err(e) => panic!(
+            "the GPU tests need a wgpu adapter and found none: {e}. Install the Vulkan \
+             driver: apt-get install mesa-vulkan-drivers (lavapipe, a software adapter)"
+        ),
+    }
+}
+
+/// A small dam break: 8 x 12 x 5 particles (d = 8 mm) at the left of a 24 cm tank, with
+/// the default forces (viscosity, XSPH, surface tension, skin friction).
+fn dam_scene(extra: &str) -> Scene {
+    let src = format!(
+        r#"format = 1
+[simulation]
+particle_spacing = 0.008
+duration = 0.2
+frame_rate = 20
+[air]
+temperature = 293.15
+[container]
+min = [0.0, 0.0, 0.0]
+max = [0.24, 0.16, 0.04]
+[[object]]
+name = "column"
+shape = "box"
+min = [0.0, 0.0, 0.0]
+max = [0.064, 0.096, 0.04]
+material = "water"
+temperature = 293.15
+{extra}
+"#
+    );
+    parse_scene_str(&src, "gpu-dam.toml", Path::new(".")).unwrap_or_else(|e| panic!("{e}"))
+}
+
+fn new_sim(scene: &Scene) -> Simulation {
+    Simulation::new(scene.clone(), &SetupOptions::default()).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// A copy of `sim` (through a checkpoint in memory).
+fn copy(sim: &Simulation) -> Simulation {
+    let bytes = checkpoint::encode(&sim.scene, &sim.checkpoint_view(&WriterState::default()))
+        .unwrap_or_else(|e| panic!("{e}"));
+    let state = checkpoint::decode(Path::new("copy"), &sim.scene, &bytes)
+        .unwrap_or_else(|e| panic!("{e}"));
+    let mut out = new_sim(&sim.scene);
+    out.restore(state).unwrap_or_else(|e| panic!("{e}"));
+    out
+}
+
+/// Step to each frame time up to `frames` frames, as the run loop does.
+fn run_frames(sim: &mut Simulation, frames: u64) {
+    let rate = sim.scene.file.simulation.frame_rate;
+    for k in 1..=frames {
+        let target = k as f64 / rate;
+        loop {
+            let remaining = target - sim.time;
+            if remaining <= SLIVER * target.max(1.0) {
+                sim.time = target;
+                break;
+            }
+            sim.step(remaining).unwrap_or_else(|e| panic!("{e}"));
+        }
+    }
+}
+
+/// Indices by particle id (the CPU reorders its arrays, the GPU keeps their order).
+fn by_id(sim: &Simulation) -> Vec<usize> {
+    let p = &sim.particles;
+    let mut at = vec![usize::MAX; p.len()];
+    for i in 0..p.len() {
+        at[p.id[i] as usize] = i;
+    }
+    at
+}
+
+#[test]
+fn gpu_stages_match_the_cpu_on_the_same_particles() {
+    let scene = dam_scene("");
+    let mut start = new_sim(&scene);
+    // Off the lattice and moving: no pair at exactly the support.
+    for _ in 0..6 {
+        start.step(4e-3).unwrap_or_else(|e| panic!("{e}"));
+    }
+    // Jittered by up to 0.05 d per axis: no pair at exactly the support (particles that
+    // moved together keep lattice distances).
+    let d = scene.file.simulation.particle_spacing;
+    let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+    let mut jitter = || {
+        seed = seed
+            .wrapping_mul(6_364_136_223_846_793_005)
+            .wrapping_add(1_442_695_040_888_963_407);
+        ((seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 0.1 * d
+    };
+    for x in &mut start.particles.position {
+        *x += glam::DVec3::new(jitter(), jitter(), jitter());
+    }
+    let mut cpu = copy(&start);
+    let mut gpu = copy(&start);
+    gpu.attach_gpu(device()).unwrap_or_else(|e| panic!("{e}"));
+    let x0 = start.particles.position.clone();
+    let dt = 1e-3;
+    let rc = cpu.step(dt).unwrap_or_else(|e| panic!("{e}"));
+    let rg = gpu.step(dt).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(rc.dt, dt);
+    assert_eq!(rg.dt, dt);
+    let state = gpu
+        .gpu()
+        .expect("attached")
+        .read_state()
+        .unwrap_or_else(|e| panic!("{e}"));
+
+    // Neighbours within the kernel support (water), from the step's start positions.
+    let h = 2.0 * d;
+    let n = x0.len();
+    for i in 0..n {
+        let want = (0..n)
+            .filter(|&j| j != i && x0[i].distance_squared(x0[j]) < h * h)
+            .count() as u32;
+        assert_eq!(state.neighbors[i], want, "neighbours of particle {i}");
+    }
+
+    // The output's SPH densities at the step's start, and the step's result.
+    let (ci, gi) = (by_id(&cpu), by_id(&gpu));
+    let vmax = cpu
+        .particles
+        .velocity
+        .iter()
+        .map(|v| v.length())
+        .fold(0.0, f64::max);
+    let (mut drho, mut dx, mut dv) = (0.0f64, 0.0f64, 0.0f64);
+    for id in 0..n {
+        let (a, b) = (ci[id], gi[id]);
+        let (pc, pg) = (&cpu.particles, &gpu.particles);
+        drho = drho.max((pg.density[b] - pc.density[a]).abs() / pc.density[a]);
+        dx = dx.max((pg.position[b] - pc.position[a]).length());
+        dv = dv.max((pg.velocity[b] - pc.velocity[a]).length());
+    }
+    eprintln!(
+        "gpu vs cpu, one step: density {drho:.2e} relative, position {dx:.2e} m, velocity \
+         {dv:.2e} m/s (fastest {vmax:.3} m/s); iterations divergence {} / {}, density {} / {}",
+        rg.fluid.divergence_iterations,
+        rc.fluid.divergence_iterations,
+        rg.fluid.density_iterations,
+        rc.fluid.density_iterations
+    );
+    assert!(drho < 1e-5, "densities differ by {drho:e} relative");
+    // Single precision, and solves that stop at a tolerance (measured on lavapipe: 1.5e-5
+    // of the fastest speed, 1e-8 m).
+    assert!(dv < 1e-4 * vmax, "velocities differ by {dv:e} m/s");
+    assert!(dx < 1e-7, "positions differ by {dx:e} m");
+    let de = (rg.fluid.density_error - rc.fluid.density_error).abs();
+    assert!(
+        de < 0.5 * scene.file.fluid.max_density_error,
+        "density errors {} / {}",
+        rg.fluid.density_error,
+        rc.fluid.density_error
+    );
+}
+
+/// Kinetic energy (J), centre of mass (m) and the front (largest x, m) of the water.
+fn bulk(sim: &Simulation) -> (f64, [f64; 3], f64) {
+    let p = &sim.particles;
+    let m: f64 = p.mass.iter().sum();
+    let ke: f64 = (0..p.len())
+        .map(|i| 0.5 * p.mass[i] * p.velocity[i].length_squared())
+        .sum();
+    let c = (0..p.len())
+        .map(|i| p.position[i] * p.mass[i])
+        .fold(glam::DVec3::ZERO, |a, b| a + b)
+        / m;
+    let front = p.position.iter().map(|x| x.x).fold(f64::MIN, f64::max);
+    (ke, c.to_array(), front)
+}
+
+#[test]
+fn a_short_gpu_dam_break_follows_the_cpu_run_and_repeats_bit_for_bit() {
+    let scene = dam_scene("");
+    let mut cpu = new_sim(&scene);
+    let mut gpu = new_sim(&scene);
+    let mut again = new_sim(&scene);
+    gpu.attach_gpu(device()).unwrap_or_else(|e| panic!("{e}"));
+    again.attach_gpu(device()).unwrap_or_else(|e| panic!("{e}"));
+    let frames = 4;
+    run_frames(&mut cpu, frames);
+    run_frames(&mut gpu, frames);
+    run_frames(&mut again, frames);
+    let (kc, cc, fc) = bulk(&cpu);
+    let (kg, cg, fg) = bulk(&gpu);
+    let d = scene.file.simulation.particle_spacing;
+    eprintln!(
+        "after {} s: cpu {} steps, KE {kc:.4e} J, centre {cc:?}, front {fc:.4} m; gpu {} \
+         steps, KE {kg:.4e} J, centre {cg:?}, front {fg:.4} m",
+        cpu.time, cpu.steps, gpu.steps
+    );
+    let mc: f64 = cpu.particles.mass.iter().sum();
+    let mg: f64 = gpu.particles.mass.iter().sum();
+    assert_eq!(mc, mg, "mass");
+    assert_eq!(gpu.particles.len(), cpu.particles.len());
+    // Measured on lavapipe: 0.25 % apart after 0.2 s.
+    assert!((kg - kc).abs() < 0.02 * kc, "kinetic energy {kg} vs {kc} J");
+    for a in 0..3 {
+        assert!(
+            (cg[a] - cc[a]).abs() < 0.1 * d,
+            "centre of mass {cg:?} vs {cc:?}"
+        );
+    }
+    assert!((fg - fc).abs() < 1.0 * d, "front {fg} vs {fc} m");
+    let st = gpu.stats(frames);
+    assert!(st.density_error < 5.0 * scene.file.fluid.max_density_error);
+
+    // Determinism: a second GPU run, bit for bit.
+    assert_eq!(again.steps, gpu.steps);
+    assert_eq!(again.particles.position, gpu.particles.position);
+    assert_eq!(again.particles.velocity, gpu.particles.velocity);
+    assert_eq!(again.particles.density, gpu.particles.density);
+}
+
+#[test]
+fn scenes_the_gpu_does_not_run_yet_are_refused_by_name() {
+    // No adapter is needed to refuse.
+    let ice = r#"format = 1
+[simulation]
+particle_spacing = 0.01
+duration = 0.1
+[air]
+temperature = 293.15
+[[object]]
+name = "cube"
+shape = "box"
+min = [0.0, 0.0, 0.0]
+max = [0.04, 0.04, 0.04]
+material = "ice"
+temperature = 263.15
+"#;
+    let scene = parse_scene_str(ice, "ice.toml", Path::new(".")).unwrap_or_else(|e| panic!("{e}"));
+    let sim = new_sim(&scene);
+    let (key, what) = unsupported(&sim).expect("ice is not on the GPU yet");
+    assert_eq!(key, "object 'cube'.material", "{what}");
+    let e = GpuError::Unsupported { key, what };
+    assert!(e.to_string().contains("--device cpu"), "{e}");
+
+    // Warm water in cool air: conduction and exchange with the air.
+    let warm = dam_scene("").file.objects[0].temperature;
+    assert_eq!(warm, 293.15);
+    let src = r#"format = 1
+[simulation]
+particle_spacing = 0.01
+duration = 0.1
+[air]
+temperature = 280.0
+[ground]
+temperature = 280.0
+[[object]]
+name = "pool"
+shape = "box"
+min = [0.0, 0.0, 0.0]
+max = [0.04, 0.04, 0.04]
+material = "water"
+temperature = 300.0
+"#;
+    let scene = parse_scene_str(src, "warm.toml", Path::new(".")).unwrap_or_else(|e| panic!("{e}"));
+    let (key, _) = unsupported(&new_sim(&scene)).expect("heat is not on the GPU yet");
+    assert_eq!(key, "object 'pool'.temperature");
+
+    // The water-only dam break runs there.
+    assert_eq!(unsupported(&new_sim(&dam_scene(""))), None);
+}
