@@ -21,7 +21,10 @@ use thaw::{SceneError, SetupOptions, SimError, Simulation};
 // so that a closed pipe ends thaw quietly (see `pipe.rs`).
 #[macro_use]
 mod pipe;
+mod device;
 mod surface_cmd;
+
+use device::DeviceArg;
 
 #[derive(Parser)]
 #[command(
@@ -72,6 +75,11 @@ enum Command {
         /// Write into DIR even if it holds the output of another scene's run.
         #[arg(long)]
         force: bool,
+        /// Where the water's step runs: cpu, gpu (any adapter, software ones too; exit 2
+        /// without one or for a scene the GPU backend does not run yet) or auto (a
+        /// hardware GPU if there is one and the scene runs there, else the CPU).
+        #[arg(long, value_enum, default_value_t = DeviceArg::Auto)]
+        device: DeviceArg,
     },
     /// Draw the frames of a run as pictures: DIR/render/frame_NNNNN.png, and a GIF or MP4.
     Render {
@@ -151,6 +159,8 @@ struct RunFlags {
     resume: bool,
     /// Write into a directory holding another scene's run.
     force: bool,
+    /// Where the water's step runs.
+    device: Option<DeviceArg>,
 }
 
 /// A run stopped by Ctrl-C after writing a checkpoint; the text says how to resume.
@@ -304,6 +314,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             checkpoint_every,
             resume,
             force,
+            device,
         } => run(
             scene,
             output,
@@ -317,6 +328,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
                 checkpoint_every,
                 resume,
                 force,
+                device: Some(device),
             },
         ),
         Command::Surface { dir, frames, quiet } => {
@@ -393,6 +405,8 @@ fn run(
         eprintln!("warning: {w}");
     }
     sim.check_time_step()?;
+    let device_line = device::choose(&mut sim, flags.device.unwrap_or(DeviceArg::Auto))
+        .map_err(InputError)?;
     let s = &sim.scene.file.simulation;
     let frames = frame_count(s.duration, s.frame_rate);
     let checkpoint_every = flags.checkpoint_every.unwrap_or(s.checkpoint_every);
@@ -409,6 +423,9 @@ fn run(
             s.duration,
             dir.display()
         );
+        eprintln!("{device_line}");
+    } else if let Some(note) = &sim.device_note {
+        eprintln!("note: {note}");
     }
     let options = OutputOptions {
         vtk,
@@ -747,6 +764,9 @@ fn check(arg: &str, max_particles: u64) -> anyhow::Result<()> {
         s.duration,
         frame_count(s.duration, s.frame_rate)
     );
+    for line in device::check_lines(&sim) {
+        println!("{line}");
+    }
     for w in &sim.warnings {
         println!("warning: {w}");
     }

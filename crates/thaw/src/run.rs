@@ -86,7 +86,9 @@ fn run_frames(
     let frames = frame_count(s.duration, rate);
     let every = control.checkpoint_every;
     let stop_requested = || control.stop.is_some_and(|f| f.load(Ordering::SeqCst));
-    let stop = |sim: &Simulation, writer: &mut RunWriter| -> Result<RunEnd, RunError> {
+    let stop = |sim: &mut Simulation, writer: &mut RunWriter| -> Result<RunEnd, RunError> {
+        // Between frames the GPU backend's state is on the device.
+        sim.sync_device()?;
         writer.write_checkpoint(sim)?;
         Ok(RunEnd::Stopped {
             frames: writer.frames(),
@@ -160,6 +162,9 @@ pub fn run_info(
         "thaw_version": crate::VERSION,
         "scene": sim.scene.origin,
         "threads": threads,
+        "device": sim.device_json(),
+        "device_note": sim.device_note,
+        "device_seconds": sim.device_seconds,
         "wall_seconds": wall_seconds,
         "particles": sim.particles.len(),
         "particles_per_object": sim.per_object,

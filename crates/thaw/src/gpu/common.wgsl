@@ -65,7 +65,8 @@ struct Params {
 @group(0) @binding(7) var<storage, read_write> cells: array<atomic<u32>>;
 // Keys [0, n), bucket starts [n, n + T + 1), sorted particles, neighbour counts.
 @group(0) @binding(8) var<storage, read_write> ints: array<u32>;
-// Each particle's water neighbours (MAXN slots) and their `V_j F(r)`.
+// Each particle's water neighbours (MAXN slots, slot-major: `nb_at`) and their
+// `V_j F(r)` (grad W = x F(r)).
 @group(0) @binding(9) var<storage, read_write> nbj: array<u32>;
 @group(0) @binding(10) var<storage, read_write> nbf: array<f32>;
 // Control words (the C_* constants); floats as their bits.
@@ -94,7 +95,10 @@ const N_SCALAR_FIELDS: u32 = 11u;
 
 const V_BGRAD: u32 = 0u;  // sum_b V_b grad W_kb (w: 1 if in the divergence solve)
 const V_WGRAD: u32 = 1u;  // sum_j V_j grad W_kj (w: wall neighbours)
-const N_VECTOR_FIELDS: u32 = 2u;
+const V_WALL_MD: u32 = 2u; // WallSums.m_diag (w: WallSums.w)
+const V_WALL_MO: u32 = 3u; // WallSums.m_off
+const V_WALL_ADH: u32 = 4u; // WallSums.adh
+const N_VECTOR_FIELDS: u32 = 5u;
 
 const C_PHASE: u32 = 0u;
 const C_DIV_IT: u32 = 1u;
@@ -123,6 +127,8 @@ fn table_size() -> u32 { return P.table_mask + 1u; }
 fn starts_at() -> u32 { return P.n; }
 fn sorted_at() -> u32 { return P.n + table_size() + 1u; }
 fn nbcount_at() -> u32 { return 2u * P.n + table_size() + 1u; }
+// Slot `e` of particle `i`'s neighbours: consecutive particles side by side.
+fn nb_at(i: u32, e: u32) -> u32 { return e * P.n + i; }
 fn phase() -> u32 { return atomicLoad(&ctl[C_PHASE]); }
 
 // Cubic spline (Monaghan 1992), support h:

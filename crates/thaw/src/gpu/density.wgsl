@@ -50,15 +50,15 @@ fn densities(@builtin(global_invocation_id) gid: vec3<u32>) {
                     g += gv;
                     s2 += dot(gv, gv) / vj;
                     if (cnt < MAXN) {
-                        nbj[i * MAXN + cnt] = j;
-                        nbf[i * MAXN + cnt] = f;
+                        nbj[nb_at(i, cnt)] = j;
+                        nbf[nb_at(i, cnt)] = f;
                     }
                     cnt += 1u;
                 }
             }
         }
     }
-    let wl = walls(xi, vec3<f32>(0.0), mi);
+    let wl = walls(xi);
     var ok = 0.0;
     if (cnt + wl.count >= P.min_neighbors) { ok = 1.0; }
     if (cnt > MAXN) {
@@ -75,5 +75,8 @@ fn densities(@builtin(global_invocation_id) gid: vec3<u32>) {
     sf[sfi(F_DOUT, i)] = dens;
     vf[vfi(V_BGRAD, i)] = vec4<f32>(wl.g, ok);
     vf[vfi(V_WGRAD, i)] = vec4<f32>(g, f32(wl.count));
+    vf[vfi(V_WALL_MD, i)] = vec4<f32>(wl.m_diag, wl.w);
+    vf[vfi(V_WALL_MO, i)] = vec4<f32>(wl.m_off, 0.0);
+    vf[vfi(V_WALL_ADH, i)] = vec4<f32>(wl.adh, 0.0);
     ints[nbcount_at() + i] = cnt;
 }

@@ -13,12 +13,11 @@
 fn divergence(k: u32) -> f32 {
     let xk = pos[k].xyz;
     let vk = vs[k].xyz;
-    let base = k * MAXN;
     let m = ints[nbcount_at() + k];
     var s = 0.0;
     for (var e = 0u; e < m; e++) {
-        let j = nbj[base + e];
-        s += dot(vk - vs[j].xyz, xk - pos[j].xyz) * nbf[base + e];
+        let j = nbj[nb_at(k, e)];
+        s += dot(vk - vs[j].xyz, xk - pos[j].xyz) * nbf[nb_at(k, e)];
     }
     return dot(vk, vf[vfi(V_BGRAD, k)].xyz) + s;
 }
@@ -27,12 +26,11 @@ fn divergence(k: u32) -> f32 {
 fn apply_row(k: u32, field: u32) -> vec3<f32> {
     let xk = pos[k].xyz;
     let ck = sf[sfi(field, k)];
-    let base = k * MAXN;
     let m = ints[nbcount_at() + k];
     var s = vec3<f32>(0.0);
     for (var e = 0u; e < m; e++) {
-        let j = nbj[base + e];
-        s += (xk - pos[j].xyz) * (nbf[base + e] * (ck + sf[sfi(field, j)]));
+        let j = nbj[nb_at(k, e)];
+        s += (xk - pos[j].xyz) * (nbf[nb_at(k, e)] * (ck + sf[sfi(field, j)]));
     }
     return vf[vfi(V_BGRAD, k)].xyz * ck + s;
 }

@@ -30,7 +30,7 @@ const BOUNDARY: &str = include_str!("boundary.wgsl");
 pub const MAX_NEIGHBORS: u64 = 64;
 /// Scalar and vector fields of `common.wgsl` (`N_SCALAR_FIELDS`, `N_VECTOR_FIELDS`).
 const SCALAR_FIELDS: u64 = 11;
-const VECTOR_FIELDS: u64 = 2;
+const VECTOR_FIELDS: u64 = 5;
 const F_RHO: u64 = 0;
 const F_ALPHA: u64 = 1;
 const F_WDIV: u64 = 6;
@@ -44,9 +44,11 @@ const PH_DONE: u32 = 5;
 pub const FLAG_BAD: u32 = 1;
 pub const FLAG_OUTSIDE: u32 = 2;
 pub const FLAG_OVERFLOW: u32 = 4;
-/// Iterations of each solve encoded per submission: the passes of iterations past a
-/// solve's end do nothing, and a solve that needs more gets another submission.
-const ITERATIONS_PER_SUBMIT: u32 = 6;
+/// Iterations of an unfinished solve encoded per further submission. The first
+/// submission of a step encodes one more iteration of each solve than the previous step
+/// took (their counts change slowly): passes past a solve's end do nothing, and a solve
+/// that needs more gets another submission.
+const ITERATIONS_PER_SUBMIT: u32 = 4;
 
 /// The uniform parameters of the shaders: `Params` of `common.wgsl`, field by field.
 #[repr(C)]
@@ -215,6 +217,8 @@ pub struct GpuFluid {
     uploaded: bool,
     /// The largest water speed at the start of the next step, m/s (for its CFL limit).
     pub max_speed: f64,
+    /// Iterations of the last step's solves (divergence, density).
+    last_iterations: (u32, u32),
 }
 
 fn ceil_div(a: u64, b: u64) -> u32 {
@@ -296,6 +300,7 @@ impl GpuFluid {
             consts,
             uploaded: false,
             max_speed: 0.0,
+            last_iterations: (0, 0),
         })
     }
 
@@ -550,7 +555,9 @@ impl GpuFluid {
             run("div_warm", pg);
             run("div_apply_total", pg);
         }
-        self.encode_tail(&mut enc, b);
+        let (div, den) = self.last_iterations;
+        let min_den = self.params.min_den_iters + 1;
+        self.encode_tail(&mut enc, b, div + 1, (den + 1).max(min_den));
         let mut ctl = self.submit_and_read_control(enc, b)?;
         let mut rounds = 1u32;
         while ctl[0] != PH_DONE {
@@ -568,7 +575,8 @@ impl GpuFluid {
                 .dev
                 .device
                 .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("step") });
-            self.encode_tail(&mut enc, b);
+            let k = ITERATIONS_PER_SUBMIT;
+            self.encode_tail(&mut enc, b, k, k);
             ctl = self.submit_and_read_control(enc, b)?;
             rounds += 1;
         }
@@ -582,11 +590,13 @@ impl GpuFluid {
             flags: ctl[7],
         };
         self.max_speed = report.max_speed;
+        self.last_iterations = (report.divergence_iterations, report.density_iterations);
         Ok(report)
     }
 
-    /// The solves, forces and integration, each pass guarded by the step's phase.
-    fn encode_tail(&self, enc: &mut wgpu::CommandEncoder, b: &Buffers) {
+    /// The solves (`div` and `den` iterations of each), forces and integration, each pass
+    /// guarded by the step's phase.
+    fn encode_tail(&self, enc: &mut wgpu::CommandEncoder, b: &Buffers, div: u32, den: u32) {
         let n = b.n;
         let pg = ceil_div(n, 64);
         let rg = ceil_div(n, 256);
@@ -599,7 +609,7 @@ impl GpuFluid {
             pass.set_pipeline(self.pipelines.get(name));
             pass.dispatch_workgroups(groups, 1, 1);
         };
-        for _ in 0..ITERATIONS_PER_SUBMIT {
+        for _ in 0..div {
             run("div_coef", pg);
             run("reduce_err", rg);
             run("div_finish", 1);
@@ -616,7 +626,7 @@ impl GpuFluid {
         run("den_warm", pg);
         run("den_apply_total", pg);
         run("forces_done", 1);
-        for _ in 0..ITERATIONS_PER_SUBMIT {
+        for _ in 0..den {
             run("den_coef", pg);
             run("reduce_err", rg);
             run("den_finish", 1);

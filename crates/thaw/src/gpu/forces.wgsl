@@ -60,14 +60,13 @@ fn forces(@builtin(global_invocation_id) gid: vec3<u32>) {
     let dt = P.dt;
     var visc = vec3<f32>(0.0);
     var f = vec3<f32>(0.0);
-    let base = k * MAXN;
     let m = ints[nbcount_at() + k];
     for (var e = 0u; e < m; e++) {
-        let j = nbj[base + e];
+        let j = nbj[nb_at(k, e)];
         let pj = pos[j];
         let r = xk - pj.xyz;
         let r2 = dot(r, r);
-        visc += r * (nbf[base + e] * (dot(vk - vt[j].xyz, r) / (r2 + reg)));
+        visc += r * (nbf[nb_at(k, e)] * (dot(vk - vt[j].xyz, r) / (r2 + reg)));
         if (P.gamma != 0.0 && r2 > 0.0) {
             let rl = sqrt(max(r2, 1e-24 * h * h));
             let kij = 2.0 / (rhok + sf[sfi(F_RHO, j)]);
@@ -77,17 +76,21 @@ fn forces(@builtin(global_invocation_id) gid: vec3<u32>) {
         }
         if (P.kw != 0.0) { f -= r * (P.kw * interfacial_w(r2)); }
     }
-    let wl = walls(xk, vk, mk);
-    f += wl.adh;
+    // The walls' sums of the densities pass.
+    let md = vf[vfi(V_WALL_MD, k)];
+    let wsum = md.w;
+    let wall_count = vf[vfi(V_WGRAD, k)].w;
+    let fric = wall_friction(md.xyz, vf[vfi(V_WALL_MO, k)].xyz, vk);
+    f += vf[vfi(V_WALL_ADH, k)].xyz * mk;
     var shear = vec3<f32>(0.0);
-    if (P.cf > 0.0 && wl.w > 0.0) {
+    if (P.cf > 0.0 && wsum > 0.0) {
         let nrm = -normalize_or_zero(bg);
         let vtan = vk - nrm * dot(vk, nrm);
-        let ft = min(dt * P.cf * length(vtan) * wl.w / P.d, 1.0);
+        let ft = min(dt * P.cf * length(vtan) * wsum / P.d, 1.0);
         shear = -vtan * (ft / dt);
     }
-    var a = P.gravity.xyz + 10.0 * P.nu * visc + 10.0 * P.nub * wl.fric + shear + f / mk;
-    if (P.pin > 0.0 && wl.count > 0u && length(nk + bg) * h >= 0.5) {
+    var a = P.gravity.xyz + 10.0 * P.nu * visc + 10.0 * P.nub * fric + shear + f / mk;
+    if (P.pin > 0.0 && wall_count > 0.0 && length(nk + bg) * h >= 0.5) {
         let nrm = -normalize_or_zero(bg);
         let vnew = vk + dt * a;
         let vtan = vnew - nrm * dot(vnew, nrm);
@@ -105,11 +108,10 @@ fn xsph(@builtin(global_invocation_id) gid: vec3<u32>) {
     let xk = pos[k].xyz;
     let vk = vs[k].xyz;
     let rhok = sf[sfi(F_RHO, k)];
-    let base = k * MAXN;
     let m = ints[nbcount_at() + k];
     var dv = vec3<f32>(0.0);
     for (var e = 0u; e < m; e++) {
-        let j = nbj[base + e];
+        let j = nbj[nb_at(k, e)];
         let pj = pos[j];
         let r = xk - pj.xyz;
         let c = pj.w / P.rest_density / (rhok + sf[sfi(F_RHO, j)]) * 2.0
