@@ -1,0 +1,178 @@
+//! `thaw run --device` and what `thaw check` says of the devices. The tests that run on a
+//! GPU adapter need one (in CI, Mesa's software Vulkan driver lavapipe) and fail, naming
+//! the missing driver, without it.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+mod common;
+use common::TempDir;
+
+const THAW: &str = env!("CARGO_BIN_EXE_thaw");
+
+fn thaw(args: &[&str]) -> Output {
+    Command::new(THAW)
+        .args(args)
+        .current_dir(std::env::temp_dir())
+        .env_remove("RUST_LOG")
+        .env_remove("RUST_BACKTRACE")
+        .output()
+        .expect("start the thaw executable")
+}
+
+fn show(args: &[&str], o: &Output) -> String {
+    format!(
+        "thaw {}\nexit: {:?}\n--- stdout\n{}--- stderr\n{}",
+        args.join(" "),
+        o.status.code(),
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}
+
+/// 8 ice particles.
+const ICE: &str = r#"format = 1
+[simulation]
+particle_spacing = 0.01
+duration = 0.1
+frame_rate = 10
+[[object]]
+name = "block"
+shape = "box"
+min = [0.0, 0.0, 0.0]
+max = [0.02, 0.02, 0.02]
+material = "ice"
+temperature = 263.15
+"#;
+
+/// 4 x 4 x 4 water particles in a small tank, two frames.
+const WATER: &str = r#"format = 1
+[simulation]
+particle_spacing = 0.01
+duration = 0.1
+frame_rate = 10
+[air]
+temperature = 293.15
+[container]
+min = [0.0, 0.0, 0.0]
+max = [0.08, 0.08, 0.04]
+[[object]]
+name = "column"
+shape = "box"
+min = [0.0, 0.0, 0.0]
+max = [0.04, 0.04, 0.04]
+material = "water"
+temperature = 293.15
+"#;
+
+fn write_scene(dir: &Path, name: &str, src: &str) -> String {
+    let p = dir.join(name);
+    std::fs::write(&p, src).expect("write the scene");
+    p.to_string_lossy().into_owned()
+}
+
+fn run_json(out: &Path) -> serde_json::Value {
+    let json = std::fs::read_to_string(out.join("run.json")).expect("read run.json");
+    serde_json::from_str(&json).expect("run.json is JSON")
+}
+
+#[test]
+fn device_gpu_refuses_a_scene_with_ice_naming_the_key_and_writes_nothing() {
+    let dir = TempDir::new("gpu-ice");
+    let scene = write_scene(dir.path(), "ice.toml", ICE);
+    let out = dir.path().join("out");
+    let out_s = out.to_string_lossy().into_owned();
+    let args = ["run", &scene, "-o", &out_s, "-q", "--no-preview", "--device", "gpu"];
+    let o = thaw(&args);
+    assert_eq!(o.status.code(), Some(2), "{}", show(&args, &o));
+    let err = String::from_utf8_lossy(&o.stderr);
+    for want in ["object 'block'.material", "ice", "--device cpu"] {
+        assert!(err.contains(want), "no '{want}' in: {}", show(&args, &o));
+    }
+    assert!(!out.exists(), "a refused run wrote {}", out.display());
+}
+
+#[test]
+fn device_auto_and_cpu_run_a_scene_with_ice_on_the_cpu() {
+    let dir = TempDir::new("auto-ice");
+    let scene = write_scene(dir.path(), "ice.toml", ICE);
+    for device in ["auto", "cpu"] {
+        let out = dir.path().join(device);
+        let out_s = out.to_string_lossy().into_owned();
+        let args = ["run", &scene, "-o", &out_s, "-q", "--no-preview", "--device", device];
+        let o = thaw(&args);
+        assert_eq!(o.status.code(), Some(0), "{}", show(&args, &o));
+        assert_eq!(run_json(&out)["device"], "cpu", "{}", show(&args, &o));
+    }
+}
+
+#[test]
+fn an_unknown_device_exits_2() {
+    let args = ["run", "ice-cube", "--device", "tpu"];
+    let o = thaw(&args);
+    assert_eq!(o.status.code(), Some(2), "{}", show(&args, &o));
+}
+
+#[test]
+fn check_says_what_device_auto_picks() {
+    let dir = TempDir::new("check-device");
+    let scene = write_scene(dir.path(), "ice.toml", ICE);
+    let args = ["check", &scene];
+    let o = thaw(&args);
+    assert_eq!(o.status.code(), Some(0), "{}", show(&args, &o));
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        text.lines()
+            .any(|l| l.starts_with("device: --device auto runs on")),
+        "{}",
+        show(&args, &o)
+    );
+}
+
+/// Fails, naming the driver, where there is no adapter.
+#[cfg(feature = "gpu")]
+fn require_adapter(o: &Output, args: &[&str]) {
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !err.contains("no GPU adapter found"),
+        "this test needs a GPU adapter; install the Vulkan driver (apt-get install \
+         mesa-vulkan-drivers, lavapipe):\n{}",
+        show(args, o)
+    );
+}
+
+#[cfg(feature = "gpu")]
+#[test]
+fn device_gpu_runs_a_water_scene_records_the_adapter_and_repeats_byte_for_byte() {
+    let dir = TempDir::new("gpu-water");
+    let scene = write_scene(dir.path(), "water.toml", WATER);
+    let mut outs = Vec::new();
+    for k in 0..2 {
+        let out = dir.path().join(format!("run{k}"));
+        let out_s = out.to_string_lossy().into_owned();
+        let args = ["run", &scene, "-o", &out_s, "--no-preview", "--device", "gpu"];
+        let o = thaw(&args);
+        require_adapter(&o, &args);
+        assert_eq!(o.status.code(), Some(0), "{}", show(&args, &o));
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(err.contains("device: "), "{}", show(&args, &o));
+        let info = run_json(&out);
+        let dev = &info["device"];
+        for key in ["name", "backend", "driver"] {
+            assert!(
+                dev[key].as_str().is_some_and(|s| !s.is_empty()),
+                "device.{key} in run.json: {dev}"
+            );
+        }
+        outs.push(out);
+    }
+    for name in [
+        "stats.csv",
+        "frames/particles_00000.ply",
+        "frames/particles_00001.ply",
+    ] {
+        let a = std::fs::read(outs[0].join(name)).expect("read the first run's output");
+        let b = std::fs::read(outs[1].join(name)).expect("read the second run's output");
+        assert!(a == b, "{name} differs between two GPU runs");
+    }
+}
