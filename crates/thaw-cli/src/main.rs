@@ -405,8 +405,8 @@ fn run(
         eprintln!("warning: {w}");
     }
     sim.check_time_step()?;
-    let device_line = device::choose(&mut sim, flags.device.unwrap_or(DeviceArg::Auto))
-        .map_err(InputError)?;
+    let device_line =
+        device::choose(&mut sim, flags.device.unwrap_or(DeviceArg::Auto)).map_err(InputError)?;
     let s = &sim.scene.file.simulation;
     let frames = frame_count(s.duration, s.frame_rate);
     let checkpoint_every = flags.checkpoint_every.unwrap_or(s.checkpoint_every);

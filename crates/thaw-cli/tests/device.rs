@@ -46,6 +46,7 @@ temperature = 263.15
 "#;
 
 /// 4 x 4 x 4 water particles in a small tank, two frames.
+#[cfg(feature = "gpu")]
 const WATER: &str = r#"format = 1
 [simulation]
 particle_spacing = 0.01
@@ -82,7 +83,16 @@ fn device_gpu_refuses_a_scene_with_ice_naming_the_key_and_writes_nothing() {
     let scene = write_scene(dir.path(), "ice.toml", ICE);
     let out = dir.path().join("out");
     let out_s = out.to_string_lossy().into_owned();
-    let args = ["run", &scene, "-o", &out_s, "-q", "--no-preview", "--device", "gpu"];
+    let args = [
+        "run",
+        &scene,
+        "-o",
+        &out_s,
+        "-q",
+        "--no-preview",
+        "--device",
+        "gpu",
+    ];
     let o = thaw(&args);
     assert_eq!(o.status.code(), Some(2), "{}", show(&args, &o));
     let err = String::from_utf8_lossy(&o.stderr);
@@ -99,7 +109,16 @@ fn device_auto_and_cpu_run_a_scene_with_ice_on_the_cpu() {
     for device in ["auto", "cpu"] {
         let out = dir.path().join(device);
         let out_s = out.to_string_lossy().into_owned();
-        let args = ["run", &scene, "-o", &out_s, "-q", "--no-preview", "--device", device];
+        let args = [
+            "run",
+            &scene,
+            "-o",
+            &out_s,
+            "-q",
+            "--no-preview",
+            "--device",
+            device,
+        ];
         let o = thaw(&args);
         assert_eq!(o.status.code(), Some(0), "{}", show(&args, &o));
         assert_eq!(run_json(&out)["device"], "cpu", "{}", show(&args, &o));
@@ -150,7 +169,15 @@ fn device_gpu_runs_a_water_scene_records_the_adapter_and_repeats_byte_for_byte()
     for k in 0..2 {
         let out = dir.path().join(format!("run{k}"));
         let out_s = out.to_string_lossy().into_owned();
-        let args = ["run", &scene, "-o", &out_s, "--no-preview", "--device", "gpu"];
+        let args = [
+            "run",
+            &scene,
+            "-o",
+            &out_s,
+            "--no-preview",
+            "--device",
+            "gpu",
+        ];
         let o = thaw(&args);
         require_adapter(&o, &args);
         assert_eq!(o.status.code(), Some(0), "{}", show(&args, &o));

@@ -323,7 +323,12 @@ impl GpuFluid {
         let pi = std::f64::consts::PI;
         let s = &f.spec;
         Params {
-            gravity: [k.gravity.x as f32, k.gravity.y as f32, k.gravity.z as f32, 0.0],
+            gravity: [
+                k.gravity.x as f32,
+                k.gravity.y as f32,
+                k.gravity.z as f32,
+                0.0,
+            ],
             cont_min: cmin,
             cont_max: cmax,
             dom_min: rel(c.domain.min),
@@ -425,11 +430,7 @@ impl GpuFluid {
         q.write_buffer(&b.sf, 0, bytemuck::cast_slice(&sf));
         self.params.n = n as u32;
         self.params.table_mask = (table - 1) as u32;
-        self.max_speed = p
-            .velocity
-            .iter()
-            .map(|v| v.length())
-            .fold(0.0, f64::max);
+        self.max_speed = p.velocity.iter().map(|v| v.length()).fold(0.0, f64::max);
         self.uploaded = true;
         Ok(())
     }
@@ -533,7 +534,9 @@ impl GpuFluid {
         let mut enc = self
             .dev
             .device
-            .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("step") });
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("step"),
+            });
         enc.clear_buffer(&b.cells, 0, None);
         {
             let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
@@ -574,7 +577,9 @@ impl GpuFluid {
             let mut enc = self
                 .dev
                 .device
-                .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("step") });
+                .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                    label: Some("step"),
+                });
             let k = ITERATIONS_PER_SUBMIT;
             self.encode_tail(&mut enc, b, k, k);
             ctl = self.submit_and_read_control(enc, b)?;
@@ -648,7 +653,9 @@ impl GpuFluid {
             .map_err(|e| GpuError::Device(format!("waiting for the device: {e}")))?;
         match rx.recv() {
             Ok(Ok(())) => Ok(()),
-            Ok(Err(e)) => Err(GpuError::Device(format!("reading back from the device: {e}"))),
+            Ok(Err(e)) => Err(GpuError::Device(format!(
+                "reading back from the device: {e}"
+            ))),
             Err(_) => Err(GpuError::Device(
                 "reading back from the device: no answer".into(),
             )),
@@ -686,14 +693,22 @@ impl GpuFluid {
         let mut enc = self
             .dev
             .device
-            .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("read") });
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("read"),
+            });
         let sfb = 4 * SCALAR_FIELDS * n;
         if n > 0 {
             enc.copy_buffer_to_buffer(&b.pos, 0, &b.staging, 0, 16 * n);
             enc.copy_buffer_to_buffer(&b.vel, 0, &b.staging, 16 * n, 16 * n);
             enc.copy_buffer_to_buffer(&b.sf, 0, &b.staging, 32 * n, sfb);
             // Neighbour counts: after keys, starts and sorted indices in `ints`.
-            enc.copy_buffer_to_buffer(&b.ints, 4 * (2 * n + b.table + 1), &b.staging, 32 * n + sfb, 4 * n);
+            enc.copy_buffer_to_buffer(
+                &b.ints,
+                4 * (2 * n + b.table + 1),
+                &b.staging,
+                32 * n + sfb,
+                4 * n,
+            );
         }
         self.dev.queue.submit([enc.finish()]);
         self.wait_map(&b.staging)?;

@@ -57,8 +57,8 @@ fn new_sim(scene: &Scene) -> Simulation {
 fn copy(sim: &Simulation) -> Simulation {
     let bytes = checkpoint::encode(&sim.scene, &sim.checkpoint_view(&WriterState::default()))
         .unwrap_or_else(|e| panic!("{e}"));
-    let state = checkpoint::decode(Path::new("copy"), &sim.scene, &bytes)
-        .unwrap_or_else(|e| panic!("{e}"));
+    let state =
+        checkpoint::decode(Path::new("copy"), &sim.scene, &bytes).unwrap_or_else(|e| panic!("{e}"));
     let mut out = new_sim(&sim.scene);
     out.restore(state).unwrap_or_else(|e| panic!("{e}"));
     out
