@@ -102,6 +102,8 @@ pub fn set_temperatures(
             _ => {}
         }
     }
+    sim.prepare_particle_change()
+        .map_err(|e| invalid(ORIGIN, "temperature".into(), e.to_string()))?;
     let p = &mut sim.particles;
     for (&i, &t) in indices.iter().zip(values) {
         let c = sim.heat.curve(p.phase[i], f64::from(p.snow_content[i]));
@@ -157,6 +159,8 @@ pub fn set_velocities(
             return Err(invalid(ORIGIN_VELOCITY, key, m));
         }
     }
+    sim.prepare_particle_change()
+        .map_err(|e| invalid(ORIGIN_VELOCITY, "velocity".into(), e.to_string()))?;
     for (&i, &v) in indices.iter().zip(values) {
         sim.particles.velocity[i] = DVec3::from_array(v);
     }

@@ -1557,6 +1557,18 @@ impl Simulation {
         serde_json::Value::from("cpu")
     }
 
+    /// Before the particle arrays are changed between steps ([`crate::coupling`]): bring
+    /// them up to the GPU backend's state, which takes them back from the arrays at the
+    /// next step. Does nothing on the CPU backend.
+    pub(crate) fn prepare_particle_change(&mut self) -> Result<(), SimError> {
+        self.sync_device()?;
+        #[cfg(feature = "gpu")]
+        if let Some(g) = &mut self.gpu {
+            g.invalidate();
+        }
+        Ok(())
+    }
+
     /// Bring the CPU's particle arrays up to the device's state (the GPU backend keeps
     /// them there between frames): before a checkpoint written between frames. Does
     /// nothing on the CPU backend.

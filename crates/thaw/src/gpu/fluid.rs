@@ -400,6 +400,21 @@ impl GpuFluid {
     pub fn upload(&mut self, p: &Particles) -> Result<(), GpuError> {
         let n = p.len() as u64;
         let table = (2 * n).next_power_of_two().max(256);
+        // Per-particle passes run 64 invocations a workgroup, the table's 256, in one
+        // dimension of workgroups.
+        let most = u64::from(
+            self.dev
+                .device
+                .limits()
+                .max_compute_workgroups_per_dimension,
+        );
+        if n.div_ceil(64) > most || table / 256 > most {
+            return Err(GpuError::Device(format!(
+                "{n} particles are more than the GPU backend dispatches on {} (at most {}                  particles); run with --device cpu",
+                self.dev.info.name,
+                64 * most
+            )));
+        }
         if self.bufs.as_ref().is_none_or(|b| b.n != n) {
             self.bufs = Some(self.make_buffers(n, table));
         }
@@ -553,7 +568,7 @@ impl GpuFluid {
             run("scan_top", 1);
             run("scan_add", (b.table / 256) as u32);
             run("grid_scatter", pg);
-            run("grid_sort", ceil_div(b.table, 64));
+            run("grid_sort", ceil_div(b.table, 256));
             run("densities", pg);
             run("div_warm", pg);
             run("div_apply_total", pg);

@@ -80,7 +80,7 @@ fn grid_scatter(@builtin(global_invocation_id) gid: vec3<u32>) {
 }
 
 // Each bucket's particles in increasing index (insertion sort: buckets hold a few).
-@compute @workgroup_size(64)
+@compute @workgroup_size(256)
 fn grid_sort(@builtin(global_invocation_id) gid: vec3<u32>) {
     let b = gid.x;
     if (b >= table_size()) { return; }

@@ -73,10 +73,21 @@ impl Simulation {
 
     pub(super) fn step_gpu(&mut self, max_dt: f64) -> Result<StepReport, SimError> {
         let t0 = Instant::now();
-        if let Some(g) = self.gpu.as_mut()
-            && !g.is_uploaded()
-        {
-            g.upload(&self.particles).map_err(device_error)?;
+        if self.gpu.as_ref().is_some_and(|g| !g.is_uploaded()) {
+            // The arrays were set up or changed on the CPU: still a scene the device runs
+            // (temperatures set between steps would need the heat stage)?
+            if let Some((key, what)) = unsupported(self) {
+                return Err(SimError::Scene(crate::error::SceneError::Invalid {
+                    origin: self.scene.origin.clone(),
+                    key,
+                    message: format!(
+                        "{what} is not on the GPU backend yet; run this simulation on the CPU"
+                    ),
+                }));
+            }
+            if let Some(g) = self.gpu.as_mut() {
+                g.upload(&self.particles).map_err(device_error)?;
+            }
         }
         // The step length by the CPU's rule, from the device's largest speed.
         let dt = self.step_dt(max_dt)?;

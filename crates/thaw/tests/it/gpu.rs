@@ -282,3 +282,45 @@ temperature = 300.0
     // The water-only dam break runs there.
     assert_eq!(unsupported(&new_sim(&dam_scene(""))), None);
 }
+
+#[test]
+fn velocities_set_between_gpu_steps_act_as_on_the_cpu_and_temperatures_are_refused() {
+    let scene = dam_scene("");
+    let mut cpu = new_sim(&scene);
+    let mut gpu = new_sim(&scene);
+    gpu.attach_gpu(device()).unwrap_or_else(|e| panic!("{e}"));
+    // Steps that end at no target time: the GPU keeps its state on the device.
+    for s in [&mut cpu, &mut gpu] {
+        for _ in 0..3 {
+            s.step(1.0).unwrap_or_else(|e| panic!("{e}"));
+        }
+    }
+    let id = 100;
+    for s in [&mut cpu, &mut gpu] {
+        let i = s
+            .particles
+            .id
+            .iter()
+            .position(|&k| k == id)
+            .expect("particle 100");
+        thaw::coupling::set_velocities(s, &[i], &[[0.5, 0.0, 0.0]])
+            .unwrap_or_else(|e| panic!("{e}"));
+        s.step(2e-3).unwrap_or_else(|e| panic!("{e}"));
+    }
+    let (ci, gi) = (by_id(&cpu), by_id(&gpu));
+    let mut dx = 0.0f64;
+    for k in 0..ci.len() {
+        dx = dx.max((gpu.particles.position[gi[k]] - cpu.particles.position[ci[k]]).length());
+    }
+    let moved = (gpu.particles.velocity[gi[id as usize]]).x;
+    assert!(moved > 0.2, "the set velocity was lost: {moved} m/s");
+    assert!(
+        dx < 1e-5,
+        "positions differ by {dx:e} m after a velocity was set"
+    );
+
+    // Heat is not on the device: a temperature set between steps stops the GPU run.
+    thaw::coupling::set_temperatures(&mut gpu, &[0], &[320.0]).unwrap_or_else(|e| panic!("{e}"));
+    let e = gpu.step(1e-3).expect_err("heat is not on the GPU yet");
+    assert!(e.to_string().contains("not on the GPU backend"), "{e}");
+}
