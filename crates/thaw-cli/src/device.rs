@@ -15,7 +15,8 @@ pub enum DeviceArg {
 }
 
 /// Put `sim` on the device `arg` asks for. Returns a line for the log, and sets
-/// `sim.device_note` when `auto` chose the CPU for a reason worth recording. Errors are
+/// `sim.device_note` when `auto` runs a scene on the CPU because the GPU backend does not
+/// run it yet. Errors are
 /// input errors (exit 2): no adapter for `gpu`, a scene the GPU does not run yet, a build
 /// without the backend.
 #[cfg(feature = "gpu")]
@@ -31,15 +32,10 @@ pub fn choose(sim: &mut Simulation, arg: DeviceArg) -> Result<String, String> {
         if req == DeviceRequest::Gpu {
             return Err(e.to_string());
         }
-        // Auto: the CPU; worth saying only if a GPU would have been picked.
-        return Ok(match thaw::gpu::auto_choice() {
-            Some(adapter) => {
-                let note = format!("{e}; running on the CPU rather than {adapter}");
-                sim.device_note = Some(note.clone());
-                format!("device: cpu (--device auto: {note})")
-            }
-            None => "device: cpu (no hardware GPU adapter)".into(),
-        });
+        // Auto: the CPU, and the log and run.json say why.
+        let note = format!("{e}; running on the CPU");
+        sim.device_note = Some(note.clone());
+        return Ok(format!("device: cpu (--device auto: {note})"));
     }
     match select(req) {
         Ok(Some(dev)) => {

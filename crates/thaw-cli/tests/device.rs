@@ -121,7 +121,21 @@ fn device_auto_and_cpu_run_a_scene_with_ice_on_the_cpu() {
         ];
         let o = thaw(&args);
         assert_eq!(o.status.code(), Some(0), "{}", show(&args, &o));
-        assert_eq!(run_json(&out)["device"], "cpu", "{}", show(&args, &o));
+        let info = run_json(&out);
+        assert_eq!(info["device"], "cpu", "{}", show(&args, &o));
+        if device == "auto" && cfg!(feature = "gpu") {
+            // The log and run.json say why the CPU.
+            let note = info["device_note"].as_str().unwrap_or_default();
+            assert!(note.contains("object 'block'.material"), "{info}");
+            let args = ["run", &scene, "-o", &out_s, "--no-preview", "--force"];
+            let o = thaw(&args);
+            let err = String::from_utf8_lossy(&o.stderr);
+            assert!(
+                err.contains("device: cpu (--device auto: "),
+                "{}",
+                show(&args, &o)
+            );
+        }
     }
 }
 
