@@ -21,6 +21,7 @@ iterations per step, and (thaw) the mean density error and the share of each sta
     python3 bench/dam_break.py                      # n = 31, 1 simulated second, both
     python3 bench/dam_break.py --edge 47            # the 100k case
     python3 bench/dam_break.py --skip-splishsplash  # thaw alone
+    python3 bench/dam_break.py --skip-splishsplash --gpu --duration 0.2  # and its GPU backend
 
 SPlisHSPlasH is installed into bench/.venv (numpy < 2; its wheel's bundled GL dispatcher
 crashes on import next to Debian's libGLX, so the system's libGLdispatch is preloaded).
@@ -83,10 +84,10 @@ def thaw_scene(edge, duration, surface_tension):
     )
 
 
-def run_thaw(exe, edge, duration, threads, work, surface_tension=0.0):
+def run_thaw(exe, edge, duration, threads, work, surface_tension=0.0, device="cpu"):
     scene = work / "dam.toml"
     scene.write_text(thaw_scene(edge, duration, surface_tension))
-    info = run_scene(exe, scene, work / "thaw-out", threads)
+    info = run_scene(exe, scene, work / "thaw-out", threads, device)
     fsteps = max(info.get("fluid_steps", info["steps"]), 1)
     density = info.get("density_iterations", 0)
     divergence = info.get("divergence_iterations", 0)
@@ -101,6 +102,7 @@ def run_thaw(exe, edge, duration, threads, work, surface_tension=0.0):
         "density_error": float(info["last"]["density_error"]),
         "stages": info["shares"],
         "bytes_per_particle": info["bytes_per_particle"],
+        "device": info.get("device", "cpu"),
     }
 
 
@@ -285,6 +287,11 @@ def main():
     )
     ap.add_argument("--skip-splishsplash", action="store_true")
     ap.add_argument(
+        "--gpu",
+        action="store_true",
+        help="also run thaw's GPU backend (--device gpu, any adapter; docs/gpu.md) on the same scene",
+    )
+    ap.add_argument(
         "--particle-walls",
         action="store_true",
         help="also run SPlisHSPlasH with particle walls (boundaryHandlingMethod 0), as a second row",
@@ -315,6 +322,11 @@ def main():
         rows = []
         t = run_thaw(a.thaw, a.edge, a.duration, a.threads, work)
         rows.append(("thaw", t["particles"], t["wall"], t["steps"], t["iterations"], t["density_error"]))
+        if a.gpu:
+            g = run_thaw(a.thaw, a.edge, a.duration, a.threads, work, device="gpu")
+            dev = g["device"]
+            name = f"thaw GPU ({dev['name']}, {dev['backend']})" if isinstance(dev, dict) else "thaw GPU"
+            rows.append((name, g["particles"], g["wall"], g["steps"], g["iterations"], g["density_error"]))
         # thaw's default surface tension (Akinci et al. 2013, 0.05), which the reference
         # scene does not have: what it costs.
         ts = None

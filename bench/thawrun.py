@@ -22,12 +22,13 @@ def thaw_binary(given) -> Path:
     return ROOT / "target" / "release" / "thaw"
 
 
-def run_scene(exe, scene: Path, out: Path, threads: int) -> dict:
-    """Run `thaw run scene -o out` (on `threads` threads, 0 for all) and return `run.json`
+def run_scene(exe, scene: Path, out: Path, threads: int, device: str = "cpu") -> dict:
+    """Run `thaw run scene -o out --device device` (on `threads` threads, 0 for all; the
+    CPU backend unless `device` says otherwise) and return `run.json`
     with the last `stats.csv` row (`last`), the process's wall time (`process_wall`), the
     stage shares (`shares`) and the peak memory per particle (`bytes_per_particle`, peak
     RSS over particles)."""
-    cmd = [str(exe), "run", str(scene), "-o", str(out), "-q", "--no-preview", "--force"]
+    cmd = [str(exe), "run", str(scene), "-o", str(out), "-q", "--no-preview", "--force", "--device", device]
     if threads:
         cmd += ["--threads", str(threads)]
     t0 = time.perf_counter()
