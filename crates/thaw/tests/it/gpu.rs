@@ -92,8 +92,46 @@ fn by_id(sim: &Simulation) -> Vec<usize> {
 
 #[test]
 fn gpu_stages_match_the_cpu_on_the_same_particles() {
-    let scene = dam_scene("");
-    let mut start = new_sim(&scene);
+    one_step_on_both(&dam_scene(""), 1e-3);
+}
+
+/// Water on the ground (no container) with every force the GPU backend has switched on:
+/// the ground's wall particles, wall adhesion, contact-line pinning and interfacial
+/// tension between water particles besides the defaults.
+#[test]
+fn gpu_forces_and_the_ground_match_the_cpu_on_the_same_particles() {
+    let src = r#"format = 1
+[simulation]
+particle_spacing = 0.008
+duration = 0.2
+frame_rate = 20
+[air]
+temperature = 293.15
+[ground]
+height = 0.0
+temperature = 293.15
+[fluid]
+wall_adhesion = 2.0
+contact_line_pinning = 0.02
+interfacial_tension_water = 0.001
+[[object]]
+name = "drop"
+shape = "box"
+min = [0.0, 0.0, 0.0]
+max = [0.064, 0.048, 0.04]
+material = "water"
+temperature = 293.15
+velocity = [0.3, 0.0, 0.1]
+"#;
+    let scene =
+        parse_scene_str(src, "gpu-ground.toml", Path::new(".")).unwrap_or_else(|e| panic!("{e}"));
+    // Adhesion and pinning limit the step (the largest acceleration).
+    one_step_on_both(&scene, 2e-4);
+}
+
+/// A few CPU steps, jittered, then one step of `dt` on each backend from the same particles.
+fn one_step_on_both(scene: &Scene, dt: f64) {
+    let mut start = new_sim(scene);
     // Off the lattice and moving: no pair at exactly the support.
     for _ in 0..6 {
         start.step(4e-3).unwrap_or_else(|e| panic!("{e}"));
@@ -115,7 +153,6 @@ fn gpu_stages_match_the_cpu_on_the_same_particles() {
     let mut gpu = copy(&start);
     gpu.attach_gpu(device()).unwrap_or_else(|e| panic!("{e}"));
     let x0 = start.particles.position.clone();
-    let dt = 1e-3;
     let rc = cpu.step(dt).unwrap_or_else(|e| panic!("{e}"));
     let rg = gpu.step(dt).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(rc.dt, dt);
