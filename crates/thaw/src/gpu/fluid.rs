@@ -786,7 +786,7 @@ pub struct DeviceState {
     pub density: Vec<f64>,
     /// `rho / rho_0` with the walls, at the last step's start.
     pub rho_hat: Vec<f64>,
-    /// DFSPH factors of the last step, m^... (volume form, dimensionless times m^2).
+    /// DFSPH factors of the last step (volume form), m^2.
     pub alpha: Vec<f64>,
     pub warm_divergence: Vec<f64>,
     pub warm_density: Vec<f64>,
