@@ -155,6 +155,8 @@ pub struct GpuConstants {
     pub relax: f64,
     /// `CONFINE`, in spacings.
     pub confine: f64,
+    /// `BOUNDARY_PRESSURE`.
+    pub boundary_pressure: f64,
 }
 
 /// What the last fluid step did.
@@ -441,6 +443,7 @@ impl Fluid {
             min_density_iterations: MIN_DENSITY_ITERATIONS,
             relax: RELAX,
             confine: CONFINE,
+            boundary_pressure: BOUNDARY_PRESSURE,
         }
     }
 

@@ -45,7 +45,7 @@ struct Params {
     relax: f32,            // relaxation of the later Jacobi iterations
     confine: f32,          // confinement distance from ground and container planes, m
     interf_eps2: f32,      // (d / 2)^2 of the interfacial weight
-    pad0: u32,
+    boundary_pressure: f32, // weight of the walls' term of the pressure force
 }
 
 @group(0) @binding(0) var<uniform> P: Params;
@@ -91,7 +91,10 @@ const F_WDEN: u32 = 7u;   // warm start of the density solve
 const F_DOUT: u32 = 8u;   // SPH density sum_j m_j W_ij, kg/m^3 (the output's)
 const F_AMAG: u32 = 9u;   // non-pressure acceleration, m/s^2
 const F_SPEED: u32 = 10u; // speed after the step, m/s
-const N_SCALAR_FIELDS: u32 = 11u;
+const F_WALL_X: u32 = 11u; // force of the particle on the ground and container walls, N
+const F_WALL_Y: u32 = 12u;
+const F_WALL_Z: u32 = 13u;
+const N_SCALAR_FIELDS: u32 = 14u;
 
 const V_BGRAD: u32 = 0u;  // sum_b V_b grad W_kb (w: 1 if in the divergence solve)
 const V_WGRAD: u32 = 1u;  // sum_j V_j grad W_kj (w: wall neighbours)
@@ -108,6 +111,7 @@ const C_DIV_ERR: u32 = 4u;
 const C_AMAX: u32 = 5u;
 const C_VMAX: u32 = 6u;
 const C_FLAGS: u32 = 7u;
+const C_WALL_X: u32 = 8u;  // the water's force on the walls, N (C_WALL_X + axis)
 
 // Phases of a step: each guarded pass runs only in its phase, so the tail of a step can
 // be submitted again when a solve needs more iterations than one submission holds.

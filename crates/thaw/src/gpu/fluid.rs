@@ -29,7 +29,7 @@ const BOUNDARY: &str = include_str!("boundary.wgsl");
 /// stops the run with an error naming it.
 pub const MAX_NEIGHBORS: u64 = 64;
 /// Scalar and vector fields of `common.wgsl` (`N_SCALAR_FIELDS`, `N_VECTOR_FIELDS`).
-const SCALAR_FIELDS: u64 = 11;
+const SCALAR_FIELDS: u64 = 14;
 const VECTOR_FIELDS: u64 = 5;
 const F_RHO: u64 = 0;
 const F_ALPHA: u64 = 1;
@@ -37,7 +37,7 @@ const F_WDIV: u64 = 6;
 const F_WDEN: u64 = 7;
 const F_DOUT: u64 = 8;
 /// Control words (`C_*` in `common.wgsl`).
-const CONTROL_WORDS: usize = 8;
+const CONTROL_WORDS: usize = 12;
 const PH_DIV: u32 = 1;
 const PH_DONE: u32 = 5;
 /// Flags of the control word `C_FLAGS`.
@@ -94,7 +94,7 @@ struct Params {
     relax: f32,
     confine: f32,
     interf_eps2: f32,
-    pad0: u32,
+    boundary_pressure: f32,
 }
 
 /// What one device step reported.
@@ -110,6 +110,8 @@ pub struct GpuStepReport {
     pub max_speed: f64,
     /// `FLAG_*` bits.
     pub flags: u32,
+    /// Force of the water on the ground and container walls, N ([`fluid::Fluid::wall_force`]).
+    pub wall_force: DVec3,
 }
 
 /// The scene's constants of the water's step, as the CPU's [`fluid::Fluid`] has them.
@@ -198,6 +200,12 @@ const STAGES: [(&str, &str, &[&str]); 6] = [
             "reduce_speed",
             "amax_finish",
             "vmax_finish",
+            "reduce_wall_x",
+            "reduce_wall_y",
+            "reduce_wall_z",
+            "wall_x_finish",
+            "wall_y_finish",
+            "wall_z_finish",
         ],
     ),
 ];
@@ -368,7 +376,7 @@ impl GpuFluid {
             relax: k.relax as f32,
             confine: (k.confine * k.d) as f32,
             interf_eps2: (0.25 * k.d * k.d) as f32,
-            pad0: 0,
+            boundary_pressure: k.boundary_pressure as f32,
         }
     }
 
@@ -608,6 +616,7 @@ impl GpuFluid {
             max_acceleration: f(ctl[5]),
             max_speed: f(ctl[6]),
             flags: ctl[7],
+            wall_force: DVec3::new(f(ctl[8]), f(ctl[9]), f(ctl[10])),
         };
         self.max_speed = report.max_speed;
         self.last_iterations = (report.divergence_iterations, report.density_iterations);
@@ -653,6 +662,14 @@ impl GpuFluid {
             run("den_apply_iter", pg);
         }
         run("integrate", pg);
+        for (reduce, finish) in [
+            ("reduce_wall_x", "wall_x_finish"),
+            ("reduce_wall_y", "wall_y_finish"),
+            ("reduce_wall_z", "wall_z_finish"),
+        ] {
+            run(reduce, rg);
+            run(finish, 1);
+        }
         run("reduce_speed", rg);
         run("vmax_finish", 1);
     }

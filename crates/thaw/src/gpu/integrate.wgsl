@@ -47,6 +47,16 @@ fn integrate(@builtin(global_invocation_id) gid: vec3<u32>) {
     sf[sfi(F_WDEN, k)] = sf[sfi(F_DENC, k)];
     let speed = length(vn);
     sf[sfi(F_SPEED, k)] = speed;
+    // The water's force on the walls (crate::fluid's `wall_force`): the walls' share of
+    // both pressure solves, w_b m_k (c_div + c_den) / dt sum_b V_b grad W_kb (Bender &
+    // Koschier 2017, eq. 12's boundary term; Akinci et al. 2012, eq. 11's reaction), and
+    // the momentum the confinement took.
+    let c = sf[sfi(F_DIVC, k)] + sf[sfi(F_DENC, k)];
+    let wf = vf[vfi(V_BGRAD, k)].xyz * (P.boundary_pressure * p.w * c / P.dt)
+        + (v - vn) * (p.w / P.dt);
+    sf[sfi(F_WALL_X, k)] = wf.x;
+    sf[sfi(F_WALL_Y, k)] = wf.y;
+    sf[sfi(F_WALL_Z, k)] = wf.z;
     let inside = all(x >= P.dom_min.xyz) && all(x <= P.dom_max.xyz);
     let finite = is_finite(x.x) && is_finite(x.y) && is_finite(x.z) && is_finite(vn.x)
         && is_finite(vn.y) && is_finite(vn.z);

@@ -45,6 +45,52 @@ fn reduce_speed(@builtin(local_invocation_id) lid: vec3<u32>,
     reduce_field(F_SPEED, lid.x, gid.x, wid.x, true);
 }
 
+@compute @workgroup_size(256)
+fn reduce_wall_x(@builtin(local_invocation_id) lid: vec3<u32>,
+                 @builtin(global_invocation_id) gid: vec3<u32>,
+                 @builtin(workgroup_id) wid: vec3<u32>) {
+    reduce_field(F_WALL_X, lid.x, gid.x, wid.x, false);
+}
+
+@compute @workgroup_size(256)
+fn reduce_wall_y(@builtin(local_invocation_id) lid: vec3<u32>,
+                 @builtin(global_invocation_id) gid: vec3<u32>,
+                 @builtin(workgroup_id) wid: vec3<u32>) {
+    reduce_field(F_WALL_Y, lid.x, gid.x, wid.x, false);
+}
+
+@compute @workgroup_size(256)
+fn reduce_wall_z(@builtin(local_invocation_id) lid: vec3<u32>,
+                 @builtin(global_invocation_id) gid: vec3<u32>,
+                 @builtin(workgroup_id) wid: vec3<u32>) {
+    reduce_field(F_WALL_Z, lid.x, gid.x, wid.x, false);
+}
+
+fn partials_sum() -> f32 {
+    let groups = (P.n + RWG - 1u) / RWG;
+    var s = 0.0;
+    for (var g = 0u; g < groups; g++) { s += partials[g]; }
+    return s;
+}
+
+@compute @workgroup_size(1)
+fn wall_x_finish() {
+    if (phase() != PH_INTEGRATE) { return; }
+    atomicStore(&ctl[C_WALL_X], bitcast<u32>(partials_sum()));
+}
+
+@compute @workgroup_size(1)
+fn wall_y_finish() {
+    if (phase() != PH_INTEGRATE) { return; }
+    atomicStore(&ctl[C_WALL_X + 1u], bitcast<u32>(partials_sum()));
+}
+
+@compute @workgroup_size(1)
+fn wall_z_finish() {
+    if (phase() != PH_INTEGRATE) { return; }
+    atomicStore(&ctl[C_WALL_X + 2u], bitcast<u32>(partials_sum()));
+}
+
 fn partials_max() -> f32 {
     let groups = (P.n + RWG - 1u) / RWG;
     var m = 0.0;

@@ -113,6 +113,7 @@ impl Simulation {
         };
         self.fluid.dt_prev = dt;
         self.fluid.max_acceleration = r.max_acceleration;
+        self.fluid.wall_force = r.wall_force;
         self.fluid.last = report;
         if r.flags & FLAG_OVERFLOW != 0 {
             return Err(SimError::Unstable(format!(

@@ -202,6 +202,15 @@ fn one_step_on_both(scene: &Scene, dt: f64) {
     // of the fastest speed, 1e-8 m).
     assert!(dv < 1e-4 * vmax, "velocities differ by {dv:e} m/s");
     assert!(dx < 1e-7, "positions differ by {dx:e} m");
+    // The water's load on the walls (the walls' share of the pressure solves and the
+    // confinement's contact).
+    let (fc, fg) = (cpu.fluid.wall_force, gpu.fluid.wall_force);
+    eprintln!("wall force: cpu {fc:?} N, gpu {fg:?} N");
+    // Measured on lavapipe: 1.2e-5 of the load apart.
+    assert!(
+        (fg - fc).length() <= 1e-4 * fc.length().max(1e-6),
+        "wall force {fg:?} vs {fc:?} N"
+    );
     let de = (rg.fluid.density_error - rc.fluid.density_error).abs();
     assert!(
         de < 0.5 * scene.file.fluid.max_density_error,
