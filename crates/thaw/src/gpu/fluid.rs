@@ -453,7 +453,11 @@ impl GpuFluid {
         q.write_buffer(&b.sf, 0, bytemuck::cast_slice(&sf));
         self.params.n = n as u32;
         self.params.table_mask = (table - 1) as u32;
-        self.max_speed = p.velocity.iter().map(|v| v.length()).fold(0.0, f64::max);
+        // As the integration pass computes it, in single precision.
+        self.max_speed = vel
+            .iter()
+            .map(|v| f64::from((v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()))
+            .fold(0.0, f64::max);
         self.uploaded = true;
         Ok(())
     }

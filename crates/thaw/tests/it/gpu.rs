@@ -370,3 +370,28 @@ fn velocities_set_between_gpu_steps_act_as_on_the_cpu_and_temperatures_are_refus
     let e = gpu.step(1e-3).expect_err("heat is not on the GPU yet");
     assert!(e.to_string().contains("not on the GPU backend"), "{e}");
 }
+
+#[test]
+fn a_gpu_run_resumed_from_a_checkpoint_equals_the_uninterrupted_one() {
+    let scene = dam_scene("");
+    let mut whole = new_sim(&scene);
+    whole.attach_gpu(device()).unwrap_or_else(|e| panic!("{e}"));
+    run_frames(&mut whole, 2);
+    let mut first = new_sim(&scene);
+    first.attach_gpu(device()).unwrap_or_else(|e| panic!("{e}"));
+    run_frames(&mut first, 1);
+    // The checkpoint of frame 1, restored into a new simulation on the device.
+    let mut resumed = copy(&first);
+    resumed
+        .attach_gpu(device())
+        .unwrap_or_else(|e| panic!("{e}"));
+    let rate = scene.file.simulation.frame_rate;
+    let target = 2.0 / rate;
+    while target - resumed.time > SLIVER * target.max(1.0) {
+        let remaining = target - resumed.time;
+        resumed.step(remaining).unwrap_or_else(|e| panic!("{e}"));
+    }
+    assert_eq!(resumed.steps, whole.steps);
+    assert_eq!(resumed.particles.position, whole.particles.position);
+    assert_eq!(resumed.particles.velocity, whole.particles.velocity);
+}
