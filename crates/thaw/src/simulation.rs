@@ -33,6 +33,12 @@
 //! positions is updated (the heat model's exposed areas and rates); nothing is updated
 //! in a step after nothing moved. SPH densities, which only the output reads, are computed
 //! in the step that ends at the caller's target time (a frame).
+//!
+//! With the GPU backend attached ([`Simulation::attach_gpu`], cargo feature `gpu`), a
+//! step of a water-only scene runs the water on the device (`simulation/gpu_step.rs`,
+//! [`crate::gpu`]); the step length, the checks and the bookkeeping stay here, and the
+//! particle arrays are brought up to date at each frame ([`Simulation::sync_device`]
+//! between frames).
 
 use crate::bodies::{Bodies, BodyParams};
 use crate::domain::{Retired, RetiredParticle, inside, scene_domain};
@@ -244,8 +250,8 @@ pub struct Simulation {
     /// ([`Simulation::search_radius`]). Only a caller that sets temperatures itself ends
     /// it; the next step then rebuilds the lists to the heat's support.
     equilibrium_since_start: bool,
-    /// Why the run is on the CPU although a GPU was considered (`--device auto` with a
-    /// scene the GPU backend does not run yet), for the log and run.json; `None` otherwise.
+    /// Why the run is on the CPU under `--device auto`: the scene key and feature the GPU
+    /// backend does not run yet, for the log and run.json; `None` otherwise.
     pub device_note: Option<String>,
     /// Wall-clock seconds of the steps run on the GPU backend.
     pub device_seconds: f64,
@@ -1570,8 +1576,8 @@ impl Simulation {
     }
 
     /// Bring the CPU's particle arrays up to the device's state (the GPU backend keeps
-    /// them there between frames): before a checkpoint written between frames. Does
-    /// nothing on the CPU backend.
+    /// them there between frames): before reading them, or writing a checkpoint, between
+    /// frames. Does nothing on the CPU backend.
     pub fn sync_device(&mut self) -> Result<(), SimError> {
         #[cfg(feature = "gpu")]
         self.sync_from_gpu()?;
