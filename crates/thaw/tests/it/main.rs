@@ -12,6 +12,7 @@ mod geometry;
 #[cfg(feature = "gpu")]
 mod gpu;
 mod instability;
+mod meltwater;
 mod neighbors;
 mod output;
 mod radiation;
