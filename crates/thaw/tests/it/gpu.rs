@@ -331,7 +331,9 @@ temperature = 300.0
 
 #[test]
 fn velocities_set_between_gpu_steps_act_as_on_the_cpu_and_temperatures_are_refused() {
-    let scene = dam_scene("");
+    // Without contact-line pinning: its Coulomb-like hold on the walls' surface particles
+    // turns single-precision rounding into different stops within these few steps.
+    let scene = dam_scene("[fluid]\ncontact_line_pinning = 0.0");
     let mut cpu = new_sim(&scene);
     let mut gpu = new_sim(&scene);
     gpu.attach_gpu(device()).unwrap_or_else(|e| panic!("{e}"));
