@@ -787,10 +787,10 @@ impl Bodies {
     /// [`WATER_CLEARANCE`] from every water particle (one placed closer would raise its
     /// neighbours' densities at once, and the pressure solve fling them); failing that
     /// (the walk is bounded), the roomiest outside place it saw, at least
-    /// [`FALLBACK_CLEARANCE`] from water; it keeps its place if there is none. The film of meltwater under real ice is microns thick and
-    /// drains to the rim as it forms; at a spacing `d` a melted layer would be a film one
-    /// spacing thick under the body, which the body's weight squeezes out as jets. Returns
-    /// how many moved.
+    /// [`FALLBACK_CLEARANCE`] from water; it keeps its place if there is none. The film of
+    /// meltwater under real ice is microns thick and drains to the rim as it forms; at a
+    /// spacing `d` a melted layer would be a film one spacing thick under the body, which
+    /// the body's weight squeezes out as jets. Returns how many moved.
     fn drain(&self, p: &mut Particles, nl: &NeighborList, loaded: &[(usize, usize)]) -> usize {
         use std::collections::VecDeque;
         let d = self.params.spacing;
@@ -841,7 +841,7 @@ impl Bodies {
                 let mut queue = VecDeque::from([start]);
                 let mut found = None;
                 // The roomiest place the walk saw, should it find none with the clearance.
-                let mut best = ((FALLBACK_CLEARANCE * d).powi(2), DVec3::ZERO);
+                let mut best: Option<(f64, DVec3)> = None;
                 'walk: while let Some(c) = queue.pop_front() {
                     for (ax, s) in [(0, 1), (0, -1), (2, 1), (2, -1), (1, 1), (1, -1)] {
                         let mut n = c;
@@ -899,17 +899,16 @@ impl Bodies {
                             found = Some(w);
                             break 'walk;
                         }
-                        if !near_taken && water > best.0 {
-                            best = (water, w);
+                        if !near_taken
+                            && water > best.map_or((FALLBACK_CLEARANCE * d).powi(2), |b| b.0)
+                        {
+                            best = Some((water, w));
                         }
                         // Taken by water: walked over (a puddle around the body).
                         queue.push_back(n);
                     }
                 }
-                if found.is_none() && best.1 != DVec3::ZERO {
-                    found = Some(best.1);
-                }
-                if let Some(w) = found {
+                if let Some(w) = found.or(best.map(|b| b.1)) {
                     taken.push(w);
                     p.position[i] = w;
                     p.velocity[i] = if body.sleeping {
