@@ -4,7 +4,10 @@
 //!
 //! - `conservative` (Cleary & Monaghan 1999, eq. 22, with the Brookshaw kernel Laplacian):
 //!   `P_i = sum_j V_i V_j kbar_ij (T_j - T_i) gamma lapW(r_ij)`,
-//!   `kbar_ij = 2 k_i k_j / (k_i + k_j)`. The pair term is evaluated with operands in a
+//!   `kbar_ij = 2 k_i k_j / (k_i + k_j)`, each particle's `k` the one it presents to the
+//!   other ([`facing`]: a particle changing phase conducts as its melt toward a warmer
+//!   neighbour and as its solid toward a colder one; one held at a fixed temperature is a
+//!   perfect conductor, `kbar_ij = 2 k_j`). The pair term is evaluated with operands in a
 //!   symmetric order, so `P_ij = -P_ji` bit for bit: each pair's flux leaves one particle
 //!   exactly as it enters the other and total energy is conserved to round-off.
 //! - `seed` (the design notes' §1): `dT_i/dt = alpha_i sum_j (m_j/rho_j) (T_j - T_i)
@@ -57,10 +60,40 @@ pub struct Diffusion {
 #[inline]
 pub fn pair_conductivity(ki: f64, kj: f64) -> f64 {
     if ki == kj {
-        return ki;
+        // Two perfect conductors (particles held at fixed temperatures) exchange nothing.
+        return if ki.is_finite() { ki } else { 0.0 };
     }
     let s = ki + kj;
-    if s > 0.0 { 2.0 * (ki * kj) / s } else { 0.0 }
+    if s.is_infinite() {
+        // A perfect conductor against `k`: the limit `2 k` of the harmonic mean.
+        2.0 * ki.min(kj)
+    } else if s > 0.0 {
+        2.0 * (ki * kj) / s
+    } else {
+        0.0
+    }
+}
+
+/// The conductivity particle `j` presents to a neighbour, from its entry `k` of the
+/// conductivity column ([`crate::thermal::conduction_entry`]): a particle with both
+/// phases in it (entry `-k_solid`) conducts as its melt (`k_melt`, water's) toward a
+/// neighbour warmer than itself and as its solid otherwise; every other entry is its own
+/// conductivity (`+inf` for a perfect conductor).
+#[inline(always)]
+pub fn facing(k: f64, neighbour_warmer: bool, k_melt: f64) -> f64 {
+    if k < 0.0 {
+        if neighbour_warmer { k_melt } else { -k }
+    } else {
+        k
+    }
+}
+
+/// The largest conductivity particle `j` may present to any neighbour, from its entry
+/// `k` of the conductivity column: for the stability rate, which must hold whichever
+/// side its neighbours come to lie on within a step.
+#[inline(always)]
+pub fn largest_facing(k: f64, k_melt: f64) -> f64 {
+    if k < 0.0 { (-k).max(k_melt) } else { k }
 }
 
 /// `eps` of the surface correction's regularised system `(G_i + eps I) q = e + eps e`,
@@ -214,9 +247,13 @@ fn inside(r2: f64, h2: f64) -> f64 {
 impl Diffusion {
     /// Power into particle `i` from its neighbours, W, and its conduction rate
     /// `sum |dP/dT_i| / (m_i c_i)`, 1/s (for the stability limit). `props` are particle
-    /// `i`'s material properties, `conductivity[j]` each particle's conductivity and
-    /// `corrections[j]` its `Q_j` ([`surface_corrections_into`]).
+    /// `i`'s material properties, `conductivity[j]` each particle's entry of the
+    /// conductivity column ([`crate::thermal::conduction_entry`]; read by [`facing`] with
+    /// `k_melt` the melt's conductivity) and `corrections[j]` its `Q_j`
+    /// ([`surface_corrections_into`]). The rate takes each pair at the largest
+    /// conductivity its particles may present ([`largest_facing`]).
     #[inline]
+    #[allow(clippy::too_many_arguments)] // the row's inputs, all read in the hot loop
     pub fn power(
         &self,
         i: usize,
@@ -224,6 +261,7 @@ impl Diffusion {
         nl: &NeighborList,
         props: &MaterialProperties,
         conductivity: &[f64],
+        k_melt: f64,
         corrections: &[[f64; 6]],
     ) -> (f64, f64) {
         let h = self.lap.support();
@@ -253,15 +291,29 @@ impl Diffusion {
         match self.formulation {
             HeatFormulation::Conservative => {
                 let ki = conductivity[i];
+                let ki_max = largest_facing(ki, k_melt);
                 for batch in row.chunks(BATCH) {
                     self.weights(xi, batch, p, &mut r2, &mut w);
                     for (&j, &w) in batch.iter().zip(&w) {
                         let j = j as usize;
-                        let g = (vi * p.volume[j])
-                            * pair_conductivity(ki, conductivity[j])
-                            * (w * c(j));
-                        power += g * (p.temperature[j] - ti);
-                        diag += g;
+                        let (kj, tj) = (conductivity[j], p.temperature[j]);
+                        let vw = (vi * p.volume[j]) * (w * c(j));
+                        // Both entries non-negative (a pair without a particle changing
+                        // phase, nearly every pair): one conductivity each way.
+                        let (k, k_max) = if ki >= 0.0 && kj >= 0.0 {
+                            let k = pair_conductivity(ki, kj);
+                            (k, k)
+                        } else {
+                            (
+                                pair_conductivity(
+                                    facing(ki, tj > ti, k_melt),
+                                    facing(kj, ti > tj, k_melt),
+                                ),
+                                pair_conductivity(ki_max, largest_facing(kj, k_melt)),
+                            )
+                        };
+                        power += (vw * k) * (tj - ti);
+                        diag += vw * k_max;
                     }
                 }
                 let mc = p.mass[i] * props.specific_heat;

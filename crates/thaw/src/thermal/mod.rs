@@ -241,17 +241,15 @@ impl HeatModel {
             .properties(p.phase[i], f64::from(p.snow_content[i]))
     }
 
-    /// Particle `i`'s conductivity, W/(m K), with `pr` its material properties: the
-    /// material's, except for water that is freezing (with `freezing = true`, on its
-    /// plateau, `beta < 1`), which conducts as ice, as a melting solid on its plateau
-    /// does: a particle on the plateau conducts as its solid. Its ice grows on its cold
-    /// side, the way its heat leaves. With water's conductivity the front conducted at a
-    /// quarter of the ice behind it and a one-phase Stefan front on a cold plate froze
-    /// 53 % short of Neumann's depth at 4 d (with the mixture `beta k_water + (1 - beta)
-    /// k_ice`, 19 % at 8 d; as ice, 12 %).
+    /// Particle `i`'s entry in the conduction loop's conductivity column, W/(m K), with
+    /// `pr` its material properties (see [`conduction_entry`]): `+inf` for a particle held
+    /// at a fixed temperature, `-k_solid` for a particle on its melting plateau (ice or
+    /// snow at the melting point that has begun to melt; with `freezing = true`, water
+    /// that has begun to freeze, whose solid is ice), else its material's `k`.
     #[inline]
     fn conductivity_of(&self, p: &Particles, i: usize, pr: &MaterialProperties) -> f64 {
-        freezing_conductivity(
+        conduction_entry(
+            p.has(i, flags::FIXED_TEMPERATURE),
             self.params.freezing,
             p.phase[i],
             p.beta[i],
@@ -588,8 +586,15 @@ impl HeatModel {
                     lap: self.lap,
                     gamma: self.gamma,
                 };
-                let (cond, rate) =
-                    kernel.power(i, p, nl, &pr, &self.conductivity, &self.corrections);
+                let (cond, rate) = kernel.power(
+                    i,
+                    p,
+                    nl,
+                    &pr,
+                    &self.conductivity,
+                    self.materials.water.conductivity,
+                    &self.corrections,
+                );
                 (cond, sf * rate * self.freezing_rate_bound(p.phase[i], &pr))
             }
         };
@@ -729,7 +734,7 @@ impl HeatModel {
         self.totals.radiation += sdt * radiation;
 
         let this = &*self;
-        let changes: Vec<(usize, Phase)> = p
+        let changes: Vec<(usize, Option<Phase>)> = p
             .enthalpy
             .par_iter_mut()
             .zip(p.temperature.par_iter_mut())
@@ -743,42 +748,38 @@ impl HeatModel {
                 *e +=
                     sdt * (w.conduction + w.air + w.ground + w.container + w.radiation) / p.mass[i];
                 let phase = p.phase[i];
-                let curve = this.curve(phase, p.snow_content[i] as f64);
+                let eta = p.snow_content[i] as f64;
+                let curve = this.curve(phase, eta);
                 let next = curve.phase_after(phase, *e);
-                let (tt, bb) = this
-                    .curve(next, p.snow_content[i] as f64)
-                    .temperature_beta(next, *e);
+                let (tt, bb) = this.curve(next, eta).temperature_beta(next, *e);
                 *t = tt;
                 *b = bb;
-                (next != phase).then_some((i, next))
+                if next != phase {
+                    return Some((i, Some(next)));
+                }
+                // A particle that entered or left its melting plateau conducts differently.
+                let k = conduction_entry(
+                    false,
+                    this.params.freezing,
+                    phase,
+                    bb,
+                    this.materials.properties(phase, eta).conductivity,
+                    this.materials.ice.conductivity,
+                );
+                (k != this.conductivity[i]).then_some((i, None))
             })
             .collect();
-        if self.params.freezing {
-            // Water that starts to freeze conducts as ice.
-            let (ki, kw) = (
-                self.materials.ice.conductivity,
-                self.materials.water.conductivity,
-            );
-            let mut conductivity = std::mem::take(&mut self.conductivity);
-            conductivity
-                .par_iter_mut()
-                .zip(p.phase.par_iter().zip(p.beta.par_iter()))
-                .for_each(|(k, (&phase, &beta))| {
-                    if phase == Phase::Water {
-                        *k = freezing_conductivity(true, phase, beta, kw, ki);
-                    }
-                });
-            self.conductivity = conductivity;
-        }
         let mut report = PhaseChanges::default();
-        self.rates_stale |= !changes.is_empty();
         for (i, next) in changes {
-            if next == Phase::Water {
-                report.melted += 1;
-            } else {
-                report.frozen += 1;
+            if let Some(next) = next {
+                if next == Phase::Water {
+                    report.melted += 1;
+                } else {
+                    report.frozen += 1;
+                }
+                p.phase[i] = next;
+                self.rates_stale = true;
             }
-            p.phase[i] = next;
             let pr = self.properties(p, i);
             self.conductivity[i] = self.conductivity_of(p, i, &pr);
             self.h_ground[i] = self.ground_htc(&pr);
@@ -833,15 +834,43 @@ impl HeatModel {
     }
 }
 
-/// The conductivity of a particle in `phase` with melted fraction `beta` whose material
-/// conducts `k` (W/(m K)): `k_ice` for water that is freezing, else `k`. See
-/// [`HeatModel::conductivity_of`].
+/// A particle's entry in the conduction loop's conductivity column
+/// ([`diffusion::Diffusion::power`]), W/(m K), from whether it is held at a fixed
+/// temperature, the scene's `freezing`, its phase, its melted fraction `beta`, its
+/// material's conductivity `k` and ice's `k_ice`:
+///
+/// - `+inf` for a particle held at a fixed temperature: it is held at its temperature
+///   throughout, to its surface, as a perfect conductor is, so that a pair with it
+///   conducts `2 k_j` (the harmonic mean's limit) and the isotherm it imposes lies on the
+///   object's surface, not half a spacing inside at its particles' centres (at the
+///   particles' centres, a one-phase Stefan front on a plate held at -10 °C trailed
+///   Neumann's by 0.6 d: 8 % at 8 d);
+/// - `-k_solid` for a particle with both phases in it: ice or snow that has begun to melt
+///   (`0 <= beta < 1`; its solid is its own material), and, with `freezing = true`, water
+///   that has begun to freeze (`beta < 1`; its solid is ice). Its melt lies on the side
+///   its heat comes from and its solid on the side its heat leaves by, so toward a warmer
+///   neighbour it conducts as water and toward a colder one as its solid. Over the time
+///   a particle takes to change phase this gives the conductance of the two half cells
+///   between the centres exactly: the front crosses the particle at a distance
+///   `(1/2 + f) d` from its neighbour's centre, `f` the fraction of it changed, whose
+///   conductance `k / (1/2 + f)` averages (as a resistance, over `f` from 0 to 1) to `k`;
+/// - else `k`.
 #[inline]
-fn freezing_conductivity(freezing: bool, phase: Phase, beta: f64, k: f64, k_ice: f64) -> f64 {
-    if freezing && phase == Phase::Water && beta < 1.0 {
-        k_ice
-    } else {
-        k
+pub(crate) fn conduction_entry(
+    fixed: bool,
+    freezing: bool,
+    phase: Phase,
+    beta: f64,
+    k: f64,
+    k_ice: f64,
+) -> f64 {
+    if fixed {
+        return f64::INFINITY;
+    }
+    match phase {
+        Phase::Water if freezing && beta < 1.0 => -k_ice,
+        Phase::Ice | Phase::Snow if beta > 0.0 && beta < 1.0 => -k,
+        _ => k,
     }
 }
 

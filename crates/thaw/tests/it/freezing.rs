@@ -62,11 +62,10 @@ fn neumann_lambda(stefan: f64) -> f64 {
 
 /// One-phase Stefan freezing (issue 28): water at the melting point on a plate held at
 /// -10 °C, gravity and flow on, in an adiabatic container. The frozen depth over the
-/// central columns trails Neumann's `2 lambda sqrt(alpha t)` by 11.4 % at 8 d and 6.6 % at
-/// 14 d (bounds 15 % and 10 %; the issue asks 5 %: the enthalpy front, held at the melting
-/// point at its particle's centre, and the plate's half cell cost about 1.3 d of ice's
-/// resistance), and the ice stays put: it freezes onto the plate's body, which is fixed,
-/// and no ice particle moves.
+/// central columns follows Neumann's `2 lambda sqrt(alpha t)` within 5 % at 8 d and 14 d
+/// (measured -3.0 % and -1.8 %; the plate, held at its temperature to its surface, is a
+/// perfect conductor), and the ice stays put: it freezes onto the plate's body, which is
+/// fixed, and no ice particle moves.
 ///
 /// Frozen water keeps its mass and rest volume `d^3` (thaw does not model the 9 %
 /// expansion of freezing), so the ice it makes holds the water's density: `alpha =
@@ -139,9 +138,8 @@ conductivity = 2.22
         let depth = frozen / (rho_w * area);
         let rel = (depth - front) / front;
         println!("stefan freezing: front {depth:.5} m vs Neumann {front:.5} m ({rel:+.4})");
-        let bound = if front < 10.0 * d { 0.15 } else { 0.10 };
         assert!(
-            rel.abs() < bound,
+            rel.abs() < 0.05,
             "front {depth} m vs Neumann {front} m ({rel:+.3})"
         );
         let p = &s.particles;
@@ -165,11 +163,12 @@ conductivity = 2.22
 /// Lake ice (issue 28): a pond at the melting point in an adiabatic container under air
 /// 20 K colder grows one sheet from its surface down, frozen onto the walls (one fixed
 /// body), whose thickness follows the quasi-steady `s^2/(2 k) + s/h = dT t/(rho L)` within
-/// 10 % at 1.5 d and 2.5 d (measured +3.1 % and +4.6 %; its disordered top exposes 1.03 of
+/// 10 % at 1.5 d and 2.5 d (measured +6.5 % and +8.1 %; its disordered top exposes 1.07 of
 /// its area to the air); once the water has settled from its lattice nothing moves faster
-/// than 0.1 m/s (measured 0.063 m/s as the first layer freezes, where the same pond
-/// without freezing stays under 0.026 m/s; the issue asks 0.05); the energy ledger closes
-/// and the frozen mass is the ice's.
+/// than 0.1 m/s (measured 0.068 m/s as the first layer freezes: water that has nearly
+/// frozen, squeezed out from between ice particles 0.75 d away; the same pond without
+/// freezing stays under 0.026 m/s; the issue asks 0.05); the energy ledger closes and the
+/// frozen mass is the ice's.
 #[test]
 fn lake_ice_grows_one_sheet_at_the_quasi_steady_rate() {
     let d = 0.004;

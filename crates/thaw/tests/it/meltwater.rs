@@ -115,7 +115,8 @@ fn ice_cube_meltwater_never_outruns_free_fall() {
 /// 30 °C water melt to their end (the case that blew up: a moving body of a few particles
 /// in water): every chip melts, nothing is lost, the mass is conserved, no water is faster
 /// than free fall from the highest chip and the water's kinetic energy never exceeds the
-/// potential energy released.
+/// potential energy released. (`thermal_time_scale` 1250 melts the last chip within the
+/// 3 s: at 1000 one particle of the 800 was left.)
 #[test]
 fn a_hundred_ice_chips_melt_to_their_end_in_warm_water() {
     let d = 0.005;
@@ -125,7 +126,7 @@ fn a_hundred_ice_chips_melt_to_their_end_in_warm_water() {
 particle_spacing = {d}
 duration = 3.0
 frame_rate = 50
-thermal_time_scale = 1000.0
+thermal_time_scale = 1250.0
 preset = "physical"
 [air]
 temperature = 293.15
