@@ -177,8 +177,56 @@ fn require_adapter(o: &Output, args: &[&str]) {
 #[cfg(feature = "gpu")]
 #[test]
 fn device_gpu_runs_a_water_scene_records_the_adapter_and_repeats_byte_for_byte() {
-    let dir = TempDir::new("gpu-water");
-    let scene = write_scene(dir.path(), "water.toml", WATER);
+    gpu_runs_repeat(&TempDir::new("gpu-water"), WATER);
+}
+
+/// Warm water in cold air, in a tank whose walls are colder still: the heat stage runs on
+/// the device.
+#[cfg(feature = "gpu")]
+#[test]
+fn device_gpu_runs_warm_water_in_cold_air_books_its_heat_and_repeats_byte_for_byte() {
+    let warm = WATER
+        .replace("[air]\ntemperature = 293.15", "[air]\ntemperature = 278.15")
+        .replace(
+            "max = [0.08, 0.08, 0.04]",
+            "max = [0.08, 0.08, 0.04]\ntemperature = 283.15",
+        )
+        .replace(
+            "material = \"water\"\ntemperature = 293.15",
+            "material = \"water\"\ntemperature = 313.15",
+        )
+        .replace(
+            "duration = 0.1",
+            "duration = 0.1\nthermal_time_scale = 100.0",
+        );
+    assert!(warm.contains("313.15") && warm.contains("278.15") && warm.contains("283.15"));
+    let dir = TempDir::new("gpu-warm");
+    let out = gpu_runs_repeat(&dir, &warm);
+    let info = run_json(&out);
+    assert!(info["device_note"].is_null(), "{info}");
+    // The last row's heat from the air and the container: both cooled the water.
+    let stats = std::fs::read_to_string(out.join("stats.csv")).expect("read stats.csv");
+    let mut lines = stats.lines();
+    let header: Vec<&str> = lines.next().unwrap_or_default().split(',').collect();
+    let last: Vec<&str> = lines.last().unwrap_or_default().split(',').collect();
+    for column in ["heat_air", "heat_container"] {
+        let k = header
+            .iter()
+            .position(|&h| h == column)
+            .unwrap_or_else(|| panic!("no {column} in stats.csv: {header:?}"));
+        let v: f64 = last
+            .get(k)
+            .and_then(|s| s.parse().ok())
+            .unwrap_or_else(|| panic!("{column} of the last row: {last:?}"));
+        assert!(v < 0.0, "{column} = {v} J: the water did not cool");
+    }
+}
+
+/// Run `src` twice with `--device gpu` in `dir`; the outputs are byte for byte the same.
+/// Returns the first run's directory.
+#[cfg(feature = "gpu")]
+fn gpu_runs_repeat(dir: &TempDir, src: &str) -> std::path::PathBuf {
+    let scene = write_scene(dir.path(), "water.toml", src);
     let mut outs = Vec::new();
     for k in 0..2 {
         let out = dir.path().join(format!("run{k}"));
@@ -216,4 +264,5 @@ fn device_gpu_runs_a_water_scene_records_the_adapter_and_repeats_byte_for_byte()
         let b = std::fs::read(outs[1].join(name)).expect("read the second run's output");
         assert!(a == b, "{name} differs between two GPU runs");
     }
+    outs.swap_remove(0)
 }

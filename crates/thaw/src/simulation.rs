@@ -259,6 +259,11 @@ pub struct Simulation {
     /// ([`Simulation::attach_gpu`]).
     #[cfg(feature = "gpu")]
     gpu: Option<Box<crate::gpu::GpuFluid>>,
+    /// The extent of the particles as the scene sets them up (before any step): the GPU
+    /// backend's positions are relative to its centre, the same for a run resumed from a
+    /// checkpoint (whose particles have moved).
+    #[cfg(feature = "gpu")]
+    setup_extent: crate::geometry::Aabb,
 }
 
 #[cfg(feature = "gpu")]
@@ -645,6 +650,8 @@ impl Simulation {
             device_seconds: 0.0,
             #[cfg(feature = "gpu")]
             gpu: None,
+            #[cfg(feature = "gpu")]
+            setup_extent: extent,
         };
         sim.update_neighbors();
         sim.update_densities();

@@ -46,6 +46,42 @@ struct Params {
     confine: f32,          // confinement distance from ground and container planes, m
     interf_eps2: f32,      // (d / 2)^2 of the interfacial weight
     boundary_pressure: f32, // weight of the walls' term of the pressure force
+    // The heat stage (crate::thermal, `heat.wgsl`), water's constants from
+    // `HeatModel::water_constants`.
+    heat_formulation: u32, // 0: conservative (Cleary & Monaghan 1999), 1: seed
+    heat_reach: u32,       // grid cells (of size h) the heat support spans each way
+    freezing: u32,         // water that gives up its latent heat would freeze
+    has_cont_heat: u32,    // a container whose faces count (exchanging heat or adiabatic)
+    has_heat_ground: u32,  // a ground plane whose faces count
+    hh: f32,               // heat kernel support H_h, m
+    lap_c: f32,            // 45 / (pi H_h^6) (Mueller et al. 2003 viscosity Laplacian)
+    lap_gamma: f32,        // its lattice normalisation
+    sdt: f32,              // S_f dt of this thermal sub-step, s (0: rates only)
+    sf: f32,               // thermal_time_scale S_f
+    k_w: f32,              // water's conductivity, W/(m K)
+    c_w: f32,              // specific heat, J/(kg K)
+    alpha_w: f32,          // diffusivity (seed), m^2/s
+    h_air: f32,            // heat transfer coefficients, W/(m^2 K)
+    h_ground: f32,
+    h_cont: f32,
+    rate_bound: f32,       // HeatModel::freezing_rate_bound of water
+    t_air: f32,            // K
+    t_ground: f32,
+    t_cont: f32,
+    t_melt: f32,           // T_m, K
+    t_lo: f32,             // temperatures outside [t_lo, t_hi] stop the run (check_thermal_state)
+    t_hi: f32,
+    rc2: f32,              // (CONTACT_RADIUS d)^2 of the exposed faces, m^2
+    rp2: f32,              // (PARTIAL_RADIUS d)^2
+    cone_cos: f32,         // cos FACE_CONE_DEGREES
+    ground_tol: f32,       // GROUND_CONTACT_TOLERANCE d, m
+    full_tol: f32,         // a second moment within this of the identity: a full neighbourhood
+    heat_ground: f32,      // the ground's height, relative, m
+    heat_pad0: f32,
+    heat_pad1: f32,
+    heat_pad2: f32,
+    hc_min: vec4<f32>,     // the container of the heat stage, relative position, m
+    hc_max: vec4<f32>,
 }
 
 @group(0) @binding(0) var<uniform> P: Params;
@@ -75,6 +111,9 @@ struct Params {
 @group(0) @binding(12) var<storage, read_write> partials: array<f32>;
 // Block sums of the bucket scan.
 @group(0) @binding(13) var<storage, read_write> blocks: array<u32>;
+// The heat stage's fields, field * n + particle (the H_* constants), then the sums of
+// its sub-steps (`heat_sums_at`).
+@group(0) @binding(14) var<storage, read_write> hf: array<f32>;
 
 const MAXN: u32 = 64u;
 const WG: u32 = 64u;
@@ -112,6 +151,9 @@ const C_AMAX: u32 = 5u;
 const C_VMAX: u32 = 6u;
 const C_FLAGS: u32 = 7u;
 const C_WALL_X: u32 = 8u;  // the water's force on the walls, N (C_WALL_X + axis)
+const C_HEAT_RC: u32 = 11u; // largest conduction rate S_f sum|dP/dT| / (m c), 1/s
+const C_HEAT_RN: u32 = 12u; // largest Newton rate S_f (h A) / (m c), 1/s
+const C_HEAT_SUB: u32 = 13u; // sub-steps whose sums are written in this submission
 
 // Phases of a step: each guarded pass runs only in its phase, so the tail of a step can
 // be submitted again when a solve needs more iterations than one submission holds.
@@ -124,6 +166,28 @@ const PH_DONE: u32 = 5u;
 const FLAG_BAD: u32 = 1u;       // a non-finite or too fast particle
 const FLAG_OUTSIDE: u32 = 2u;   // a particle left the domain
 const FLAG_OVERFLOW: u32 = 4u;  // more than MAXN water neighbours
+const FLAG_HEAT: u32 = 8u;      // a temperature non-finite or outside [t_lo, t_hi]
+const FLAG_FREEZE: u32 = 16u;   // water reached its melting point with freezing on
+
+// Heat fields.
+const H_S: u32 = 0u;      // sensible enthalpy e - L of the water, J/kg (e - L: finer in f32)
+const H_T: u32 = 1u;      // temperature, K
+const H_VOL: u32 = 2u;    // rest volume V = m / rho_0, m^3
+const H_FIXED: u32 = 3u;  // 1: held at its temperature (fixed_temperature)
+const H_AAIR: u32 = 4u;   // exposed areas to air, ground and container, m^2
+const H_AGND: u32 = 5u;
+const H_ACONT: u32 = 6u;
+const H_Q: u32 = 7u;      // surface correction Q_i, [xx, yy, zz, xy, xz, yz] (7 .. 12)
+const H_PC: u32 = 13u;    // conduction power, W
+const H_PA: u32 = 14u;    // air, ground and container powers, W
+const H_PG: u32 = 15u;
+const H_PK: u32 = 16u;
+const H_RC: u32 = 17u;    // conduction rate, 1/s (0 for a held particle)
+const H_RN: u32 = 18u;    // Newton rate, 1/s (0 for a held particle)
+const N_HEAT_FIELDS: u32 = 19u;
+fn hfi(field: u32, i: u32) -> u32 { return field * P.n + i; }
+// Sub-step k's sums of air, ground, container and source powers, W.
+fn heat_sums_at(k: u32) -> u32 { return N_HEAT_FIELDS * P.n + 4u * k; }
 
 fn sfi(field: u32, i: u32) -> u32 { return field * P.n + i; }
 fn vfi(field: u32, i: u32) -> u32 { return field * P.n + i; }

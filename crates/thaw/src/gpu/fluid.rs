@@ -13,12 +13,14 @@
 //! | non-pressure forces, XSPH | `forces.wgsl` | `Fluid::accelerate`, `Fluid::smooth_velocities` |
 //! | integration, confinement | `integrate.wgsl` | `Fluid::step`, `Fluid::confine` |
 //! | fixed-order reductions | `reduce.wgsl` | [`crate::sum`] |
+//! | heat: exposed faces, surface corrections, conduction, exchange, enthalpy | `heat.wgsl` | [`crate::thermal`] |
 //!
 //! The ground and container walls (`boundary.wgsl`) are the CPU's [`crate::fluid::boundary`].
 
 use super::{GpuDevice, GpuError};
 use crate::fluid;
-use crate::particles::Particles;
+use crate::particles::{Particles, flags};
+use crate::thermal::{WaterHeatConstants, exchange};
 use glam::DVec3;
 use wgpu::util::DeviceExt;
 
@@ -36,14 +38,34 @@ const F_ALPHA: u64 = 1;
 const F_WDIV: u64 = 6;
 const F_WDEN: u64 = 7;
 const F_DOUT: u64 = 8;
+/// Heat fields (`N_HEAT_FIELDS`, `H_*` in `common.wgsl`).
+const HEAT_FIELDS: u64 = 19;
+const H_S: u64 = 0;
+const H_T: u64 = 1;
+const H_VOL: u64 = 2;
+const H_FIXED: u64 = 3;
+/// Thermal sub-steps encoded per submission (their sums are read back after each).
+const SUBSTEPS_PER_SUBMIT: usize = 64;
+/// A second-moment tensor within this of the identity marks a full neighbourhood on the
+/// device (the CPU's 1e-9 in double precision; the device's sums of a lattice
+/// neighbourhood round to a few 1e-7).
+const FULL_NEIGHBOURHOOD_TOLERANCE_F32: f32 = 1e-5;
 /// Control words (`C_*` in `common.wgsl`).
-const CONTROL_WORDS: usize = 12;
+const CONTROL_WORDS: usize = 16;
+const C_FLAGS: usize = 7;
+const C_HEAT_RC: usize = 11;
+const C_HEAT_RN: usize = 12;
+const C_HEAT_SUB: usize = 13;
 const PH_DIV: u32 = 1;
 const PH_DONE: u32 = 5;
 /// Flags of the control word `C_FLAGS`.
 pub const FLAG_BAD: u32 = 1;
 pub const FLAG_OUTSIDE: u32 = 2;
 pub const FLAG_OVERFLOW: u32 = 4;
+/// A temperature non-finite or outside the plausible bounds after a heat stage.
+pub const FLAG_HEAT: u32 = 8;
+/// Water reached its melting point with freezing on (freezing is not on the device).
+pub const FLAG_FREEZE: u32 = 16;
 /// Iterations of an unfinished solve encoded per further submission. The first
 /// submission of a step encodes one more iteration of each solve than the previous step
 /// took (their counts change slowly): passes past a solve's end do nothing, and a solve
@@ -95,6 +117,38 @@ struct Params {
     confine: f32,
     interf_eps2: f32,
     boundary_pressure: f32,
+    heat_formulation: u32,
+    heat_reach: u32,
+    freezing: u32,
+    has_cont_heat: u32,
+    has_heat_ground: u32,
+    hh: f32,
+    lap_c: f32,
+    lap_gamma: f32,
+    sdt: f32,
+    sf: f32,
+    k_w: f32,
+    c_w: f32,
+    alpha_w: f32,
+    h_air: f32,
+    h_ground: f32,
+    h_cont: f32,
+    rate_bound: f32,
+    t_air: f32,
+    t_ground: f32,
+    t_cont: f32,
+    t_melt: f32,
+    t_lo: f32,
+    t_hi: f32,
+    rc2: f32,
+    rp2: f32,
+    cone_cos: f32,
+    ground_tol: f32,
+    full_tol: f32,
+    heat_ground: f32,
+    heat_pad: [f32; 3],
+    hc_min: [f32; 4],
+    hc_max: [f32; 4],
 }
 
 /// What one device step reported.
@@ -112,6 +166,39 @@ pub struct GpuStepReport {
     pub flags: u32,
     /// Force of the water on the ground and container walls, N ([`fluid::Fluid::wall_force`]).
     pub wall_force: DVec3,
+}
+
+/// What a heat stage's sub-steps reported.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct GpuHeatReport {
+    /// Each sub-step's powers from the air, the ground, the container and the held
+    /// particles, W, in the sub-steps' order.
+    pub sums: Vec<[f64; 4]>,
+    /// `FLAG_*` bits.
+    pub flags: u32,
+}
+
+/// The largest stability rates of the particles not held at a fixed temperature, 1/s
+/// (`S_f`-scaled, as [`crate::thermal::HeatModel::time_step_limit`] takes them).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct GpuHeatRates {
+    pub conduction: f64,
+    pub newton: f64,
+}
+
+/// The heat stage's constants of a water-only scene, from the CPU's
+/// [`crate::thermal::HeatModel`].
+#[derive(Clone, Copy, Debug)]
+pub struct HeatSetup {
+    pub water: WaterHeatConstants,
+    /// Particle spacing, m.
+    pub spacing: f64,
+    /// The ground plane's height, m, if any.
+    pub ground: Option<f64>,
+    /// The container's corners, m, if any (its faces count, exchanging heat or not).
+    pub container: Option<(DVec3, DVec3)>,
+    /// Temperatures outside these stop the run (`Simulation::temperature_bounds`), K.
+    pub temperature_bounds: (f64, f64),
 }
 
 /// The scene's constants of the water's step, as the CPU's [`fluid::Fluid`] has them.
@@ -137,6 +224,7 @@ struct Buffers {
     ctl: wgpu::Buffer,
     ctl_staging: wgpu::Buffer,
     staging: wgpu::Buffer,
+    hf: wgpu::Buffer,
     bind: wgpu::BindGroup,
 }
 
@@ -155,7 +243,7 @@ impl Pipelines {
 }
 
 /// Each stage's shader and its entry points.
-const STAGES: [(&str, &str, &[&str]); 6] = [
+const STAGES: [(&str, &str, &[&str]); 7] = [
     (
         "neighbors",
         include_str!("neighbors.wgsl"),
@@ -208,9 +296,23 @@ const STAGES: [(&str, &str, &[&str]); 6] = [
             "wall_z_finish",
         ],
     ),
+    (
+        "heat",
+        include_str!("heat.wgsl"),
+        &[
+            "heat_geometry",
+            "heat_powers",
+            "heat_update",
+            "heat_reduce_rates",
+            "heat_rates_finish",
+            "heat_reduce_sums",
+            "heat_sums_finish",
+        ],
+    ),
 ];
 
-const BINDINGS: u32 = 14;
+/// Bindings of `common.wgsl` (the storage buffers, one fewer, `need` of `gpu::open`).
+pub(crate) const BINDINGS: u32 = 15;
 
 /// The water's solver on the device.
 pub struct GpuFluid {
@@ -227,6 +329,16 @@ pub struct GpuFluid {
     pub max_speed: f64,
     /// Iterations of the last step's solves (divergence, density).
     last_iterations: (u32, u32),
+    /// True when the particles on the device are out of thermal equilibrium, so that the
+    /// heat stage runs (set at the upload: a scene in equilibrium stays so).
+    heat_on: bool,
+    /// `L` of the water, J/kg: the device holds `e - L`.
+    latent_heat: f64,
+    /// `S_f`.
+    thermal_time_scale: f64,
+    /// True when the grid was built from the current positions by a heat stage, so the
+    /// step that follows it reuses it.
+    grid_fresh: bool,
 }
 
 fn ceil_div(a: u64, b: u64) -> u32 {
@@ -238,6 +350,7 @@ impl GpuFluid {
     pub fn new(
         dev: GpuDevice,
         fluid: &fluid::Fluid,
+        heat: &HeatSetup,
         consts: SceneConstants,
     ) -> Result<GpuFluid, GpuError> {
         let device = &dev.device;
@@ -292,7 +405,8 @@ impl GpuFluid {
                 dev.info.name
             )));
         }
-        let params = Self::scene_params(fluid, &consts);
+        let mut params = Self::scene_params(fluid, &consts);
+        Self::heat_params(&mut params, heat, &consts, fluid.gpu_constants().h);
         let params_buf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("thaw params"),
             contents: bytemuck::bytes_of(&params),
@@ -309,6 +423,10 @@ impl GpuFluid {
             uploaded: false,
             max_speed: 0.0,
             last_iterations: (0, 0),
+            heat_on: false,
+            latent_heat: heat.water.latent_heat,
+            thermal_time_scale: heat.water.thermal_time_scale,
+            grid_fresh: false,
         })
     }
 
@@ -377,7 +495,60 @@ impl GpuFluid {
             confine: (k.confine * k.d) as f32,
             interf_eps2: (0.25 * k.d * k.d) as f32,
             boundary_pressure: k.boundary_pressure as f32,
+            ..Default::default()
         }
+    }
+
+    /// The heat stage's constants (`HeatModel::water_constants` and the scene's bounds).
+    fn heat_params(p: &mut Params, h: &HeatSetup, c: &SceneConstants, water_support: f64) {
+        let w = &h.water;
+        let d = h.spacing;
+        let rel = |x: DVec3| {
+            let r = x - c.centre;
+            [r.x as f32, r.y as f32, r.z as f32, 0.0]
+        };
+        p.heat_formulation = match w.formulation {
+            crate::scene::HeatFormulation::Conservative => 0,
+            crate::scene::HeatFormulation::Seed => 1,
+        };
+        // Cells of the water's support h: the heat support spans this many each way.
+        p.heat_reach = (w.support / water_support).ceil().max(1.0) as u32;
+        p.freezing = u32::from(w.freezing);
+        p.has_cont_heat = u32::from(h.container.is_some());
+        p.has_heat_ground = u32::from(h.ground.is_some());
+        p.hh = w.support as f32;
+        p.lap_c = w.laplacian as f32;
+        p.lap_gamma = w.gamma as f32;
+        p.sf = w.thermal_time_scale as f32;
+        p.k_w = w.conductivity as f32;
+        p.c_w = w.specific_heat as f32;
+        p.alpha_w = w.diffusivity as f32;
+        p.h_air = w.h_air as f32;
+        p.h_ground = w.h_ground as f32;
+        p.h_cont = w.h_container as f32;
+        p.rate_bound = w.rate_bound as f32;
+        p.t_air = w.air_temperature as f32;
+        p.t_ground = w.ground_temperature as f32;
+        p.t_cont = w.container_temperature as f32;
+        p.t_melt = w.melting_point as f32;
+        p.t_lo = h.temperature_bounds.0 as f32;
+        p.t_hi = h.temperature_bounds.1 as f32;
+        p.rc2 = (exchange::CONTACT_RADIUS * d).powi(2) as f32;
+        p.rp2 = (exchange::PARTIAL_RADIUS * d).powi(2) as f32;
+        p.cone_cos = exchange::FACE_CONE_DEGREES.to_radians().cos() as f32;
+        p.ground_tol = (exchange::GROUND_CONTACT_TOLERANCE * d) as f32;
+        p.full_tol = FULL_NEIGHBOURHOOD_TOLERANCE_F32;
+        p.heat_ground = h.ground.map(|g| (g - c.centre.y) as f32).unwrap_or(0.0);
+        if let Some((lo, hi)) = h.container {
+            p.hc_min = rel(lo);
+            p.hc_max = rel(hi);
+        }
+    }
+
+    /// True when the heat stage runs on the device (the particles uploaded out of thermal
+    /// equilibrium).
+    pub fn heat_on(&self) -> bool {
+        self.heat_on
     }
 
     /// Mark the device's particles stale: the next step uploads them again (after the
@@ -403,9 +574,10 @@ impl GpuFluid {
         })
     }
 
-    /// Put the particles on the device (every one must be water). Buffers are made for
-    /// this count, and kept while it does not change.
-    pub fn upload(&mut self, p: &Particles) -> Result<(), GpuError> {
+    /// Put the particles on the device (every one must be water), with their temperatures
+    /// and enthalpies when `heat_on` (out of thermal equilibrium: the heat stage runs).
+    /// Buffers are made for this count, and kept while it does not change.
+    pub fn upload(&mut self, p: &Particles, heat_on: bool) -> Result<(), GpuError> {
         let n = p.len() as u64;
         let table = (2 * n).next_power_of_two().max(256);
         // Per-particle passes run 64 invocations a workgroup, the table's 256, in one
@@ -451,6 +623,17 @@ impl GpuFluid {
         q.write_buffer(&b.pos, 0, bytemuck::cast_slice(&pos));
         q.write_buffer(&b.vel, 0, bytemuck::cast_slice(&vel));
         q.write_buffer(&b.sf, 0, bytemuck::cast_slice(&sf));
+        let mut hf = vec![0f32; (HEAT_FIELDS * n) as usize];
+        for i in 0..nu {
+            let at = |f: u64| f as usize * nu + i;
+            hf[at(H_S)] = (p.enthalpy[i] - self.latent_heat) as f32;
+            hf[at(H_T)] = p.temperature[i] as f32;
+            hf[at(H_VOL)] = p.volume[i] as f32;
+            hf[at(H_FIXED)] = f32::from(u8::from(p.has(i, flags::FIXED_TEMPERATURE)));
+        }
+        q.write_buffer(&b.hf, 0, bytemuck::cast_slice(&hf));
+        self.heat_on = heat_on;
+        self.grid_fresh = false;
         self.params.n = n as u32;
         self.params.table_mask = (table - 1) as u32;
         // As the integration pass computes it, in single precision.
@@ -475,17 +658,23 @@ impl GpuFluid {
         let nbj = self.storage("nbj", 4 * MAX_NEIGHBORS * n, read);
         let nbf = self.storage("nbf", 4 * MAX_NEIGHBORS * n, read);
         let ctl = self.storage("control", 4 * CONTROL_WORDS as u64, read);
-        let partials = self.storage("partials", 4 * n.div_ceil(256), read);
+        // Four partial sums a workgroup (the heat stage's ledger).
+        let partials = self.storage("partials", 16 * n.div_ceil(256), read);
+        let hf = self.storage(
+            "heat",
+            4 * (HEAT_FIELDS * n + 4 * SUBSTEPS_PER_SUBMIT as u64),
+            read,
+        );
         let blocks = self.storage("blocks", 4 * (table / 256), read);
         let ctl_staging = self.dev.device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("control staging"),
-            size: 4 * CONTROL_WORDS as u64,
+            size: 4 * (CONTROL_WORDS + 4 * SUBSTEPS_PER_SUBMIT) as u64,
             usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
         let staging = self.dev.device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("frame staging"),
-            size: (16 + 16 + 4 * SCALAR_FIELDS + 4) * n.max(1),
+            size: (16 + 16 + 4 * SCALAR_FIELDS + 4 + 8) * n.max(1),
             usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
@@ -504,6 +693,7 @@ impl GpuFluid {
             &ctl,
             &partials,
             &blocks,
+            &hf,
         ];
         let entries: Vec<wgpu::BindGroupEntry> = all
             .iter()
@@ -532,6 +722,7 @@ impl GpuFluid {
             ctl,
             ctl_staging,
             staging,
+            hf,
             bind,
         }
     }
@@ -564,23 +755,25 @@ impl GpuFluid {
             .create_command_encoder(&wgpu::CommandEncoderDescriptor {
                 label: Some("step"),
             });
-        enc.clear_buffer(&b.cells, 0, None);
+        // The grid of a heat stage that ran from these positions is reused.
+        let grid = !self.grid_fresh;
+        self.grid_fresh = false;
+        if grid {
+            enc.clear_buffer(&b.cells, 0, None);
+        }
         {
             let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
                 label: Some("neighbours and densities"),
                 timestamp_writes: None,
             });
             pass.set_bind_group(0, &b.bind, &[]);
+            if grid {
+                self.encode_grid(&mut pass, b);
+            }
             let mut run = |name: &str, groups: u32| {
                 pass.set_pipeline(self.pipelines.get(name));
                 pass.dispatch_workgroups(groups, 1, 1);
             };
-            run("grid_count", pg);
-            run("scan_blocks", (b.table / 256) as u32);
-            run("scan_top", 1);
-            run("scan_add", (b.table / 256) as u32);
-            run("grid_scatter", pg);
-            run("grid_sort", ceil_div(b.table, 256));
             run("densities", pg);
             run("div_warm", pg);
             run("div_apply_total", pg);
@@ -624,6 +817,125 @@ impl GpuFluid {
         };
         self.max_speed = report.max_speed;
         self.last_iterations = (report.divergence_iterations, report.density_iterations);
+        Ok(report)
+    }
+
+    /// The neighbour search's counting sort into the grid (`cells` cleared before).
+    fn encode_grid(&self, pass: &mut wgpu::ComputePass<'_>, b: &Buffers) {
+        let pg = ceil_div(b.n, 64);
+        let mut run = |name: &str, groups: u32| {
+            pass.set_pipeline(self.pipelines.get(name));
+            pass.dispatch_workgroups(groups, 1, 1);
+        };
+        run("grid_count", pg);
+        run("scan_blocks", (b.table / 256) as u32);
+        run("scan_top", 1);
+        run("scan_add", (b.table / 256) as u32);
+        run("grid_scatter", pg);
+        run("grid_sort", ceil_div(b.table, 256));
+    }
+
+    fn buffers(&self) -> Result<&Buffers, GpuError> {
+        match &self.bufs {
+            Some(b) if self.uploaded => Ok(b),
+            _ => Err(GpuError::Device(
+                "the particles are not on the device".into(),
+            )),
+        }
+    }
+
+    /// The start of a heat stage, from the current positions (those of the step's start):
+    /// the grid, each particle's exposed faces and surface correction, and the largest
+    /// stability rates, from which the host sizes the sub-steps
+    /// ([`crate::thermal::HeatModel::time_step_limit`]). The step that follows reuses the
+    /// grid. The rates are those the CPU's `HeatModel::update_rates` computes.
+    pub fn heat_rates(&mut self) -> Result<GpuHeatRates, GpuError> {
+        let b = self.buffers()?;
+        let mut params = self.params;
+        params.sdt = 0.0;
+        let q = &self.dev.queue;
+        q.write_buffer(&self.params_buf, 0, bytemuck::bytes_of(&params));
+        q.write_buffer(&b.ctl, 0, bytemuck::cast_slice(&[0u32; CONTROL_WORDS]));
+        let pg = ceil_div(b.n, 64);
+        let rg = ceil_div(b.n, 256);
+        let mut enc = self
+            .dev
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("heat rates"),
+            });
+        enc.clear_buffer(&b.cells, 0, None);
+        {
+            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some("heat geometry and rates"),
+                timestamp_writes: None,
+            });
+            pass.set_bind_group(0, &b.bind, &[]);
+            self.encode_grid(&mut pass, b);
+            let mut run = |name: &str, groups: u32| {
+                pass.set_pipeline(self.pipelines.get(name));
+                pass.dispatch_workgroups(groups, 1, 1);
+            };
+            run("heat_geometry", pg);
+            run("heat_powers", pg);
+            run("heat_reduce_rates", rg);
+            run("heat_rates_finish", 1);
+        }
+        let (ctl, _) = self.submit_and_read(enc, b, 0)?;
+        self.grid_fresh = true;
+        let f = |w: u32| f64::from(f32::from_bits(w));
+        Ok(GpuHeatRates {
+            conduction: f(ctl[C_HEAT_RC]),
+            newton: f(ctl[C_HEAT_RN]),
+        })
+    }
+
+    /// `n_sub` thermal sub-steps of `sub` mechanical seconds each (`S_f sub` thermal
+    /// seconds), after [`GpuFluid::heat_rates`] from the same positions: each computes
+    /// the powers into every particle from the current temperatures, sums the ledger's
+    /// powers in a fixed order, and advances the enthalpies and temperatures.
+    pub fn heat_substeps(&mut self, n_sub: usize, sub: f64) -> Result<GpuHeatReport, GpuError> {
+        let b = self.buffers()?;
+        let mut params = self.params;
+        params.sdt = (self.thermal_time_scale * sub) as f32;
+        let q = &self.dev.queue;
+        q.write_buffer(&self.params_buf, 0, bytemuck::bytes_of(&params));
+        q.write_buffer(&b.ctl, 0, bytemuck::cast_slice(&[0u32; CONTROL_WORDS]));
+        let pg = ceil_div(b.n, 64);
+        let rg = ceil_div(b.n, 256);
+        let mut report = GpuHeatReport::default();
+        let mut left = n_sub;
+        while left > 0 {
+            let k = left.min(SUBSTEPS_PER_SUBMIT);
+            left -= k;
+            q.write_buffer(&b.ctl, 4 * C_HEAT_SUB as u64, bytemuck::bytes_of(&0u32));
+            let mut enc = self
+                .dev
+                .device
+                .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                    label: Some("heat sub-steps"),
+                });
+            {
+                let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                    label: Some("heat sub-steps"),
+                    timestamp_writes: None,
+                });
+                pass.set_bind_group(0, &b.bind, &[]);
+                let mut run = |name: &str, groups: u32| {
+                    pass.set_pipeline(self.pipelines.get(name));
+                    pass.dispatch_workgroups(groups, 1, 1);
+                };
+                for _ in 0..k {
+                    run("heat_powers", pg);
+                    run("heat_reduce_sums", rg);
+                    run("heat_sums_finish", 1);
+                    run("heat_update", pg);
+                }
+            }
+            let (ctl, sums) = self.submit_and_read(enc, b, k)?;
+            report.flags |= ctl[C_FLAGS];
+            report.sums.extend(sums);
+        }
         Ok(report)
     }
 
@@ -700,22 +1012,49 @@ impl GpuFluid {
 
     fn submit_and_read_control(
         &self,
-        mut enc: wgpu::CommandEncoder,
+        enc: wgpu::CommandEncoder,
         b: &Buffers,
     ) -> Result<[u32; CONTROL_WORDS], GpuError> {
-        enc.copy_buffer_to_buffer(&b.ctl, 0, &b.ctl_staging, 0, None);
+        self.submit_and_read(enc, b, 0).map(|(c, _)| c)
+    }
+
+    /// Submit `enc` and read back the control words and the first `sums` sub-steps' sums
+    /// of the heat stage.
+    fn submit_and_read(
+        &self,
+        mut enc: wgpu::CommandEncoder,
+        b: &Buffers,
+        sums: usize,
+    ) -> Result<([u32; CONTROL_WORDS], Vec<[f64; 4]>), GpuError> {
+        let cw = 4 * CONTROL_WORDS as u64;
+        enc.copy_buffer_to_buffer(&b.ctl, 0, &b.ctl_staging, 0, cw);
+        if sums > 0 {
+            enc.copy_buffer_to_buffer(
+                &b.hf,
+                4 * HEAT_FIELDS * b.n,
+                &b.ctl_staging,
+                cw,
+                16 * sums as u64,
+            );
+        }
         self.dev.queue.submit([enc.finish()]);
         self.wait_map(&b.ctl_staging)?;
         let mut out = [0u32; CONTROL_WORDS];
+        let mut list = Vec::with_capacity(sums);
         {
             let view = b
                 .ctl_staging
                 .get_mapped_range(..)
                 .map_err(|e| GpuError::Device(format!("reading back from the device: {e}")))?;
-            out.copy_from_slice(bytemuck::cast_slice(&view));
+            let words: &[u32] = bytemuck::cast_slice(&view);
+            out.copy_from_slice(&words[..CONTROL_WORDS]);
+            let f = |k: usize| f64::from(f32::from_bits(words[CONTROL_WORDS + k]));
+            for s in 0..sums {
+                list.push([f(4 * s), f(4 * s + 1), f(4 * s + 2), f(4 * s + 3)]);
+            }
         }
         b.ctl_staging.unmap();
-        Ok(out)
+        Ok((out, list))
     }
 
     /// Everything a frame (or a comparison) needs from the device.
@@ -745,6 +1084,8 @@ impl GpuFluid {
                 32 * n + sfb,
                 4 * n,
             );
+            // The heat stage's e - L and temperatures (fields H_S and H_T, adjacent).
+            enc.copy_buffer_to_buffer(&b.hf, 0, &b.staging, 36 * n + sfb, 8 * n);
         }
         self.dev.queue.submit([enc.finish()]);
         self.wait_map(&b.staging)?;
@@ -761,7 +1102,19 @@ impl GpuFluid {
             let sfo = 8 * nu;
             let field = |f: u64, i: usize| f64::from(fl(sfo + f as usize * nu + i));
             let nbo = sfo + SCALAR_FIELDS as usize * nu;
+            let hfo = nbo + nu;
+            let heat = |f: u64, i: usize| f64::from(fl(hfo + f as usize * nu + i));
+            let (temperature, enthalpy) = if self.heat_on {
+                (
+                    (0..nu).map(|i| heat(H_T, i)).collect(),
+                    (0..nu).map(|i| self.latent_heat + heat(H_S, i)).collect(),
+                )
+            } else {
+                (Vec::new(), Vec::new())
+            };
             DeviceState {
+                temperature,
+                enthalpy,
                 position: (0..nu).map(|i| c + v3(4 * i)).collect(),
                 velocity: (0..nu).map(|i| v3(4 * nu + 4 * i)).collect(),
                 density: (0..nu).map(|i| field(F_DOUT, i)).collect(),
@@ -792,6 +1145,10 @@ impl GpuFluid {
         p.density.copy_from_slice(&s.density);
         p.warm_divergence.copy_from_slice(&s.warm_divergence);
         p.warm_density.copy_from_slice(&s.warm_density);
+        if self.heat_on {
+            p.temperature.copy_from_slice(&s.temperature);
+            p.enthalpy.copy_from_slice(&s.enthalpy);
+        }
         Ok(())
     }
 }
@@ -813,4 +1170,8 @@ pub struct DeviceState {
     pub warm_density: Vec<f64>,
     /// Water neighbours within the kernel support at the last step's start.
     pub neighbors: Vec<u32>,
+    /// K, J/kg: the heat stage's state (empty when it does not run, in thermal
+    /// equilibrium).
+    pub temperature: Vec<f64>,
+    pub enthalpy: Vec<f64>,
 }

@@ -1,19 +1,19 @@
-//! The GPU backend (cargo feature `gpu`): the water's step in WGSL compute shaders on a
-//! wgpu adapter (Vulkan, Metal or DX12), the particle state resident on the device between
-//! frames. See docs/gpu.md for what runs there and what is refused.
+//! The GPU backend (cargo feature `gpu`): the water's step and its heat stage in WGSL
+//! compute shaders on a wgpu adapter (Vulkan, Metal or DX12), the particle state resident
+//! on the device between frames. See docs/gpu.md for what runs there and what is refused.
 //!
 //! [`select`] picks the adapter for a [`DeviceRequest`]; [`unsupported`] names the first
 //! part of a scene the device does not run yet; [`crate::simulation::Simulation::attach_gpu`]
 //! moves a simulation's water onto the device. The shaders compute in single precision with
-//! positions relative to the scene's centre; parameters, kernels and the step-size rule
-//! come from the CPU's code ([`crate::fluid::Fluid`]).
+//! positions relative to the scene's centre; parameters, kernels and the step-size rules
+//! come from the CPU's code ([`crate::fluid::Fluid`], [`crate::thermal::HeatModel`]).
 
 pub mod fluid;
 
 use crate::materials::Phase;
 use crate::simulation::Simulation;
 
-pub use fluid::{DeviceState, GpuFluid, GpuStepReport};
+pub use fluid::{DeviceState, GpuFluid, GpuHeatRates, GpuHeatReport, GpuStepReport, HeatSetup};
 
 /// Which device a run asks for (`thaw run --device`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -173,7 +173,7 @@ pub fn select(req: DeviceRequest) -> Result<Option<GpuDevice>, GpuError> {
 fn open(adapter: wgpu::Adapter) -> Result<GpuDevice, GpuError> {
     let info = adapter.get_info();
     let limits = adapter.limits();
-    let need = 13;
+    let need = fluid::BINDINGS - 1;
     if limits.max_storage_buffers_per_shader_stage < need {
         return Err(GpuError::Device(format!(
             "{} allows {} storage buffers per shader stage; the water's shaders need {need}",
@@ -196,9 +196,12 @@ fn open(adapter: wgpu::Adapter) -> Result<GpuDevice, GpuError> {
 }
 
 /// The first part of a simulation the GPU backend does not run yet, as `(scene key, what)`;
-/// `None` when all of it runs there: water only (any shape), flowing, in thermal
-/// equilibrium (every particle, the ground, the container and the sky at the air's
-/// temperature, no sun), so that no heat stage runs, as on the CPU.
+/// `None` when all of it runs there: water only (any shape, held at a fixed temperature or
+/// not), flowing, at any temperatures of the water, the air, the ground and the container
+/// (the heat stage runs on the device: conduction, exchange with air, ground and
+/// container, fixed-temperature sources), without radiation (no sun or sky out of
+/// equilibrium), and no water that may freeze (`freezing = true` with a temperature at
+/// or below the melting point).
 pub fn unsupported(sim: &Simulation) -> Option<(String, String)> {
     let f = &sim.scene.file;
     if !f.fluid.flow {
@@ -222,48 +225,52 @@ pub fn unsupported(sim: &Simulation) -> Option<(String, String)> {
         if o.fixed {
             return Some((format!("{name}.fixed"), "a fixed object".into()));
         }
-        if o.fixed_temperature {
-            return Some((
-                format!("{name}.fixed_temperature"),
-                "a fixed-temperature source".into(),
-            ));
-        }
-        if o.temperature != f.air.temperature {
-            return Some((
-                format!("{name}.temperature"),
-                format!(
-                    "water at {} K in air at {} K (heat conduction and exchange with the \
-                     air)",
-                    o.temperature, f.air.temperature
-                ),
-            ));
-        }
     }
     if !sim.bodies.list().is_empty() {
         return Some(("object".into(), "rigid bodies".into()));
     }
-    if let Some(g) = &f.ground
-        && g.temperature != f.air.temperature
-    {
-        return Some((
-            "ground.temperature".into(),
-            "a ground warmer or colder than the air (heat exchange with the ground)".into(),
-        ));
-    }
-    if f.sun.is_some() || f.sky.is_some() {
+    if (f.sun.is_some() || f.sky.is_some()) && !sim.heat.in_equilibrium(&sim.particles) {
         let key = if f.sun.is_some() { "sun" } else { "sky" };
-        if !sim.heat.in_equilibrium(&sim.particles) {
-            return Some((key.into(), "radiation".into()));
-        }
+        return Some((key.into(), "radiation".into()));
     }
-    if !sim.heat.in_equilibrium(&sim.particles) {
-        return Some((
-            "container".into(),
-            "heat exchange (the scene is not in thermal equilibrium)".into(),
-        ));
+    if f.simulation.freezing {
+        // Conduction and exchange keep every temperature between the scene's coldest and
+        // warmest: water above the melting point everywhere never reaches it.
+        let tm = sim.scene.materials.melting_point;
+        let coldest = f
+            .objects
+            .iter()
+            .map(|o| o.temperature)
+            .chain([f.air.temperature])
+            .chain(f.ground.as_ref().map(|g| g.temperature))
+            .chain(f.container.as_ref().and_then(|c| c.temperature))
+            .chain(sim.particles.temperature.iter().copied())
+            .fold(f64::INFINITY, f64::min);
+        if coldest <= tm {
+            return Some((
+                "simulation.freezing".into(),
+                format!(
+                    "water that may freeze (freezing = true, and {coldest} K is at or below \
+                     the melting point {tm} K): phase change"
+                ),
+            ));
+        }
     }
     if sim.particles.phase.iter().any(|&p| p != Phase::Water) {
         return Some(("object".into(), "particles other than water".into()));
     }
     None
+}
+
+/// The heat stage's constants of a simulation the GPU backend runs
+/// ([`unsupported`] is `None`): the water's, from the CPU's heat model.
+pub fn heat_setup(sim: &Simulation) -> HeatSetup {
+    let hp = &sim.heat.params;
+    HeatSetup {
+        water: sim.heat.water_constants(),
+        spacing: hp.spacing,
+        ground: hp.ground.map(|g| g.0),
+        container: hp.container.map(|c| (c.min, c.max)),
+        temperature_bounds: sim.temperature_bounds(),
+    }
 }

@@ -1,13 +1,17 @@
-//! [`Simulation::step`] on the GPU backend ([`crate::gpu`]): the water's step runs on the
-//! device; the step length, the checks and the bookkeeping are the CPU path's. The
-//! particle arrays are brought up to date at the step that ends at the caller's target
-//! time (a frame), and whenever a check needs them.
+//! [`Simulation::step`] on the GPU backend ([`crate::gpu`]): the heat stage and the
+//! water's step run on the device; the step length, the thermal sub-steps' count, the
+//! checks and the bookkeeping (the heat ledger in double precision) are the CPU path's.
+//! The particle arrays are brought up to date at the step that ends at the caller's
+//! target time (a frame), and whenever a check needs them.
 
-use super::{DENSITY_ERROR_BLOWUP, Simulation, StepReport};
+use super::{DENSITY_ERROR_BLOWUP, HEAT_EVERY, Simulation, Stage, StepReport};
 use crate::error::SimError;
 use crate::fluid::FluidReport;
-use crate::gpu::fluid::{FLAG_BAD, FLAG_OUTSIDE, FLAG_OVERFLOW, MAX_NEIGHBORS, SceneConstants};
-use crate::gpu::{GpuDevice, GpuError, GpuFluid, unsupported};
+use crate::gpu::fluid::{
+    FLAG_BAD, FLAG_FREEZE, FLAG_HEAT, FLAG_OUTSIDE, FLAG_OVERFLOW, MAX_NEIGHBORS, SceneConstants,
+};
+use crate::gpu::{GpuDevice, GpuError, GpuFluid, heat_setup, unsupported};
+use crate::thermal::PhaseChanges;
 use glam::DVec3;
 use std::time::Instant;
 
@@ -24,10 +28,8 @@ impl Simulation {
             return Err(GpuError::Unsupported { key, what });
         }
         let d = self.scene.file.simulation.particle_spacing;
-        let mut ext = crate::geometry::Aabb::empty();
-        for x in &self.particles.position {
-            ext.include(*x);
-        }
+        // The particles' extent at the set-up, not now: a resumed run has the same centre.
+        let mut ext = self.setup_extent;
         if let Some(c) = &self.scene.file.container {
             ext.include(DVec3::from_array(c.min));
             ext.include(DVec3::from_array(c.max));
@@ -44,7 +46,7 @@ impl Simulation {
             domain: self.domain,
             speed_bound: self.speed_bound,
         };
-        let g = GpuFluid::new(device, &self.fluid, consts)?;
+        let g = GpuFluid::new(device, &self.fluid, &heat_setup(self), consts)?;
         self.gpu = Some(Box::new(g));
         Ok(())
     }
@@ -75,7 +77,7 @@ impl Simulation {
         let t0 = Instant::now();
         if self.gpu.as_ref().is_some_and(|g| !g.is_uploaded()) {
             // The arrays were set up or changed on the CPU: still a scene the device runs
-            // (temperatures set between steps would need the heat stage)?
+            // (temperatures set between steps may put water at its melting point)?
             if let Some((key, what)) = unsupported(self) {
                 return Err(SimError::Scene(crate::error::SceneError::Invalid {
                     origin: self.scene.origin.clone(),
@@ -85,8 +87,11 @@ impl Simulation {
                     ),
                 }));
             }
+            // A scene in thermal equilibrium stays so: its heat stage never runs, as on
+            // the CPU.
+            let heat_on = !self.heat.in_equilibrium(&self.particles);
             if let Some(g) = self.gpu.as_mut() {
-                g.upload(&self.particles).map_err(device_error)?;
+                g.upload(&self.particles, heat_on).map_err(device_error)?;
             }
         }
         // The step length by the CPU's rule, from the device's largest speed.
@@ -100,7 +105,63 @@ impl Simulation {
         result
     }
 
+    /// The heat stage of a step on the device, as [`Simulation::step_cpu`] runs it: every
+    /// [`HEAT_EVERY`] steps and at the caller's target time, over the time since the last
+    /// one, from the positions at this step's start, sub-stepped to the stability limit
+    /// from the device's largest rates. Returns the sub-steps taken.
+    fn heat_on_device(
+        &mut self,
+        g: &mut GpuFluid,
+        max_dt: f64,
+        dt: f64,
+    ) -> Result<usize, SimError> {
+        self.heat_pending += dt;
+        let heat_due = dt == max_dt || (self.steps + 1).is_multiple_of(HEAT_EVERY);
+        if !heat_due {
+            return Ok(0);
+        }
+        let interval = std::mem::take(&mut self.heat_pending);
+        if !g.heat_on() {
+            // In thermal equilibrium (every power exactly zero), as the CPU skips it.
+            return Ok(0);
+        }
+        let t0 = Instant::now();
+        let rates = g.heat_rates().map_err(device_error)?;
+        self.heat
+            .set_rates_from_device(&self.particles, rates.conduction, rates.newton);
+        let dt_th = self.check_time_step()?;
+        let n_sub = (interval / dt_th).ceil().max(1.0) as usize;
+        let sub = interval / n_sub as f64;
+        let r = g.heat_substeps(n_sub, sub).map_err(device_error)?;
+        // The ledger in double precision, sub-step by sub-step as the CPU adds it.
+        let sdt = self.heat.params.thermal_time_scale * sub;
+        let t = &mut self.heat.totals;
+        for s in &r.sums {
+            t.air += sdt * s[0];
+            t.ground += sdt * s[1];
+            t.container += sdt * s[2];
+            t.sources += sdt * s[3];
+        }
+        self.stage_times.add(Stage::Heat, t0);
+        if r.flags & FLAG_FREEZE != 0 {
+            return Err(SimError::Unstable(format!(
+                "at t = {:.6} s (step {}) water reached its melting point with freezing on; \
+                 freezing is not on the GPU backend yet: run with --device cpu",
+                self.time + dt,
+                self.steps + 1
+            )));
+        }
+        if r.flags & FLAG_HEAT != 0 {
+            g.read_back(&mut self.particles).map_err(device_error)?;
+            self.positions_changed = true;
+            self.densities_stale = false;
+            self.check_thermal_state(sub, dt_th, PhaseChanges::default())?;
+        }
+        Ok(n_sub)
+    }
+
     fn step_on(&mut self, g: &mut GpuFluid, max_dt: f64, dt: f64) -> Result<StepReport, SimError> {
+        let n_sub = self.heat_on_device(g, max_dt, dt)?;
         let ratio = self.fluid.warm_ratio(dt);
         let r = g.step(dt, ratio).map_err(device_error)?;
         let n = self.particles.len();
@@ -137,6 +198,7 @@ impl Simulation {
         }
         self.time += dt;
         self.steps += 1;
+        self.thermal_substeps += n_sub as u64;
         if r.flags & FLAG_OUTSIDE != 0 && self.retire_escaped() > 0 {
             g.invalidate();
         }
@@ -146,7 +208,7 @@ impl Simulation {
         t.divergence_iterations += u64::from(r.divergence_iterations);
         Ok(StepReport {
             dt,
-            thermal_substeps: 0,
+            thermal_substeps: n_sub,
             phase_changes: Default::default(),
             fluid: report,
         })

@@ -137,6 +137,41 @@ pub struct ContainerHeat {
     pub exchange: Option<(f64, Option<f64>)>,
 }
 
+/// The heat stage's constants for water ([`HeatModel::water_constants`]).
+#[derive(Clone, Copy, Debug)]
+pub struct WaterHeatConstants {
+    pub formulation: HeatFormulation,
+    /// `S_f`.
+    pub thermal_time_scale: f64,
+    /// Heat kernel support `H_h`, m.
+    pub support: f64,
+    /// `45 / (pi H_h^6)` of the viscosity-kernel Laplacian, 1/m^6.
+    pub laplacian: f64,
+    /// Lattice normalisation of the Laplacian.
+    pub gamma: f64,
+    /// W/(m K).
+    pub conductivity: f64,
+    /// J/(kg K).
+    pub specific_heat: f64,
+    /// m^2/s (the `seed` formulation's).
+    pub diffusivity: f64,
+    /// Heat transfer coefficients with the air, the ground and the container, W/(m^2 K)
+    /// (the container's zero for adiabatic walls).
+    pub h_air: f64,
+    pub h_ground: f64,
+    pub h_container: f64,
+    /// [`HeatModel::freezing_rate_bound`] of water.
+    pub rate_bound: f64,
+    /// K.
+    pub air_temperature: f64,
+    pub ground_temperature: f64,
+    pub container_temperature: f64,
+    /// The water's enthalpy curve: `T_m` (K) and `L` (J/kg).
+    pub melting_point: f64,
+    pub latent_heat: f64,
+    pub freezing: bool,
+}
+
 /// What limits the thermal step, for messages.
 #[derive(Clone, Debug)]
 pub struct ThermalLimit {
@@ -818,6 +853,59 @@ impl HeatModel {
         // Serial: a scene out of equilibrium answers at its first particle, and a scan of
         // every particle costs less than handing it to the thread pool.
         p.temperature.iter().all(|&ti| ti == t)
+    }
+
+    /// The constants of the heat stage for water particles, as this model computes them,
+    /// for the GPU backend ([`crate::gpu`], which runs the heat stage of water-only scenes):
+    /// the water's properties, its coefficients with air, ground and container, the rate
+    /// bound of [`HeatModel::freezing_rate_bound`], the kernel and its lattice
+    /// normalisation.
+    pub fn water_constants(&self) -> WaterHeatConstants {
+        let pr = self.materials.properties(Phase::Water, 0.0);
+        let curve = self.curve(Phase::Water, 0.0);
+        WaterHeatConstants {
+            formulation: self.params.formulation,
+            thermal_time_scale: self.params.thermal_time_scale,
+            support: self.lap.support(),
+            laplacian: 45.0 / (std::f64::consts::PI * self.lap.support().powi(6)),
+            gamma: self.gamma,
+            conductivity: freezing_conductivity(
+                self.params.freezing,
+                Phase::Water,
+                1.0,
+                pr.conductivity,
+                self.materials.ice.conductivity,
+            ),
+            specific_heat: pr.specific_heat,
+            diffusivity: pr.diffusivity(),
+            h_air: pr.heat_transfer_coefficient,
+            h_ground: self.ground_htc(&pr),
+            h_container: self.container_htc(&pr),
+            rate_bound: self.freezing_rate_bound(Phase::Water, &pr),
+            air_temperature: self.params.air_temperature,
+            ground_temperature: self.params.ground.map_or(0.0, |g| g.1),
+            container_temperature: self
+                .params
+                .container
+                .and_then(|c| c.exchange)
+                .map_or(0.0, |e| e.0),
+            melting_point: curve.melting_point,
+            latent_heat: curve.latent_heat,
+            freezing: self.params.freezing,
+        }
+    }
+
+    /// Set the stability rates behind [`HeatModel::time_step_limit`] from the largest
+    /// conduction and Newton rates the GPU backend found (1/s, of the particles not held at
+    /// a fixed temperature), its particles all water.
+    pub fn set_rates_from_device(&mut self, p: &Particles, conduction: f64, newton: f64) {
+        let i = (0..p.len())
+            .find(|&i| !p.has(i, flags::FIXED_TEMPERATURE))
+            .unwrap_or(0);
+        self.max_rates = (conduction, i, newton, i);
+        self.limit_properties = (conduction > 0.0 && i < p.len()).then(|| self.properties(p, i));
+        self.rates_stale = false;
+        self.conduction_fresh = false;
     }
 
     /// Total thermal energy `sum m e` of the particles not held at a fixed temperature, J,

@@ -302,9 +302,8 @@ temperature = 263.15
     let e = GpuError::Unsupported { key, what };
     assert!(e.to_string().contains("--device cpu"), "{e}");
 
-    // Warm water in cool air: conduction and exchange with the air.
-    let warm = dam_scene("").file.objects[0].temperature;
-    assert_eq!(warm, 293.15);
+    // Warm water in cool air runs there (conduction, exchange with air and ground); with
+    // freezing on and air at the melting point it is refused, naming the switch.
     let src = r#"format = 1
 [simulation]
 particle_spacing = 0.01
@@ -322,18 +321,43 @@ material = "water"
 temperature = 300.0
 "#;
     let scene = parse_scene_str(src, "warm.toml", Path::new(".")).unwrap_or_else(|e| panic!("{e}"));
-    let (key, _) = unsupported(&new_sim(&scene)).expect("heat is not on the GPU yet");
-    assert_eq!(key, "object 'pool'.temperature");
+    assert_eq!(unsupported(&new_sim(&scene)), None);
+    let freezing = src
+        .replace("[air]\ntemperature = 280.0", "[air]\ntemperature = 273.15")
+        .replace("duration = 0.1", "duration = 0.1\nfreezing = true");
+    let scene = parse_scene_str(&freezing, "freezing.toml", Path::new("."))
+        .unwrap_or_else(|e| panic!("{e}"));
+    let (key, what) = unsupported(&new_sim(&scene)).expect("freezing is not on the GPU yet");
+    assert_eq!(key, "simulation.freezing", "{what}");
+    // Freezing on, everything above the melting point: no water can freeze.
+    let warm = src.replace("duration = 0.1", "duration = 0.1\nfreezing = true");
+    let scene =
+        parse_scene_str(&warm, "warm.toml", Path::new(".")).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(unsupported(&new_sim(&scene)), None);
+    // Sunlight on water out of equilibrium: radiation.
+    let sun = format!("{src}[sun]\nelevation = 45.0\n");
+    let scene = parse_scene_str(&sun, "sun.toml", Path::new(".")).unwrap_or_else(|e| panic!("{e}"));
+    let (key, _) = unsupported(&new_sim(&scene)).expect("radiation is not on the GPU yet");
+    assert_eq!(key, "sun");
+    // Water that does not flow.
+    let still = format!("{src}[fluid]\nflow = false\n");
+    let scene =
+        parse_scene_str(&still, "still.toml", Path::new(".")).unwrap_or_else(|e| panic!("{e}"));
+    let (key, _) = unsupported(&new_sim(&scene)).expect("flow = false is not on the GPU yet");
+    assert_eq!(key, "fluid.flow");
 
     // The water-only dam break runs there.
     assert_eq!(unsupported(&new_sim(&dam_scene(""))), None);
 }
 
 #[test]
-fn velocities_set_between_gpu_steps_act_as_on_the_cpu_and_temperatures_are_refused() {
+fn velocities_and_temperatures_set_between_gpu_steps_act_as_on_the_cpu() {
     // Without contact-line pinning: its Coulomb-like hold on the walls' surface particles
     // turns single-precision rounding into different stops within these few steps.
-    let scene = dam_scene("[fluid]\ncontact_line_pinning = 0.0");
+    let mut scene = dam_scene("[fluid]\ncontact_line_pinning = 0.0");
+    // A fast thermal clock for the temperature set below (the water is in equilibrium
+    // until then: no heat stage runs).
+    scene.file.simulation.thermal_time_scale = 1000.0;
     let mut cpu = new_sim(&scene);
     let mut gpu = new_sim(&scene);
     gpu.attach_gpu(device()).unwrap_or_else(|e| panic!("{e}"));
@@ -367,10 +391,39 @@ fn velocities_set_between_gpu_steps_act_as_on_the_cpu_and_temperatures_are_refus
         "positions differ by {dx:e} m after a velocity was set"
     );
 
-    // Heat is not on the device: a temperature set between steps stops the GPU run.
-    thaw::coupling::set_temperatures(&mut gpu, &[0], &[320.0]).unwrap_or_else(|e| panic!("{e}"));
-    let e = gpu.step(1e-3).expect_err("heat is not on the GPU yet");
-    assert!(e.to_string().contains("not on the GPU backend"), "{e}");
+    // A temperature set between steps ends the thermal equilibrium: the heat stage runs
+    // on the device from then on, as on the CPU.
+    let t0 = temperatures_by_id(&cpu);
+    for s in [&mut cpu, &mut gpu] {
+        let i = s
+            .particles
+            .id
+            .iter()
+            .position(|&k| k == id)
+            .expect("particle 100");
+        thaw::coupling::set_temperatures(s, &[i], &[340.0]).unwrap_or_else(|e| panic!("{e}"));
+    }
+    let rc = cpu.step(1e-3).unwrap_or_else(|e| panic!("{e}"));
+    let rg = gpu.step(1e-3).unwrap_or_else(|e| panic!("{e}"));
+    assert!(rc.thermal_substeps > 0, "no heat stage on the CPU");
+    assert_eq!(rg.thermal_substeps, rc.thermal_substeps);
+    let (gap, _) = temperature_gap(&gpu, &cpu, &t0);
+    // Its neighbours warmed.
+    let (ci, gi) = (by_id(&cpu), by_id(&gpu));
+    let warming = |s: &Simulation, at: &[usize]| {
+        (0..at.len())
+            .filter(|&k| k != id as usize)
+            .map(|k| s.particles.temperature[at[k]] - t0[k])
+            .fold(0.0, f64::max)
+    };
+    let (wc, wg) = (warming(&cpu, &ci), warming(&gpu, &gi));
+    eprintln!(
+        "after a temperature was set: {gap:.2e} K apart; its neighbours warmed by up to \
+         {wc:.4} K (cpu) and {wg:.4} K (gpu)"
+    );
+    assert!(wc > 0.01, "too little warming to compare: {wc} K");
+    // A few units of single precision at 300 K (3.05e-5 K); measured on lavapipe 2.2e-5 K.
+    assert!(gap < 1e-4, "temperatures {gap} K apart");
 }
 
 #[test]
@@ -396,4 +449,342 @@ fn a_gpu_run_resumed_from_a_checkpoint_equals_the_uninterrupted_one() {
     assert_eq!(resumed.steps, whole.steps);
     assert_eq!(resumed.particles.position, whole.particles.position);
     assert_eq!(resumed.particles.velocity, whole.particles.velocity);
+}
+
+/// `[materials.water]` for `formulation`: with `seed`, a diffusivity of its own (twice
+/// `k / (rho c)`), so that the two formulations differ.
+fn diffusivity(formulation: &str) -> &'static str {
+    if formulation == "seed" {
+        "[materials.water]\nthermal_diffusivity = 2.8e-7\n"
+    } else {
+        ""
+    }
+}
+
+/// Warm water beside cooler water in a cold container (its walls exchange heat) under
+/// colder air, with a fast thermal clock: conduction between water of two temperatures,
+/// exchange with the air and the container, in the formulation `formulation`.
+fn heat_scene(formulation: &str) -> Scene {
+    let materials = diffusivity(formulation);
+    let src = format!(
+        r#"format = 1
+[simulation]
+particle_spacing = 0.008
+duration = 0.2
+frame_rate = 20
+thermal_time_scale = 300.0
+heat_formulation = "{formulation}"
+[air]
+temperature = 280.15
+[container]
+min = [0.0, 0.0, 0.0]
+max = [0.24, 0.16, 0.04]
+temperature = 285.15
+heat_transfer_coefficient = 40.0
+{materials}
+[[object]]
+name = "warm"
+shape = "box"
+min = [0.0, 0.0, 0.0]
+max = [0.032, 0.096, 0.04]
+material = "water"
+temperature = 318.15
+[[object]]
+name = "cool"
+shape = "box"
+min = [0.032, 0.0, 0.0]
+max = [0.064, 0.096, 0.04]
+material = "water"
+temperature = 293.15
+"#
+    );
+    parse_scene_str(&src, "gpu-heat.toml", Path::new(".")).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// Warm water poured onto cold ground (no container) against a hot puddle: exchange with
+/// the ground and the air, conduction between water of two temperatures.
+fn ground_heat_scene(formulation: &str) -> Scene {
+    let materials = diffusivity(formulation);
+    let src = format!(
+        r#"format = 1
+[simulation]
+particle_spacing = 0.008
+duration = 0.2
+frame_rate = 20
+thermal_time_scale = 300.0
+heat_formulation = "{formulation}"
+[air]
+temperature = 288.15
+[ground]
+height = 0.0
+temperature = 276.15
+{materials}
+[[object]]
+name = "pour"
+shape = "box"
+min = [0.0, 0.0, 0.0]
+max = [0.048, 0.048, 0.032]
+material = "water"
+temperature = 300.15
+velocity = [0.2, 0.0, 0.0]
+[[object]]
+name = "puddle"
+shape = "box"
+min = [0.048, 0.0, 0.0]
+max = [0.096, 0.016, 0.032]
+material = "water"
+temperature = 330.15
+"#
+    );
+    parse_scene_str(&src, "gpu-ground-heat.toml", Path::new(".")).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// Largest difference of the temperatures of `a` and `b` by particle id, K, and the
+/// largest change of `a`'s from `t0` (by id), K.
+fn temperature_gap(a: &Simulation, b: &Simulation, t0: &[f64]) -> (f64, f64) {
+    let (ia, ib) = (by_id(a), by_id(b));
+    let (mut gap, mut change) = (0.0f64, 0.0f64);
+    for id in 0..ia.len() {
+        let (ta, tb) = (
+            a.particles.temperature[ia[id]],
+            b.particles.temperature[ib[id]],
+        );
+        gap = gap.max((ta - tb).abs());
+        change = change.max((ta - t0[id]).abs());
+    }
+    (gap, change)
+}
+
+fn temperatures_by_id(sim: &Simulation) -> Vec<f64> {
+    by_id(sim)
+        .iter()
+        .map(|&i| sim.particles.temperature[i])
+        .collect()
+}
+
+/// One heat stage (and water step) from the same jittered particles on both backends:
+/// the sub-step counts, every particle's temperature change and the ledger's heats.
+fn one_heat_step_on_both(scene: &Scene, dt: f64) -> (f64, f64, usize) {
+    let mut start = new_sim(scene);
+    for _ in 0..6 {
+        start.step(4e-3).unwrap_or_else(|e| panic!("{e}"));
+    }
+    let d = scene.file.simulation.particle_spacing;
+    let mut seed = 0x2545_f491_4f6c_dd1du64;
+    let mut jitter = || {
+        seed = seed
+            .wrapping_mul(6_364_136_223_846_793_005)
+            .wrapping_add(1_442_695_040_888_963_407);
+        ((seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 0.1 * d
+    };
+    for x in &mut start.particles.position {
+        *x += glam::DVec3::new(jitter(), jitter(), jitter());
+    }
+    let mut cpu = copy(&start);
+    let mut gpu = copy(&start);
+    gpu.attach_gpu(device()).unwrap_or_else(|e| panic!("{e}"));
+    let t0 = temperatures_by_id(&start);
+    let (h0c, h0g) = (cpu.heat.totals, gpu.heat.totals);
+    let rc = cpu.step(dt).unwrap_or_else(|e| panic!("{e}"));
+    let rg = gpu.step(dt).unwrap_or_else(|e| panic!("{e}"));
+    assert!(rc.thermal_substeps > 0, "the CPU ran no heat stage");
+    assert_eq!(
+        rg.thermal_substeps, rc.thermal_substeps,
+        "thermal sub-steps"
+    );
+    let (gap, change) = temperature_gap(&gpu, &cpu, &t0);
+    let (hc, hg) = (cpu.heat.totals, gpu.heat.totals);
+    let pairs = [
+        ("air", hc.air - h0c.air, hg.air - h0g.air),
+        ("ground", hc.ground - h0c.ground, hg.ground - h0g.ground),
+        (
+            "container",
+            hc.container - h0c.container,
+            hg.container - h0g.container,
+        ),
+        (
+            "sources",
+            hc.sources - h0c.sources,
+            hg.sources - h0g.sources,
+        ),
+    ];
+    let mut worst = 0.0f64;
+    for (what, c, g) in pairs {
+        let rel = if c == 0.0 {
+            assert_eq!(g, 0.0, "{what}: the CPU booked none");
+            0.0
+        } else {
+            (g - c).abs() / c.abs()
+        };
+        eprintln!("{what}: cpu {c:.6e} J, gpu {g:.6e} J ({rel:.2e} relative)");
+        worst = worst.max(rel);
+    }
+    eprintln!(
+        "gpu vs cpu, one heat stage of {} sub-steps: temperatures {gap:.2e} K apart, the \
+         largest change {change:.3} K",
+        rc.thermal_substeps
+    );
+    assert!(
+        change > 0.05,
+        "too little heat flowed to compare: {change} K"
+    );
+    (gap / change, worst, rc.thermal_substeps)
+}
+
+#[test]
+fn gpu_heat_matches_the_cpu_on_the_same_particles() {
+    for (scene, what) in [
+        (heat_scene("conservative"), "conservative, container"),
+        (heat_scene("seed"), "seed, container"),
+        (ground_heat_scene("conservative"), "conservative, ground"),
+        (ground_heat_scene("seed"), "seed, ground"),
+        (
+            fast_clock(heat_scene("conservative")),
+            "conservative, many sub-steps",
+        ),
+        (
+            support(ground_heat_scene("conservative"), 1.5),
+            "support 1.5 spacings",
+        ),
+        (support(heat_scene("seed"), 6.0), "support 6 spacings"),
+    ] {
+        let (t, ledger, subs) = one_heat_step_on_both(&scene, 2e-3);
+        eprintln!(
+            "{what}: {subs} sub-steps, temperatures {t:.2e} of the change apart, heats \
+             {ledger:.2e}"
+        );
+        assert!(t < 1e-3, "{what}: temperatures {t:e} of the change apart");
+        assert!(ledger < 1e-3, "{what}: heats {ledger:e} apart");
+        if what.contains("many") {
+            // More than one submission's worth (64) of sub-steps.
+            assert!(subs > 64, "{subs} sub-steps");
+        }
+    }
+}
+
+/// `scene` with a heat support of `h` spacings (the contact radius of the exposed faces,
+/// 1.7 spacings, beyond the support at 1.5; three grid cells each way at 6).
+fn support(mut scene: Scene, h: f64) -> Scene {
+    scene.file.simulation.heat_support = h;
+    scene
+}
+
+/// `scene` with a thermal clock so fast that one heat stage takes many sub-steps.
+fn fast_clock(mut scene: Scene) -> Scene {
+    scene.file.simulation.thermal_time_scale = 1e6;
+    scene
+}
+
+/// `(energy - energy at the start) - (heats booked)`, J, and the heats booked, J.
+fn imbalance(sim: &Simulation, e0: f64) -> (f64, f64) {
+    let st = sim.stats(0);
+    let booked = st.heat_air + st.heat_ground + st.heat_container + st.heat_sources;
+    ((st.energy - e0) - booked, booked)
+}
+
+#[test]
+fn heat_scenes_on_the_gpu_follow_the_cpu_close_their_ledger_and_repeat_bit_for_bit() {
+    for scene in [
+        heat_scene("conservative"),
+        ground_heat_scene("conservative"),
+    ] {
+        let mut cpu = new_sim(&scene);
+        let mut gpu = new_sim(&scene);
+        let mut again = new_sim(&scene);
+        let e0 = cpu.stats(0).energy;
+        let t0 = temperatures_by_id(&cpu);
+        gpu.attach_gpu(device()).unwrap_or_else(|e| panic!("{e}"));
+        again.attach_gpu(device()).unwrap_or_else(|e| panic!("{e}"));
+        let frames = 3;
+        run_frames(&mut cpu, frames);
+        run_frames(&mut gpu, frames);
+        run_frames(&mut again, frames);
+        let (sc, sg) = (cpu.stats(frames), gpu.stats(frames));
+        let (gap, change) = temperature_gap(&gpu, &cpu, &t0);
+        eprintln!(
+            "{}: after {} s, cpu {} steps {} sub-steps, gpu {} steps {} sub-steps; mean \
+             temperature cpu {:.6} K gpu {:.6} K; temperatures {gap:.3e} K apart (largest \
+             change {change:.3} K); air {:.5e} / {:.5e} J, ground {:.5e} / {:.5e} J, \
+             container {:.5e} / {:.5e} J, sources {:.5e} / {:.5e} J",
+            scene.origin,
+            cpu.time,
+            cpu.steps,
+            cpu.thermal_substeps,
+            gpu.steps,
+            gpu.thermal_substeps,
+            sc.mean_temperature,
+            sg.mean_temperature,
+            sc.heat_air,
+            sg.heat_air,
+            sc.heat_ground,
+            sg.heat_ground,
+            sc.heat_container,
+            sg.heat_container,
+            sc.heat_sources,
+            sg.heat_sources
+        );
+        assert!(change > 1.0, "too little heat flowed: {change} K");
+        // The water moves a little differently in single precision (0.01 spacings), and
+        // exposed faces and neighbours follow it.
+        assert!(
+            (sg.mean_temperature - sc.mean_temperature).abs() < 0.01 * change,
+            "mean temperatures {} vs {} K",
+            sg.mean_temperature,
+            sc.mean_temperature
+        );
+        assert!(gap < 0.05 * change, "temperatures {gap} K apart");
+        for (what, c, g) in [
+            ("air", sc.heat_air, sg.heat_air),
+            ("ground", sc.heat_ground, sg.heat_ground),
+            ("container", sc.heat_container, sg.heat_container),
+            ("sources", sc.heat_sources, sg.heat_sources),
+        ] {
+            assert!(
+                (g - c).abs() <= 0.02 * c.abs(),
+                "{what}: gpu {g} J, cpu {c} J"
+            );
+        }
+        // The ledger closes on both backends.
+        let (ic, bc) = imbalance(&cpu, e0);
+        let (ig, bg) = imbalance(&gpu, e0);
+        eprintln!("ledger: cpu {ic:.3e} of {bc:.4e} J, gpu {ig:.3e} of {bg:.4e} J");
+        assert!(ic.abs() <= 1e-9 * bc.abs(), "cpu ledger {ic} J of {bc} J");
+        assert!(ig.abs() <= 1e-4 * bg.abs(), "gpu ledger {ig} J of {bg} J");
+
+        // Determinism: a second GPU run, bit for bit.
+        assert_eq!(again.steps, gpu.steps);
+        assert_eq!(again.thermal_substeps, gpu.thermal_substeps);
+        assert_eq!(again.particles.temperature, gpu.particles.temperature);
+        assert_eq!(again.particles.enthalpy, gpu.particles.enthalpy);
+        assert_eq!(again.particles.position, gpu.particles.position);
+        assert_eq!(again.heat.totals, gpu.heat.totals);
+    }
+}
+
+#[test]
+fn a_gpu_heat_run_resumed_from_a_checkpoint_equals_the_uninterrupted_one() {
+    let scene = ground_heat_scene("conservative");
+    let mut whole = new_sim(&scene);
+    whole.attach_gpu(device()).unwrap_or_else(|e| panic!("{e}"));
+    run_frames(&mut whole, 2);
+    let mut first = new_sim(&scene);
+    first.attach_gpu(device()).unwrap_or_else(|e| panic!("{e}"));
+    run_frames(&mut first, 1);
+    let mut resumed = copy(&first);
+    resumed
+        .attach_gpu(device())
+        .unwrap_or_else(|e| panic!("{e}"));
+    let rate = scene.file.simulation.frame_rate;
+    let target = 2.0 / rate;
+    while target - resumed.time > SLIVER * target.max(1.0) {
+        let remaining = target - resumed.time;
+        resumed.step(remaining).unwrap_or_else(|e| panic!("{e}"));
+    }
+    assert!(whole.thermal_substeps > 0, "no heat stage ran");
+    assert_eq!(resumed.steps, whole.steps);
+    assert_eq!(resumed.thermal_substeps, whole.thermal_substeps);
+    assert_eq!(resumed.particles.temperature, whole.particles.temperature);
+    assert_eq!(resumed.particles.enthalpy, whole.particles.enthalpy);
+    assert_eq!(resumed.particles.position, whole.particles.position);
+    assert_eq!(resumed.heat.totals, whole.heat.totals);
 }

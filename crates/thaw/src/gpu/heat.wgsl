@@ -1,0 +1,410 @@
+// The heat stage of water particles (crate::thermal: mod.rs, diffusion.rs, exchange.rs),
+// one sub-step at a time, from the positions at the step's start:
+// - `heat_geometry`: each particle's exposed faces (exchange.rs, `exposed_areas_into`)
+//   and the surface correction Q_i of the conduction sum (diffusion.rs,
+//   `surface_corrections_into`: Randles & Libersky 1996's normalisation applied to the
+//   second moment);
+// - `heat_powers`: conduction between particles, in the `conservative` form (Cleary &
+//   Monaghan 1999, eq. 22, with the Brookshaw kernel Laplacian and Mueller et al. 2003's
+//   viscosity-kernel Laplacian lapW(r, H) = 45/(pi H^6) (H - r) times the lattice
+//   normalisation gamma) or the `seed` form (the design notes' section 1), and Newton's law
+//   of cooling with the air, the ground and the container (SPEC 3.3), integrated exactly
+//   on the liquid branch: Q = h A (T_ext - T) dt (1 - exp(-x))/x, x = S_f dt h A/(m c);
+// - `heat_update`: e += S_f dt P / m and the temperature from the water's enthalpy curve
+//   (SPEC 3.5), T = T_m + (e - L)/c_w;
+// - fixed-order reductions: the largest stability rates (for the sub-step count) and each
+//   sub-step's powers from the air, the ground, the container and the held particles (the
+//   energy ledger, summed in f64 on the host).
+// Heat neighbours are every particle within H_h, from the grid of the neighbour search
+// (cells of the water's support h, `heat_reach` cells each way).
+
+var<workgroup> heat_tmp: array<vec4<f32>, 256>;
+
+// Mueller et al. (2003) viscosity-kernel Laplacian times the lattice normalisation.
+fn heat_lap(r: f32) -> f32 {
+    return P.lap_gamma * P.lap_c * max(P.hh - r, 0.0);
+}
+
+// How often each entry of [xx, yy, zz, xy, xz, yz] occurs in a symmetric 3x3 matrix.
+fn multiplicity(l: u32) -> f32 {
+    if (l < 3u) { return 1.0; }
+    return 2.0;
+}
+
+fn identity6(k: u32) -> f32 {
+    if (k < 3u) { return 1.0; }
+    return 0.0;
+}
+
+// `eps` of the regularised system (diffusion.rs SURFACE_REGULARISATION).
+const SURFACE_REGULARISATION: f32 = 1e-6;
+// Largest pair correction c_ij (diffusion.rs SURFACE_CORRECTION_MAX).
+const SURFACE_CORRECTION_MAX: f32 = 10.0;
+
+// A particle whose lower face is on the ground (exchange.rs `on_ground`).
+fn on_ground_face(p: vec3<f32>) -> bool {
+    return p.y - 0.5 * P.d <= P.heat_ground + P.ground_tol;
+}
+
+// Over the container's floor (exchange.rs `over_floor`).
+fn over_floor(p: vec3<f32>) -> bool {
+    let lo = P.hc_min.xyz;
+    let hi = P.hc_max.xyz;
+    return p.x >= lo.x && p.x <= hi.x && p.z >= lo.z && p.z <= hi.z && p.y >= lo.y;
+}
+
+// Faces on the container's floor and walls (exchange.rs `container_faces`).
+fn container_faces(p: vec3<f32>) -> u32 {
+    let lo = P.hc_min.xyz;
+    let hi = P.hc_max.xyz;
+    let h = 0.5 * P.d;
+    let tol = P.ground_tol;
+    if (!over_floor(p) || p.y > hi.y) { return 0u; }
+    var n = 0u;
+    if (p.y - h <= lo.y + tol) { n += 1u; }
+    if (p.x - h <= lo.x + tol) { n += 1u; }
+    if (p.x + h >= hi.x - tol) { n += 1u; }
+    if (p.z - h <= lo.z + tol) { n += 1u; }
+    if (p.z + h >= hi.z - tol) { n += 1u; }
+    return n;
+}
+
+@compute @workgroup_size(64)
+fn heat_geometry(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let i = gid.x;
+    if (i >= P.n) { return; }
+    let xi = pos[i].xyz;
+    let hh2 = P.hh * P.hh;
+    var m: array<f32, 6>;
+    var g: array<array<f32, 6>, 6>;
+    var full: array<bool, 6>;
+    var part: array<f32, 6>;
+    let c = cell_of(xi);
+    let reach = i32(P.heat_reach);
+    let sorted = sorted_at();
+    for (var dz = -reach; dz <= reach; dz++) {
+        for (var dy = -reach; dy <= reach; dy++) {
+            for (var dx = -reach; dx <= reach; dx++) {
+                let cc = c + vec3<i32>(dx, dy, dz);
+                let key = bucket(cc);
+                let start = ints[starts_at() + key];
+                let end = ints[starts_at() + key + 1u];
+                for (var t = start; t < end; t++) {
+                    let j = ints[sorted + t];
+                    if (j == i) { continue; }
+                    let pj = pos[j].xyz;
+                    if (any(cell_of(pj) != cc)) { continue; }
+                    var r = pj - xi;
+                    let r2 = dot(r, r);
+                    // The contact radius may exceed a short heat support (1.5 spacings).
+                    if (r2 >= max(hh2, P.rc2) || r2 == 0.0) { continue; }
+                    let len = sqrt(r2);
+                    // Faces covered (exchange.rs `face_cover`).
+                    if (r2 < P.rc2) {
+                        for (var k = 0u; k < 3u; k++) {
+                            let comp = r[k];
+                            var face = 2u * k;
+                            if (comp < 0.0) { face += 1u; }
+                            let cos_theta = abs(comp) / len;
+                            if (cos_theta > P.cone_cos) {
+                                full[face] = true;
+                            } else if (r2 < P.rp2) {
+                                part[face] = max(part[face], cos_theta / P.cone_cos);
+                            }
+                        }
+                    }
+                    if (r2 >= hh2) { continue; }
+                    // Second and fourth moments (diffusion.rs, the module notes).
+                    let w = 0.5 * P.lap_gamma * hf[hfi(H_VOL, j)] * (P.lap_c * max(P.hh - len, 0.0)) * r2;
+                    let u = r / len;
+                    var phi = array<f32, 6>(u.x * u.x, u.y * u.y, u.z * u.z, u.x * u.y, u.x * u.z, u.y * u.z);
+                    for (var k = 0u; k < 6u; k++) {
+                        m[k] += w * phi[k];
+                        for (var l = 0u; l < 6u; l++) {
+                            g[k][l] += w * phi[k] * phi[l] * multiplicity(l);
+                        }
+                    }
+                }
+            }
+        }
+    }
+    // Exposed areas.
+    var n = 0.0;
+    for (var f = 0u; f < 6u; f++) {
+        if (full[f]) { n += 1.0; } else { n += part[f]; }
+    }
+    var walls = 0u;
+    var on_floor = false;
+    if (P.has_cont_heat != 0u) {
+        walls = container_faces(xi);
+        on_floor = over_floor(xi);
+    }
+    let on_gr = !on_floor && P.has_heat_ground != 0u && on_ground_face(xi);
+    var g_face = 0.0;
+    if (on_gr) { g_face = 1.0; }
+    let covered = n + g_face + f32(walls);
+    let face = P.d * P.d;
+    hf[hfi(H_AAIR, i)] = max(6.0 - covered, 0.0) * face;
+    hf[hfi(H_AGND, i)] = g_face * face;
+    hf[hfi(H_ACONT, i)] = f32(walls) * face;
+    // Q_i: the identity for a full neighbourhood, else the regularised solve.
+    var is_full = true;
+    for (var k = 0u; k < 6u; k++) {
+        if (abs(m[k] - identity6(k)) > P.full_tol) { is_full = false; }
+    }
+    var q: array<f32, 6>;
+    for (var k = 0u; k < 6u; k++) { q[k] = identity6(k); }
+    if (!is_full) {
+        var b: array<f32, 6>;
+        for (var k = 0u; k < 6u; k++) {
+            g[k][k] += SURFACE_REGULARISATION;
+            b[k] = identity6(k) + SURFACE_REGULARISATION * identity6(k);
+        }
+        // Gaussian elimination with partial pivoting (diffusion.rs `solve6`).
+        var ok = true;
+        for (var col = 0u; col < 6u; col++) {
+            var pivot = col;
+            for (var r = col + 1u; r < 6u; r++) {
+                if (abs(g[r][col]) > abs(g[pivot][col])) { pivot = r; }
+            }
+            let pv = g[pivot][col];
+            if (!is_finite(pv) || pv != pv || abs(pv) <= 1e-30) { ok = false; break; }
+            if (pivot != col) {
+                let row = g[col];
+                g[col] = g[pivot];
+                g[pivot] = row;
+                let bb = b[col];
+                b[col] = b[pivot];
+                b[pivot] = bb;
+            }
+            for (var r = col + 1u; r < 6u; r++) {
+                let f = g[r][col] / g[col][col];
+                for (var cc = col; cc < 6u; cc++) {
+                    g[r][cc] -= f * g[col][cc];
+                }
+                b[r] -= f * b[col];
+            }
+        }
+        if (ok) {
+            var x: array<f32, 6>;
+            for (var rr = 0; rr < 6; rr++) {
+                let r = u32(5 - rr);
+                var s = b[r];
+                for (var cc = r + 1u; cc < 6u; cc++) { s -= g[r][cc] * x[cc]; }
+                x[r] = s / g[r][r];
+                if (!is_finite(x[r]) || x[r] != x[r]) { ok = false; }
+            }
+            if (ok) { q = x; }
+        }
+    }
+    for (var k = 0u; k < 6u; k++) { hf[hfi(H_Q + k, i)] = q[k]; }
+}
+
+// The pair correction c_ij from s = Q_i + Q_j (diffusion.rs `correction`).
+fn pair_correction(s: array<f32, 6>, r: vec3<f32>, r2: f32) -> f32 {
+    let q = s[0] * (r.x * r.x) + s[1] * (r.y * r.y) + s[2] * (r.z * r.z)
+        + 2.0 * (s[3] * (r.x * r.y) + s[4] * (r.x * r.z) + s[5] * (r.y * r.z));
+    if (r2 > 0.0) { return clamp(0.5 * q / r2, 0.0, SURFACE_CORRECTION_MAX); }
+    return 0.0;
+}
+
+fn q_of(i: u32) -> array<f32, 6> {
+    var q: array<f32, 6>;
+    for (var k = 0u; k < 6u; k++) { q[k] = hf[hfi(H_Q + k, i)]; }
+    return q;
+}
+
+fn q_is_identity(q: array<f32, 6>) -> bool {
+    return q[0] == 1.0 && q[1] == 1.0 && q[2] == 1.0 && q[3] == 0.0 && q[4] == 0.0 && q[5] == 0.0;
+}
+
+// (1 - exp(-x)) / x, the exact relaxation of Newton's law over a sub-step: its series
+// below x = 1/2 (where 1 - exp(-x) loses digits in single precision; the truncation is
+// below 1e-8), the closed form above.
+fn relax(x: f32) -> f32 {
+    if (x <= 1e-12) { return 1.0; }
+    if (x < 0.5) {
+        return 1.0 - x / 2.0 * (1.0 - x / 3.0 * (1.0 - x / 4.0 * (1.0 - x / 5.0
+            * (1.0 - x / 6.0 * (1.0 - x / 7.0 * (1.0 - x / 8.0))))));
+    }
+    return (1.0 - exp(-x)) / x;
+}
+
+@compute @workgroup_size(64)
+fn heat_powers(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let i = gid.x;
+    if (i >= P.n) { return; }
+    let xi = pos[i].xyz;
+    let mi = pos[i].w;
+    let ti = hf[hfi(H_T, i)];
+    let vi = hf[hfi(H_VOL, i)];
+    var qi = q_of(i);
+    let qi_id = q_is_identity(qi);
+    let hh2 = P.hh * P.hh;
+    var power = 0.0;
+    var diag = 0.0;
+    let c = cell_of(xi);
+    let reach = i32(P.heat_reach);
+    let sorted = sorted_at();
+    for (var dz = -reach; dz <= reach; dz++) {
+        for (var dy = -reach; dy <= reach; dy++) {
+            for (var dx = -reach; dx <= reach; dx++) {
+                let cc = c + vec3<i32>(dx, dy, dz);
+                let key = bucket(cc);
+                let start = ints[starts_at() + key];
+                let end = ints[starts_at() + key + 1u];
+                for (var t = start; t < end; t++) {
+                    let j = ints[sorted + t];
+                    if (j == i) { continue; }
+                    let pj = pos[j].xyz;
+                    if (any(cell_of(pj) != cc)) { continue; }
+                    let r = pj - xi;
+                    let r2 = dot(r, r);
+                    if (r2 >= hh2) { continue; }
+                    let w = heat_lap(sqrt(r2));
+                    var qj = q_of(j);
+                    var cij = 1.0;
+                    if (!(qi_id && q_is_identity(qj))) {
+                        var s: array<f32, 6>;
+                        for (var k = 0u; k < 6u; k++) { s[k] = qi[k] + qj[k]; }
+                        cij = pair_correction(s, r, r2);
+                    }
+                    let tj = hf[hfi(H_T, j)];
+                    let vj = hf[hfi(H_VOL, j)];
+                    if (P.heat_formulation == 0u) {
+                        // Cleary & Monaghan (1999, eq. 22): V_i V_j kbar (T_j - T_i) gamma
+                        // lapW, kbar the harmonic mean (one material: k_w).
+                        let gp = (vi * vj) * P.k_w * (w * cij);
+                        power += gp * (tj - ti);
+                        diag += gp;
+                    } else {
+                        let wv = (w * cij) * vj;
+                        power += wv * (tj - ti);
+                        diag += wv;
+                    }
+                }
+            }
+        }
+    }
+    let mc = mi * P.c_w;
+    var pc: f32;
+    var rate: f32;
+    if (P.heat_formulation == 0u) {
+        pc = power;
+        rate = diag / mc;
+    } else {
+        pc = mc * P.alpha_w * power;
+        rate = P.alpha_w * diag;
+    }
+    let ha = P.h_air * hf[hfi(H_AAIR, i)];
+    let hg = P.h_ground * hf[hfi(H_AGND, i)];
+    let hc = P.h_cont * hf[hfi(H_ACONT, i)];
+    let newton = (ha + hg + hc) / mc;
+    let phi = relax(P.sdt * newton);
+    hf[hfi(H_PC, i)] = pc;
+    hf[hfi(H_PA, i)] = ha * (P.t_air - ti) * phi;
+    hf[hfi(H_PG, i)] = hg * (P.t_ground - ti) * phi;
+    hf[hfi(H_PK, i)] = hc * (P.t_cont - ti) * phi;
+    if (hf[hfi(H_FIXED, i)] != 0.0) {
+        hf[hfi(H_RC, i)] = 0.0;
+        hf[hfi(H_RN, i)] = 0.0;
+    } else {
+        hf[hfi(H_RC, i)] = P.sf * rate * P.rate_bound;
+        hf[hfi(H_RN, i)] = P.sf * newton;
+    }
+}
+
+@compute @workgroup_size(64)
+fn heat_update(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let i = gid.x;
+    if (i >= P.n) { return; }
+    if (hf[hfi(H_FIXED, i)] != 0.0) { return; }
+    let total = hf[hfi(H_PC, i)] + hf[hfi(H_PA, i)] + hf[hfi(H_PG, i)] + hf[hfi(H_PK, i)];
+    let s = hf[hfi(H_S, i)] + P.sdt * total / pos[i].w;
+    let t = P.t_melt + s / P.c_w;
+    hf[hfi(H_S, i)] = s;
+    hf[hfi(H_T, i)] = t;
+    if (P.freezing != 0u && s <= 0.0) {
+        atomicOr(&ctl[C_FLAGS], FLAG_FREEZE);
+    }
+    if (!is_finite(s) || !is_finite(t) || t < P.t_lo || t > P.t_hi) {
+        atomicOr(&ctl[C_FLAGS], FLAG_HEAT);
+    }
+}
+
+fn heat_tree(lid: u32, v: vec4<f32>, take_max: bool) -> vec4<f32> {
+    heat_tmp[lid] = v;
+    workgroupBarrier();
+    for (var s = 128u; s > 0u; s = s / 2u) {
+        if (lid < s) {
+            if (take_max) {
+                heat_tmp[lid] = max(heat_tmp[lid], heat_tmp[lid + s]);
+            } else {
+                heat_tmp[lid] = heat_tmp[lid] + heat_tmp[lid + s];
+            }
+        }
+        workgroupBarrier();
+    }
+    return heat_tmp[0];
+}
+
+fn heat_groups() -> u32 { return (P.n + RWG - 1u) / RWG; }
+
+@compute @workgroup_size(256)
+fn heat_reduce_rates(@builtin(local_invocation_id) lid: vec3<u32>,
+                     @builtin(global_invocation_id) gid: vec3<u32>,
+                     @builtin(workgroup_id) wid: vec3<u32>) {
+    var v = vec4<f32>(0.0);
+    if (gid.x < P.n) { v = vec4<f32>(hf[hfi(H_RC, gid.x)], hf[hfi(H_RN, gid.x)], 0.0, 0.0); }
+    let m = heat_tree(lid.x, v, true);
+    if (lid.x == 0u) {
+        partials[wid.x] = m.x;
+        partials[heat_groups() + wid.x] = m.y;
+    }
+}
+
+@compute @workgroup_size(1)
+fn heat_rates_finish() {
+    let groups = heat_groups();
+    var rc = 0.0;
+    var rn = 0.0;
+    for (var g = 0u; g < groups; g++) {
+        rc = max(rc, partials[g]);
+        rn = max(rn, partials[groups + g]);
+    }
+    atomicStore(&ctl[C_HEAT_RC], bitcast<u32>(rc));
+    atomicStore(&ctl[C_HEAT_RN], bitcast<u32>(rn));
+}
+
+// Air, ground, container and sources (the conduction out of held particles).
+@compute @workgroup_size(256)
+fn heat_reduce_sums(@builtin(local_invocation_id) lid: vec3<u32>,
+                    @builtin(global_invocation_id) gid: vec3<u32>,
+                    @builtin(workgroup_id) wid: vec3<u32>) {
+    var v = vec4<f32>(0.0);
+    let i = gid.x;
+    if (i < P.n) {
+        if (hf[hfi(H_FIXED, i)] != 0.0) {
+            v = vec4<f32>(0.0, 0.0, 0.0, -hf[hfi(H_PC, i)]);
+        } else {
+            v = vec4<f32>(hf[hfi(H_PA, i)], hf[hfi(H_PG, i)], hf[hfi(H_PK, i)], 0.0);
+        }
+    }
+    let s = heat_tree(lid.x, v, false);
+    if (lid.x == 0u) {
+        let groups = heat_groups();
+        for (var k = 0u; k < 4u; k++) { partials[k * groups + wid.x] = s[k]; }
+    }
+}
+
+@compute @workgroup_size(1)
+fn heat_sums_finish() {
+    let groups = heat_groups();
+    let slot = atomicLoad(&ctl[C_HEAT_SUB]);
+    for (var k = 0u; k < 4u; k++) {
+        var s = 0.0;
+        for (var g = 0u; g < groups; g++) { s += partials[k * groups + g]; }
+        hf[heat_sums_at(slot) + k] = s;
+    }
+    atomicStore(&ctl[C_HEAT_SUB], slot + 1u);
+}
