@@ -564,9 +564,9 @@ fn temperatures_by_id(sim: &Simulation) -> Vec<f64> {
 
 /// One heat stage (and water step) from the same jittered particles on both backends:
 /// the sub-step counts, every particle's temperature change and the ledger's heats.
-fn one_heat_step_on_both(scene: &Scene, dt: f64) -> (f64, f64, usize) {
+fn one_heat_step_on_both(scene: &Scene, dt: f64, steps: usize) -> (f64, f64, usize) {
     let mut start = new_sim(scene);
-    for _ in 0..6 {
+    for _ in 0..steps {
         start.step(4e-3).unwrap_or_else(|e| panic!("{e}"));
     }
     let d = scene.file.simulation.particle_spacing;
@@ -648,13 +648,22 @@ fn gpu_heat_matches_the_cpu_on_the_same_particles() {
         ),
         (support(heat_scene("seed"), 6.0), "support 6 spacings"),
     ] {
-        let (t, ledger, subs) = one_heat_step_on_both(&scene, 2e-3);
+        // The water spread out of its lattice (so that neighbours lie between the heat
+        // support and the contact radius) for the short support.
+        let steps = if what.contains("1.5") { 60 } else { 6 };
+        let (t, ledger, subs) = one_heat_step_on_both(&scene, 2e-3, steps);
         eprintln!(
             "{what}: {subs} sub-steps, temperatures {t:.2e} of the change apart, heats \
              {ledger:.2e}"
         );
-        assert!(t < 1e-3, "{what}: temperatures {t:e} of the change apart");
-        assert!(ledger < 1e-3, "{what}: heats {ledger:e} apart");
+        // Measured on lavapipe: 5e-5 to 1.2e-4 (the single-precision resolution of 300 K,
+        // 3e-5 K); the spread-out water 2e-3, at a droplet of 3 neighbours within the
+        // support, whose surface correction solves a nearly singular (regularised)
+        // system, in single precision on the device.
+        let tol = if steps > 6 { 5e-3 } else { 1e-3 };
+        assert!(t < tol, "{what}: temperatures {t:e} of the change apart");
+        // Measured on lavapipe: 1.4e-7 to 5.3e-7.
+        assert!(ledger < 1e-5, "{what}: heats {ledger:e} apart");
         if what.contains("many") {
             // More than one submission's worth (64) of sub-steps.
             assert!(subs > 64, "{subs} sub-steps");
