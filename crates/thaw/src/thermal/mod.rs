@@ -870,7 +870,9 @@ impl HeatModel {
             support: self.lap.support(),
             laplacian: 45.0 / (std::f64::consts::PI * self.lap.support().powi(6)),
             gamma: self.gamma,
-            conductivity: freezing_conductivity(
+            // Water with all its latent heat (the device runs no phase change).
+            conductivity: conduction_entry(
+                false,
                 self.params.freezing,
                 Phase::Water,
                 1.0,
