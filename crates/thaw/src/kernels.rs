@@ -101,7 +101,8 @@ impl CubicSpline {
     /// Both pieces of the spline are evaluated and one is selected, without a branch, so
     /// the compiler vectorises the square roots and divisions (pair by pair, their latency
     /// and the unpredictable choice of piece were most of the water's neighbour gather).
-    #[inline]
+    /// Always inlined, so that it is compiled into both paths of [`crate::simd::dispatch`].
+    #[inline(always)]
     pub fn w_grad_batch(
         &self,
         r2: &[f64; KERNEL_BATCH],

@@ -28,6 +28,7 @@ pub mod particles;
 pub mod render;
 pub mod run;
 pub mod scene;
+pub mod simd;
 pub mod simulation;
 pub mod stats;
 pub(crate) mod sum;

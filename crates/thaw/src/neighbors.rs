@@ -257,7 +257,7 @@ impl CellGrid {
     /// `p` (point `i` of the set): first, in the grid's order, those closer than
     /// `sqrt(r2_in)` (`r2_in <= r2`), then the others in the grid's order. Returns how many
     /// of the first kind there are. `scratch` is scratch.
-    #[inline]
+    #[inline(always)]
     fn gather_within(
         &self,
         i: u32,
@@ -449,14 +449,20 @@ impl NeighborList {
             .enumerate()
             .for_each(|(b, ((((out, scratch), start), counts), inner))| {
                 out.clear();
-                for k in 0..counts.len() {
-                    let i = b * BUILD_BLOCK + k;
-                    let before = out.len();
-                    let m = grid.gather_within(i as u32, points[i], r2_in, r2, out, scratch);
-                    start[k] = before as u32;
-                    counts[k] = (out.len() - before) as u32;
-                    inner[k] = m as u32;
-                }
+                crate::simd::dispatch(
+                    #[inline(always)]
+                    || {
+                        for k in 0..counts.len() {
+                            let i = b * BUILD_BLOCK + k;
+                            let before = out.len();
+                            let m =
+                                grid.gather_within(i as u32, points[i], r2_in, r2, out, scratch);
+                            start[k] = before as u32;
+                            counts[k] = (out.len() - before) as u32;
+                            inner[k] = m as u32;
+                        }
+                    },
+                );
                 release_slack(out);
             });
         self.total = self.blocks.iter().map(|(b, _)| b.len()).sum();

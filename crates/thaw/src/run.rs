@@ -165,6 +165,7 @@ pub fn run_info(
         "device": sim.device_json(),
         "device_note": sim.device_note,
         "device_seconds": sim.device_seconds,
+        "simd": crate::simd::path().name(),
         "wall_seconds": wall_seconds,
         "particles": sim.particles.len(),
         "particles_per_object": sim.per_object,

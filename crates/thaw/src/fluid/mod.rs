@@ -55,6 +55,7 @@ use crate::materials::Phase;
 use crate::neighbors::{MAX_RUNS, NeighborList, reserve_growing_by_eighths};
 use crate::particles::Particles;
 use crate::scene::{FluidSpec, Scene};
+use crate::simd;
 use crate::sum::{deterministic_sums, fill_and_sum};
 use boundary::{Walls, boundary_volume};
 use forces::{AdhesionKernel, CohesionKernel, InterfacialWeight};
@@ -491,7 +492,11 @@ impl Fluid {
                      fr: &mut Vec<WaterPair>,
                      sr: &mut Vec<SolidPair>| {
             let (mut wv, mut sv) = ([0.0; KERNEL_BATCH], [0.0; KERNEL_BATCH]);
-            w.w_grad_batch(r2, &mut wv, &mut sv);
+            // The square roots and divisions of the batch, on the path of [`simd::dispatch`].
+            simd::dispatch(
+                #[inline(always)]
+                || w.w_grad_batch(r2, &mut wv, &mut sv),
+            );
             reserve_growing_by_eighths(fr, m);
             reserve_growing_by_eighths(sr, m);
             let mut rho = 0.0;
@@ -617,52 +622,56 @@ impl Fluid {
         }
         cols.4.resize(n, 0.0);
         cols.5.resize(n, Vec3::ZERO);
-        let row = |k: usize| {
-            let mut rho = self.vol[k] * w.w(0.0) + self.rows.sum(k);
-            let mut g = DVec3::ZERO;
-            let mut s2 = 0.0;
-            let xk = self.x[k];
-            for q in self.rows.a.row(k) {
-                let j = q.j as usize;
-                let gv = q.grad(xk, &self.x);
-                g += gv;
-                s2 += gv.length_squared() / self.vol[j];
+        // Inlined into both paths of [`simd::dispatch`].
+        let row = {
+            #[inline(always)]
+            |k: usize| {
+                let mut rho = self.vol[k] * w.w(0.0) + self.rows.sum(k);
+                let mut g = DVec3::ZERO;
+                let mut s2 = 0.0;
+                let xk = self.x[k];
+                for q in self.rows.a.row(k) {
+                    let j = q.j as usize;
+                    let gv = q.grad(xk, &self.x);
+                    g += gv;
+                    s2 += gv.length_squared() / self.vol[j];
+                }
+                let mut bg = DVec3::ZERO;
+                let mut bgp = DVec3::ZERO;
+                let mut bd = 0.0;
+                let mut sb2 = 0.0;
+                for q in self.rows.b.row(k) {
+                    let b = q.b as usize;
+                    rho += vb * f64::from(q.w);
+                    let gv = q.g * vb;
+                    bg += gv;
+                    bgp += gv * SOLID_BOUNDARY_PRESSURE;
+                    sb2 += gv.length_squared() / vb;
+                    bd += p.velocity[b].dot(gv);
+                }
+                for r in self.rows.c.row(k) {
+                    let r = r.as_dvec3();
+                    let (wr, gr) = w.w_grad(r);
+                    rho += vb * wr;
+                    let gv = gr * vb;
+                    bg += gv;
+                    bgp += gv * BOUNDARY_PRESSURE;
+                    sb2 += gv.length_squared() / vb;
+                }
+                // The diagonal of the solve is `(g + bg) . (g + sum_b w_b V_b grad W) +
+                // V_k s2` for boundary weights `w_b`; its cross term can be negative next
+                // to a wall, which would make `alpha` overshoot, so only its positive part
+                // is kept.
+                let gt = g + bg;
+                let cross = gt.dot(bgp - bg);
+                // The boundary's own `|grad W|^2` sum is added too (as if it could move): it
+                // changes nothing in the bulk, where the water's sum dominates, but keeps
+                // `alpha` bounded for a lone particle among solids, whose gradient sum can
+                // nearly cancel (a melted voxel in a notch of ice).
+                let denom = gt.length_squared() + cross.max(0.0) + self.vol[k] * (s2 + sb2);
+                let alpha = if denom > eps { 1.0 / denom } else { 0.0 };
+                (rho, alpha, bg, bgp, bd, g.as_vec3())
             }
-            let mut bg = DVec3::ZERO;
-            let mut bgp = DVec3::ZERO;
-            let mut bd = 0.0;
-            let mut sb2 = 0.0;
-            for q in self.rows.b.row(k) {
-                let b = q.b as usize;
-                rho += vb * f64::from(q.w);
-                let gv = q.g * vb;
-                bg += gv;
-                bgp += gv * SOLID_BOUNDARY_PRESSURE;
-                sb2 += gv.length_squared() / vb;
-                bd += p.velocity[b].dot(gv);
-            }
-            for r in self.rows.c.row(k) {
-                let r = r.as_dvec3();
-                let (wr, gr) = w.w_grad(r);
-                rho += vb * wr;
-                let gv = gr * vb;
-                bg += gv;
-                bgp += gv * BOUNDARY_PRESSURE;
-                sb2 += gv.length_squared() / vb;
-            }
-            // The diagonal of the solve is `(g + bg) . (g + sum_b w_b V_b grad W) +
-            // V_k s2` for boundary weights `w_b`; its cross term can be negative next
-            // to a wall, which would make `alpha` overshoot, so only its positive part
-            // is kept.
-            let gt = g + bg;
-            let cross = gt.dot(bgp - bg);
-            // The boundary's own `|grad W|^2` sum is added too (as if it could move): it
-            // changes nothing in the bulk, where the water's sum dominates, but keeps
-            // `alpha` bounded for a lone particle among solids, whose gradient sum can
-            // nearly cancel (a melted voxel in a notch of ice).
-            let denom = gt.length_squared() + cross.max(0.0) + self.vol[k] * (s2 + sb2);
-            let alpha = if denom > eps { 1.0 / denom } else { 0.0 };
-            (rho, alpha, bg, bgp, bd, g.as_vec3())
         };
         if self.solid_pairs {
             (
@@ -676,7 +685,10 @@ impl Fluid {
                 .into_par_iter()
                 .enumerate()
                 .for_each(|(k, out)| {
-                    (*out.0, *out.1, *out.2, *out.3, *out.4, *out.5) = row(k);
+                    (*out.0, *out.1, *out.2, *out.3, *out.4, *out.5) = simd::dispatch(
+                        #[inline(always)]
+                        || row(k),
+                    );
                 });
         } else {
             (
@@ -689,7 +701,10 @@ impl Fluid {
                 .into_par_iter()
                 .enumerate()
                 .for_each(|(k, out)| {
-                    let (rho, alpha, bg, _, bd, g) = row(k);
+                    let (rho, alpha, bg, _, bd, g) = simd::dispatch(
+                        #[inline(always)]
+                        || row(k),
+                    );
                     (*out.0, *out.1, *out.2, *out.3, *out.4) = (rho, alpha, bg, bd, g);
                 });
         }
@@ -704,9 +719,12 @@ impl Fluid {
     }
 
     /// `D rho^_k / Dt = sum_j V_j (v_k - v_j) . grad W_kj + sum_b V_b (v_k - v_b) . grad W_kb`.
-    #[inline]
+    #[inline(always)]
     fn divergence(&self, k: usize, v: &[DVec3]) -> f64 {
-        let (vk, xk, x) = (v[k], self.x[k], &self.x);
+        // Slices of one length, so that one bounds check per pair covers both.
+        let n = self.x.len();
+        let (v, x) = (&v[..n], &self.x[..n]);
+        let (vk, xk) = (v[k], x[k]);
         // `(v_k - v_j) . V_j grad W_kj = F_kj (v_k - v_j) . (x_k - x_j)`: scalar sums,
         // which leave the registers free that vector sums spilled.
         let s = sum4(self.rows.a.row(k), |q| {
@@ -719,16 +737,22 @@ impl Fluid {
     /// Apply coefficients `c`, in place (the change of `v_k` depends on `c` alone):
     /// `dv_k = -sum_j V_j (c_k + c_j) grad W_kj - c_k sum_b V_b grad W_kb`.
     fn apply(&self, v: &mut [DVec3], c: &[f64]) {
-        v.par_iter_mut()
-            .enumerate()
-            .for_each(|(k, vk)| *vk -= self.apply_row(k, c));
+        v.par_iter_mut().enumerate().for_each(|(k, vk)| {
+            *vk -= simd::dispatch(
+                #[inline(always)]
+                || self.apply_row(k, c),
+            )
+        });
     }
 
-    /// The change of `v_k` in [`Fluid::apply`], negated. Out of line, so that a profile
-    /// names this pass (the timings in docs/model.md were taken so).
-    #[inline(never)]
+    /// The change of `v_k` in [`Fluid::apply`], negated (inlined into both paths of
+    /// [`simd::dispatch`]).
+    #[inline(always)]
     fn apply_row(&self, k: usize, c: &[f64]) -> DVec3 {
-        let (ck, xk, x) = (c[k], self.x[k], &self.x);
+        // Slices of one length, so that one bounds check per pair covers both.
+        let n = self.x.len();
+        let (c, x) = (&c[..n], &self.x[..n]);
+        let (ck, xk) = (c[k], x[k]);
         let s = sum4(self.rows.a.row(k), |q| {
             q.grad(xk, x) * (ck + c[q.j as usize])
         });
@@ -790,7 +814,12 @@ impl Fluid {
         relax: f64,
     ) -> f64 {
         let n = c.len();
-        fill_and_sum(c, |k| coef(k, self.divergence(k, v), relax)) / n.max(1) as f64
+        fill_and_sum(c, |k| {
+            simd::dispatch(
+                #[inline(always)]
+                || coef(k, self.divergence(k, v), relax),
+            )
+        }) / n.max(1) as f64
     }
 
     /// The density solve's coefficient increment and error of water particle `k` from its
@@ -836,30 +865,35 @@ impl Fluid {
         let w = self.kernel;
         out.clear();
         out.par_extend(v.par_iter().enumerate().map(|(k, &vk)| {
-            let (xk, rhok) = (self.x[k], self.rho[k]);
-            let mut dv = DVec3::ZERO;
-            // In batches, as in [`Fluid::water_forces`]: the distances, then the square
-            // roots, kernels and divisions in a loop the compiler vectorises, then the sums.
-            let mut r2 = [0.0f32; FORCE_BATCH];
-            let mut c = [0.0; FORCE_BATCH];
-            for batch in self.rows.a.row(k).chunks(FORCE_BATCH) {
-                for (e, q) in batch.iter().enumerate() {
-                    let j = q.j as usize;
-                    r2[e] = (xk - self.x[j]).length_squared() as f32;
-                    c[e] = self.vol[j] / (rhok + self.rho[j]);
-                }
-                let mut wk = [0.0f32; FORCE_BATCH];
-                for e in 0..FORCE_BATCH {
-                    wk[e] = w.w_inside_f32(r2[e]);
-                }
-                for e in 0..FORCE_BATCH {
-                    c[e] *= 2.0 * f64::from(wk[e]);
-                }
-                for (e, q) in batch.iter().enumerate() {
-                    dv += (v[q.j as usize] - vk) * c[e];
-                }
-            }
-            vk + eps * dv
+            simd::dispatch(
+                #[inline(always)]
+                || {
+                    let (xk, rhok) = (self.x[k], self.rho[k]);
+                    let mut dv = DVec3::ZERO;
+                    // In batches, as in [`Fluid::water_forces`]: the distances, then the square
+                    // roots, kernels and divisions in a loop the compiler vectorises, then the sums.
+                    let mut r2 = [0.0f32; FORCE_BATCH];
+                    let mut c = [0.0; FORCE_BATCH];
+                    for batch in self.rows.a.row(k).chunks(FORCE_BATCH) {
+                        for (e, q) in batch.iter().enumerate() {
+                            let j = q.j as usize;
+                            r2[e] = (xk - self.x[j]).length_squared() as f32;
+                            c[e] = self.vol[j] / (rhok + self.rho[j]);
+                        }
+                        let mut wk = [0.0f32; FORCE_BATCH];
+                        for e in 0..FORCE_BATCH {
+                            wk[e] = w.w_inside_f32(r2[e]);
+                        }
+                        for e in 0..FORCE_BATCH {
+                            c[e] *= 2.0 * f64::from(wk[e]);
+                        }
+                        for (e, q) in batch.iter().enumerate() {
+                            dv += (v[q.j as usize] - vk) * c[e];
+                        }
+                    }
+                    vk + eps * dv
+                },
+            )
         }));
     }
 
@@ -894,62 +928,67 @@ impl Fluid {
         let rho0 = self.rest_density;
         let n = self.water.len();
         debug_assert_eq!(v.len(), n);
-        let step = |k: usize, v_k: &mut DVec3| {
-            let (xk, vk, mk) = (self.x[k], self.v[k], self.mass[k]);
-            let (visc, mut f) = self.water_forces(k, reg, gamma, kw);
-            let mut fric = DVec3::ZERO;
-            let (mut wsum, mut wvel) = (0.0, DVec3::ZERO);
-            for q in self.rows.b.row(k) {
-                let b = q.b as usize;
-                let r = xk - p.position[b];
-                let r2 = r.length_squared();
-                let wb = vb * f64::from(q.w);
-                wsum += wb;
-                wvel += p.velocity[b] * wb;
-                fric += q.g * (vb * (vk - p.velocity[b]).dot(r) / (r2 + reg));
-                f += self.boundary_pull(r, r2, mk, beta, vb, rho0);
-                if kice != 0.0 && p.phase[b].melts() {
-                    f -= r * (kice * self.interfacial.w(r2));
+        // Inlined into both paths of [`simd::dispatch`].
+        let step = {
+            #[inline(always)]
+            |k: usize, v_k: &mut DVec3| {
+                let (xk, vk, mk) = (self.x[k], self.v[k], self.mass[k]);
+                let (visc, mut f) = self.water_forces(k, reg, gamma, kw);
+                let mut fric = DVec3::ZERO;
+                let (mut wsum, mut wvel) = (0.0, DVec3::ZERO);
+                for q in self.rows.b.row(k) {
+                    let b = q.b as usize;
+                    let r = xk - p.position[b];
+                    let r2 = r.length_squared();
+                    let wb = vb * f64::from(q.w);
+                    wsum += wb;
+                    wvel += p.velocity[b] * wb;
+                    fric += q.g * (vb * (vk - p.velocity[b]).dot(r) / (r2 + reg));
+                    f += self.boundary_pull(r, r2, mk, beta, vb, rho0);
+                    if kice != 0.0 && p.phase[b].melts() {
+                        f -= r * (kice * self.interfacial.w(r2));
+                    }
+                    f -= q.g * (mk * vb * self.hydrostatic(p, k, b) / dt);
                 }
-                f -= q.g * (mk * vb * self.hydrostatic(p, k, b) / dt);
+                for r in self.rows.c.row(k) {
+                    let r = r.as_dvec3();
+                    let r2 = r.length_squared();
+                    let (wr, gr) = w.w_grad(r);
+                    wsum += vb * wr;
+                    fric += gr * (vb * vk.dot(r) / (r2 + reg));
+                    f += self.boundary_pull(r, r2, mk, beta_wall, vb, rho0);
+                }
+                // Skin friction of the unresolved (turbulent) boundary layer: the wall shear
+                // stress tau = rho c_f |v_t| v_t / 2 (Dressler 1952's bed resistance) acts on
+                // the wall area ~ d^2 of a first-layer particle, whose boundary share is
+                // about 1/2: a = -c_f |v_t| v_t (sum_b V_b W_kb) / d. Limited so that it
+                // never reverses the tangential velocity within a step.
+                let mut shear = DVec3::ZERO;
+                if cf > 0.0 && wsum > 0.0 {
+                    let n = -self.bgrad[k].normalize_or_zero();
+                    let vr = vk - wvel / wsum;
+                    let vt = vr - n * vr.dot(n);
+                    let f_t = (dt * cf * vt.length() * wsum / d).min(1.0);
+                    shear = -vt * (f_t / dt);
+                }
+                let mut a = self.gravity + 10.0 * nu * visc + 10.0 * nub * fric + shear + f / mk;
+                // Contact-line pinning (Furmidge 1962): a wall particle on the free surface
+                // holds a length `d` of contact line, whose retention force `pin d` takes up to
+                // `pin d / m_k` off the tangential velocity along the wall, never reversing it.
+                if pin > 0.0
+                    && self.rows.c.count(k) > 0
+                    && (self.wgrad[k].as_dvec3() + self.bgrad[k]).length() * h
+                        >= CONTACT_LINE_GRADIENT
+                {
+                    let n = -self.bgrad[k].normalize_or_zero();
+                    let v_new = vk + dt * a;
+                    let vt = v_new - n * v_new.dot(n);
+                    let cut = (pin * d / mk * dt).min(vt.length());
+                    a -= vt.normalize_or_zero() * (cut / dt);
+                }
+                *v_k += dt * a;
+                (a.length(), (shear * mk, wsum))
             }
-            for r in self.rows.c.row(k) {
-                let r = r.as_dvec3();
-                let r2 = r.length_squared();
-                let (wr, gr) = w.w_grad(r);
-                wsum += vb * wr;
-                fric += gr * (vb * vk.dot(r) / (r2 + reg));
-                f += self.boundary_pull(r, r2, mk, beta_wall, vb, rho0);
-            }
-            // Skin friction of the unresolved (turbulent) boundary layer: the wall shear
-            // stress tau = rho c_f |v_t| v_t / 2 (Dressler 1952's bed resistance) acts on
-            // the wall area ~ d^2 of a first-layer particle, whose boundary share is
-            // about 1/2: a = -c_f |v_t| v_t (sum_b V_b W_kb) / d. Limited so that it
-            // never reverses the tangential velocity within a step.
-            let mut shear = DVec3::ZERO;
-            if cf > 0.0 && wsum > 0.0 {
-                let n = -self.bgrad[k].normalize_or_zero();
-                let vr = vk - wvel / wsum;
-                let vt = vr - n * vr.dot(n);
-                let f_t = (dt * cf * vt.length() * wsum / d).min(1.0);
-                shear = -vt * (f_t / dt);
-            }
-            let mut a = self.gravity + 10.0 * nu * visc + 10.0 * nub * fric + shear + f / mk;
-            // Contact-line pinning (Furmidge 1962): a wall particle on the free surface
-            // holds a length `d` of contact line, whose retention force `pin d` takes up to
-            // `pin d / m_k` off the tangential velocity along the wall, never reversing it.
-            if pin > 0.0
-                && self.rows.c.count(k) > 0
-                && (self.wgrad[k].as_dvec3() + self.bgrad[k]).length() * h >= CONTACT_LINE_GRADIENT
-            {
-                let n = -self.bgrad[k].normalize_or_zero();
-                let v_new = vk + dt * a;
-                let vt = v_new - n * v_new.dot(n);
-                let cut = (pin * d / mk * dt).min(vt.length());
-                a -= vt.normalize_or_zero() * (cut / dt);
-            }
-            *v_k += dt * a;
-            (a.length(), (shear * mk, wsum))
         };
         if self.solid_pairs {
             shear_out.clear();
@@ -958,7 +997,10 @@ impl Fluid {
                 .zip(shear_out.par_iter_mut())
                 .enumerate()
                 .map(|(k, (v_k, shear_k))| {
-                    let (a, s) = step(k, v_k);
+                    let (a, s) = simd::dispatch(
+                        #[inline(always)]
+                        || step(k, v_k),
+                    );
                     *shear_k = s;
                     a
                 })
@@ -968,7 +1010,12 @@ impl Fluid {
             *shear_out = Vec::new();
             v.par_iter_mut()
                 .enumerate()
-                .map(|(k, v_k)| step(k, v_k).0)
+                .map(|(k, v_k)| {
+                    simd::dispatch(
+                        #[inline(always)]
+                        || step(k, v_k).0,
+                    )
+                })
                 .reduce(|| 0.0, f64::max)
         }
     }
@@ -984,7 +1031,7 @@ impl Fluid {
     /// three divisions of each pair, then the sums. Pair by pair, the divisions and the
     /// square root and the cohesion kernel's unpredictable choice of piece made up most of
     /// the time of this pass.
-    #[inline]
+    #[inline(always)]
     fn water_forces(&self, k: usize, reg: f64, gamma: f64, kw: f64) -> (DVec3, DVec3) {
         let (xk, vk, mk, rhok) = (self.x[k], self.v[k], self.mass[k], self.rho[k]);
         let h = self.kernel.support();

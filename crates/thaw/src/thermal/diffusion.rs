@@ -215,8 +215,9 @@ impl Diffusion {
     /// Power into particle `i` from its neighbours, W, and its conduction rate
     /// `sum |dP/dT_i| / (m_i c_i)`, 1/s (for the stability limit). `props` are particle
     /// `i`'s material properties, `conductivity[j]` each particle's conductivity and
-    /// `corrections[j]` its `Q_j` ([`surface_corrections_into`]).
-    #[inline]
+    /// `corrections[j]` its `Q_j` ([`surface_corrections_into`]). Always inlined, so
+    /// that it is compiled into both paths of [`crate::simd::dispatch`].
+    #[inline(always)]
     pub fn power(
         &self,
         i: usize,

@@ -588,8 +588,10 @@ impl HeatModel {
                     lap: self.lap,
                     gamma: self.gamma,
                 };
-                let (cond, rate) =
-                    kernel.power(i, p, nl, &pr, &self.conductivity, &self.corrections);
+                let (cond, rate) = crate::simd::dispatch(
+                    #[inline(always)]
+                    || kernel.power(i, p, nl, &pr, &self.conductivity, &self.corrections),
+                );
                 (cond, sf * rate * self.freezing_rate_bound(p.phase[i], &pr))
             }
         };

@@ -18,5 +18,6 @@ mod output;
 mod radiation;
 mod render;
 mod scenes;
+mod simd;
 mod surface;
 mod thermal;
