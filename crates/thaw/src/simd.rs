@@ -1,9 +1,9 @@
 //! Run-time selection of SIMD code paths.
 //!
 //! The default build is portable (x86-64's baseline SSE2), yet the hot loops (the
-//! neighbour and pair gathers, densities, the DFSPH passes, the water's forces and heat
-//! conduction) are written in batches that vectorise, and they run twice as many lanes
-//! with AVX2. Each such kernel is compiled twice: its body is a closure passed to
+//! neighbour list's rows, the kernel batches of the water's pair gather, densities, the
+//! DFSPH passes, the water's forces and XSPH, heat conduction) are written in batches
+//! that vectorise, and they run twice as many lanes with AVX2. Each such kernel is compiled twice: its body is a closure passed to
 //! [`dispatch`], which calls it either directly (the portable path) or through a thin
 //! wrapper compiled with `#[target_feature(enable = "avx2,fma")]`, into which the body
 //! is inlined and so compiled for AVX2 (the closures are `#[inline(always)]`, as is
@@ -15,8 +15,9 @@
 //! fused multiply-add unless the code calls `mul_add` (the kernels do not), and LLVM
 //! does not reassociate floating-point operations, so the AVX2 code performs the same
 //! IEEE operations in the same order, only more of them per instruction (square roots and
-//! divisions included, which are correctly rounded on every path). FMA is enabled only
-//! because every AVX2 CPU has it and it costs nothing when unused. Test
+//! divisions included, which are correctly rounded on every path). FMA is required and
+//! enabled (CPUs with AVX2 have it nearly without exception) but unused: a fused result differs from the portable
+//! path's in the last bit, and the project keeps one result per scene. Test
 //! `simd_paths_are_bit_identical` runs scenes through both paths and compares them bit
 //! for bit.
 //!
