@@ -251,8 +251,9 @@ impl Diffusion {
     /// conductivity column ([`crate::thermal::conduction_entry`]; read by [`facing`] with
     /// `k_melt` the melt's conductivity) and `corrections[j]` its `Q_j`
     /// ([`surface_corrections_into`]). The rate takes each pair at the largest
-    /// conductivity its particles may present ([`largest_facing`]).
-    #[inline]
+    /// conductivity its particles may present ([`largest_facing`]). Always inlined, so
+    /// that it is compiled into both paths of [`crate::simd::dispatch`].
+    #[inline(always)]
     #[allow(clippy::too_many_arguments)] // the row's inputs, all read in the hot loop
     pub fn power(
         &self,

@@ -621,14 +621,10 @@ impl HeatModel {
                     lap: self.lap,
                     gamma: self.gamma,
                 };
-                let (cond, rate) = kernel.power(
-                    i,
-                    p,
-                    nl,
-                    &pr,
-                    &self.conductivity,
-                    self.materials.water.conductivity,
-                    &self.corrections,
+                let k_melt = self.materials.water.conductivity;
+                let (cond, rate) = crate::simd::dispatch(
+                    #[inline(always)]
+                    || kernel.power(i, p, nl, &pr, &self.conductivity, k_melt, &self.corrections),
                 );
                 (cond, sf * rate * self.freezing_rate_bound(p.phase[i], &pr))
             }
