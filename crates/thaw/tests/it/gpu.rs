@@ -426,13 +426,13 @@ fn velocities_and_temperatures_set_between_gpu_steps_act_as_on_the_cpu() {
     assert!(gap < 1e-4, "temperatures {gap} K apart");
 }
 
-#[test]
-fn a_gpu_run_resumed_from_a_checkpoint_equals_the_uninterrupted_one() {
-    let scene = dam_scene("");
-    let mut whole = new_sim(&scene);
+/// `scene` on the device run for two frames uninterrupted, and run for one, checkpointed,
+/// restored into a new simulation on the device and run to the end of the second.
+fn whole_and_resumed_on_the_device(scene: &Scene) -> (Simulation, Simulation) {
+    let mut whole = new_sim(scene);
     whole.attach_gpu(device()).unwrap_or_else(|e| panic!("{e}"));
     run_frames(&mut whole, 2);
-    let mut first = new_sim(&scene);
+    let mut first = new_sim(scene);
     first.attach_gpu(device()).unwrap_or_else(|e| panic!("{e}"));
     run_frames(&mut first, 1);
     // The checkpoint of frame 1, restored into a new simulation on the device.
@@ -446,6 +446,12 @@ fn a_gpu_run_resumed_from_a_checkpoint_equals_the_uninterrupted_one() {
         let remaining = target - resumed.time;
         resumed.step(remaining).unwrap_or_else(|e| panic!("{e}"));
     }
+    (whole, resumed)
+}
+
+#[test]
+fn a_gpu_run_resumed_from_a_checkpoint_equals_the_uninterrupted_one() {
+    let (whole, resumed) = whole_and_resumed_on_the_device(&dam_scene(""));
     assert_eq!(resumed.steps, whole.steps);
     assert_eq!(resumed.particles.position, whole.particles.position);
     assert_eq!(resumed.particles.velocity, whole.particles.velocity);
@@ -772,23 +778,7 @@ fn heat_scenes_on_the_gpu_follow_the_cpu_close_their_ledger_and_repeat_bit_for_b
 
 #[test]
 fn a_gpu_heat_run_resumed_from_a_checkpoint_equals_the_uninterrupted_one() {
-    let scene = ground_heat_scene("conservative");
-    let mut whole = new_sim(&scene);
-    whole.attach_gpu(device()).unwrap_or_else(|e| panic!("{e}"));
-    run_frames(&mut whole, 2);
-    let mut first = new_sim(&scene);
-    first.attach_gpu(device()).unwrap_or_else(|e| panic!("{e}"));
-    run_frames(&mut first, 1);
-    let mut resumed = copy(&first);
-    resumed
-        .attach_gpu(device())
-        .unwrap_or_else(|e| panic!("{e}"));
-    let rate = scene.file.simulation.frame_rate;
-    let target = 2.0 / rate;
-    while target - resumed.time > SLIVER * target.max(1.0) {
-        let remaining = target - resumed.time;
-        resumed.step(remaining).unwrap_or_else(|e| panic!("{e}"));
-    }
+    let (whole, resumed) = whole_and_resumed_on_the_device(&ground_heat_scene("conservative"));
     assert!(whole.thermal_substeps > 0, "no heat stage ran");
     assert_eq!(resumed.steps, whole.steps);
     assert_eq!(resumed.thermal_substeps, whole.thermal_substeps);
