@@ -15,6 +15,9 @@ pub mod flags {
     /// The particle froze from water: its place in its body lies off the voxel lattice,
     /// and it bonds within [`crate::bodies::connectivity::FROZEN_BOND_RADIUS`].
     pub const FROZEN: u8 = 1 << 3;
+    /// The particle froze in this step and its water neighbours have not yet been through
+    /// a fluid step (their overlap with it is let go, as a melted particle's is).
+    pub const JUST_FROZEN: u8 = 1 << 4;
 }
 
 /// All particles of a simulation as structure-of-arrays.

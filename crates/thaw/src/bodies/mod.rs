@@ -971,7 +971,7 @@ impl Bodies {
         let rb2 = self.frozen_bond_radius().powi(2);
         let nb = self.state.bodies.len();
         for &i in frozen {
-            p.flags[i] |= flags::FROZEN;
+            p.flags[i] |= flags::FROZEN | flags::JUST_FROZEN;
         }
         // Union-find over the bodies (nodes 0..nb) and the frozen particles (nb + k).
         let slot: HashMap<usize, usize> = frozen.iter().enumerate().map(|(k, &i)| (i, k)).collect();

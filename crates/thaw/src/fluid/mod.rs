@@ -54,6 +54,7 @@ use crate::kernels::{CubicSpline, KERNEL_BATCH};
 use crate::materials::Phase;
 use crate::neighbors::{MAX_RUNS, NeighborList, reserve_growing_by_eighths};
 use crate::particles::Particles;
+use crate::particles::flags::{JUST_FROZEN, JUST_MELTED};
 use crate::scene::{FluidSpec, Scene};
 use crate::simd;
 use crate::sum::{deterministic_sums, fill_and_sum};
@@ -283,6 +284,12 @@ pub struct Fluid {
     c_prev: Vec<f64>,
     /// Each water particle's [`Particles::rest_excess`] this step; empty when all are zero.
     excess: Vec<f64>,
+    /// Each water particle's liquid fraction `beta` this step; empty when all are 1 (no
+    /// water is freezing). Only the liquid fraction adheres to solids and walls: the
+    /// adhesion of water that is freezing shrinks with what is left of its liquid, so it
+    /// is gone by the time the particle joins the ice (at full strength toward ice it
+    /// squeezed the last of the liquid out from between ice particles at 0.07 m/s).
+    liquid: Vec<f64>,
     /// Scratch of the solves.
     work: SolveScratch,
     /// Scratch of the solids' reactions: solids with water within the support.
@@ -349,6 +356,7 @@ impl Fluid {
             bgrad_p: Vec::new(),
             c_prev: Vec::new(),
             excess: Vec::new(),
+            liquid: Vec::new(),
             work: SolveScratch::default(),
             buf: StepBuffers::default(),
             touched: Vec::new(),
@@ -477,6 +485,11 @@ impl Fluid {
         self.v.clear();
         self.v
             .extend(self.water.iter().map(|&i| p.velocity[i as usize]));
+        self.liquid.clear();
+        if self.water.iter().any(|&i| p.beta[i as usize] < 1.0) {
+            self.liquid
+                .extend(self.water.iter().map(|&i| p.beta[i as usize]));
+        }
 
         let (local, vol, walls) = (&self.local, &self.vol, &self.walls);
         let x = &self.x;
@@ -933,6 +946,7 @@ impl Fluid {
             #[inline(always)]
             |k: usize, v_k: &mut DVec3| {
                 let (xk, vk, mk) = (self.x[k], self.v[k], self.mass[k]);
+                let lk = self.liquid_fraction(k);
                 let (visc, mut f) = self.water_forces(k, reg, gamma, kw);
                 let mut fric = DVec3::ZERO;
                 let (mut wsum, mut wvel) = (0.0, DVec3::ZERO);
@@ -944,9 +958,9 @@ impl Fluid {
                     wsum += wb;
                     wvel += p.velocity[b] * wb;
                     fric += q.g * (vb * (vk - p.velocity[b]).dot(r) / (r2 + reg));
-                    f += self.boundary_pull(r, r2, mk, beta, vb, rho0);
+                    f += self.boundary_pull(r, r2, mk, lk * beta, vb, rho0);
                     if kice != 0.0 && p.phase[b].melts() {
-                        f -= r * (kice * self.interfacial.w(r2));
+                        f -= r * (lk * kice * self.interfacial.w(r2));
                     }
                     f -= q.g * (mk * vb * self.hydrostatic(p, k, b) / dt);
                 }
@@ -956,7 +970,7 @@ impl Fluid {
                     let (wr, gr) = w.w_grad(r);
                     wsum += vb * wr;
                     fric += gr * (vb * vk.dot(r) / (r2 + reg));
-                    f += self.boundary_pull(r, r2, mk, beta_wall, vb, rho0);
+                    f += self.boundary_pull(r, r2, mk, lk * beta_wall, vb, rho0);
                 }
                 // Skin friction of the unresolved (turbulent) boundary layer: the wall shear
                 // stress tau = rho c_f |v_t| v_t / 2 (Dressler 1952's bed resistance) acts on
@@ -1095,6 +1109,13 @@ impl Fluid {
         delta.max(-self.c_prev[k])
     }
 
+    /// Liquid fraction `beta` of water particle `k` ([`Fluid::liquid`]): 1 unless it is
+    /// freezing.
+    #[inline(always)]
+    fn liquid_fraction(&self, k: usize) -> f64 {
+        self.liquid.get(k).copied().unwrap_or(1.0)
+    }
+
     /// Akinci et al. (2013, eq. 6) adhesion of water particle `k` (mass `mk`) to a boundary
     /// particle at offset `r = x_k - x_b`, N.
     #[inline]
@@ -1122,14 +1143,27 @@ impl Fluid {
         let t0 = Instant::now();
         self.densities(p);
         // Melting hand-over without a pressure shock: a particle that just melted keeps the
-        // overlap it has with its neighbours as its own excess density, which decays.
+        // overlap it has with its neighbours as its own excess density, which decays. So
+        // does water next to a particle that just froze: frozen where it stood, the new ice
+        // may overlap it (the water's own jostling, to 0.75 spacings), and a boundary
+        // pushes it out alone, at twice the speed two water particles part with.
         let decay = (-dt / MELT_RELAXATION_TIME).exp();
         let mut any_excess = false;
+        let fresh_ice = p.flags.iter().any(|&f| f & JUST_FROZEN != 0);
         for (k, &i) in self.water.iter().enumerate() {
             let i = i as usize;
-            if p.has(i, crate::particles::flags::JUST_MELTED) {
-                p.flags[i] &= !crate::particles::flags::JUST_MELTED;
+            let near_fresh_ice = fresh_ice
+                && self
+                    .rows
+                    .b
+                    .row(k)
+                    .iter()
+                    .any(|q| p.has(q.b as usize, JUST_FROZEN));
+            if p.has(i, JUST_MELTED) {
+                p.flags[i] &= !JUST_MELTED;
                 p.rest_excess[i] = (self.rho[k] - 1.0).max(0.0);
+            } else if near_fresh_ice {
+                p.rest_excess[i] = (self.rho[k] - 1.0).max(p.rest_excess[i] * decay).max(0.0);
             } else {
                 p.rest_excess[i] *= decay;
                 if p.rest_excess[i] < 1e-9 {
@@ -1137,6 +1171,11 @@ impl Fluid {
                 }
             }
             any_excess |= p.rest_excess[i] != 0.0;
+        }
+        if fresh_ice {
+            for f in &mut p.flags {
+                *f &= !JUST_FROZEN;
+            }
         }
         self.excess.clear();
         if any_excess {
@@ -1357,13 +1396,14 @@ impl Fluid {
                     // Friction (the viscous term's boundary share, Akinci et al. 2012, eq. 14).
                     let vkb = me.v[k] - p.velocity[b];
                     f -= g * (mk * 10.0 * nub * vb * vkb.dot(r) / (r2 + reg));
-                    f -= me.boundary_pull(r, r2, mk, beta, vb, rho0);
+                    let lk = me.liquid_fraction(k);
+                    f -= me.boundary_pull(r, r2, mk, lk * beta, vb, rho0);
                     let (fs, ws) = shear[k];
                     if ws > 0.0 {
                         f -= fs * (vb * w.w(r2.sqrt()) / ws);
                     }
                     if kice != 0.0 && p.phase[b].melts() {
-                        f += r * (kice * me.interfacial.w(r2));
+                        f += r * (lk * kice * me.interfacial.w(r2));
                     }
                 }
                 f

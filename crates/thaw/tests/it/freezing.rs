@@ -163,12 +163,14 @@ conductivity = 2.22
 /// Lake ice (issue 28): a pond at the melting point in an adiabatic container under air
 /// 20 K colder grows one sheet from its surface down, frozen onto the walls (one fixed
 /// body), whose thickness follows the quasi-steady `s^2/(2 k) + s/h = dT t/(rho L)` within
-/// 10 % at 1.5 d and 2.5 d (measured +6.5 % and +8.1 %; its disordered top exposes 1.07 of
+/// 10 % at 1.5 d and 2.5 d (measured +6.5 % and +8.0 %; its disordered top exposes 1.07 of
 /// its area to the air); once the water has settled from its lattice nothing moves faster
-/// than 0.1 m/s (measured 0.068 m/s as the first layer freezes: water that has nearly
-/// frozen, squeezed out from between ice particles 0.75 d away; the same pond without
-/// freezing stays under 0.026 m/s; the issue asks 0.05); the energy ledger closes and the
-/// frozen mass is the ice's.
+/// than 0.05 m/s (measured 0.046 m/s, water freezing under the sheet; before freezing water
+/// stopped adhering in proportion to its frozen fraction and its overlap with new ice was
+/// let go, water that had nearly frozen was squeezed out from between ice particles at
+/// 0.068 m/s); the energy ledger closes and the frozen mass is the ice's. The settling of
+/// its first 0.2 s (0.069 m/s, where surface tension pulls the top layer's edges off the
+/// unwetted walls and pairs particles to 0.36 d) is the same without freezing.
 #[test]
 fn lake_ice_grows_one_sheet_at_the_quasi_steady_rate() {
     let d = 0.004;
@@ -222,7 +224,7 @@ temperature = {TM}
         assert!(rel.abs() < 0.10, "sheet {depth} m vs {x} m ({rel:+.3})");
     }
     println!("lake ice: fastest particle {fastest:.4} m/s after 0.2 s, {settling:.4} m/s before");
-    assert!(fastest < 0.1, "a particle reached {fastest} m/s");
+    assert!(fastest < 0.05, "a particle reached {fastest} m/s");
     // One sheet, frozen onto the container's walls: one body, fixed, from the top down.
     let p = &s.particles;
     let ice: Vec<usize> = (0..p.len())
