@@ -96,7 +96,7 @@ fn device_gpu_refuses_a_scene_with_ice_naming_the_key_and_writes_nothing() {
     let o = thaw(&args);
     assert_eq!(o.status.code(), Some(2), "{}", show(&args, &o));
     let err = String::from_utf8_lossy(&o.stderr);
-    for want in ["object 'block'.material", "ice", "--device cpu"] {
+    for want in ["object 'block'.fixed", "ice", "--device cpu"] {
         assert!(err.contains(want), "no '{want}' in: {}", show(&args, &o));
     }
     assert!(!out.exists(), "a refused run wrote {}", out.display());
@@ -126,7 +126,7 @@ fn device_auto_and_cpu_run_a_scene_with_ice_on_the_cpu() {
         if device == "auto" && cfg!(feature = "gpu") {
             // The log and run.json say why the CPU.
             let note = info["device_note"].as_str().unwrap_or_default();
-            assert!(note.contains("object 'block'.material"), "{info}");
+            assert!(note.contains("object 'block'.fixed"), "{info}");
             let args = ["run", &scene, "-o", &out_s, "--no-preview", "--force"];
             let o = thaw(&args);
             let err = String::from_utf8_lossy(&o.stderr);

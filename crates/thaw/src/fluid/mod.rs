@@ -158,6 +158,10 @@ pub struct GpuConstants {
     pub confine: f64,
     /// `BOUNDARY_PRESSURE`.
     pub boundary_pressure: f64,
+    /// `SOLID_BOUNDARY_PRESSURE`.
+    pub solid_boundary_pressure: f64,
+    /// `MELT_RELAXATION_TIME`, s.
+    pub melt_relaxation_time: f64,
 }
 
 /// What the last fluid step did.
@@ -445,6 +449,18 @@ impl Fluid {
             relax: RELAX,
             confine: CONFINE,
             boundary_pressure: BOUNDARY_PRESSURE,
+            solid_boundary_pressure: SOLID_BOUNDARY_PRESSURE,
+            melt_relaxation_time: MELT_RELAXATION_TIME,
+        }
+    }
+
+    /// The factor `dt / dt_prev` (0 in a first step) that turns the previous step's
+    /// coefficients into this step's `c_prev` ([`Fluid::hydrostatic`]).
+    pub fn previous_pressure_scale(&self, dt: f64) -> f64 {
+        if self.dt_prev > 0.0 {
+            dt / self.dt_prev
+        } else {
+            0.0
         }
     }
 
@@ -1148,11 +1164,7 @@ impl Fluid {
         self.times.densities += t0.elapsed().as_secs_f64();
 
         let ratio = self.warm_ratio(dt);
-        let scale = if self.dt_prev > 0.0 {
-            dt / self.dt_prev
-        } else {
-            0.0
-        };
+        let scale = self.previous_pressure_scale(dt);
         // The previous pressures are only read for the solids' mirrored pressure.
         self.c_prev.clear();
         if self.solid_pairs {

@@ -27,6 +27,14 @@ fn adhesion_a(r: f32) -> f32 {
     return P.adh_k * pow(s, 0.25);
 }
 
+// Iwasaki et al. (2010) interfacial weight, as forces.rs's InterfacialWeight.
+fn interfacial_w(r2: f32) -> f32 {
+    let h2 = P.h * P.h;
+    if (r2 >= h2) { return 0.0; }
+    let s = 1.0 - r2 / h2;
+    return s * s / (r2 + P.interf_eps2);
+}
+
 // One wall particle at offset r = x_k - x_b (|r| < h).
 fn wall_add(a: ptr<function, WallSums>, r: vec3<f32>) {
     let r2 = dot(r, r);

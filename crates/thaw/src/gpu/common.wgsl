@@ -10,7 +10,7 @@ struct Params {
     cont_max: vec4<f32>,
     dom_min: vec4<f32>,    // simulation domain, relative position, m
     dom_max: vec4<f32>,
-    n: u32,                // particles (all water)
+    n: u32,                // particles (water and solids)
     table_mask: u32,       // hash-table buckets minus one (a power of two minus one)
     max_iterations: u32,   // iteration cap of each solve
     has_container: u32,
@@ -82,6 +82,15 @@ struct Params {
     heat_pad2: f32,
     hc_min: vec4<f32>,     // the container of the heat stage, relative position, m
     hc_max: vec4<f32>,
+    // Solids (fixed ice, snow and rigid objects) as boundary particles of the water.
+    n_water: u32,          // water particles (the solves' mean errors are over them)
+    has_solids: u32,       // any particle not water
+    beta_solid: f32,       // adhesion to solids (Akinci et al. 2013), `fluid.adhesion`
+    kice: f32,             // interfacial tension toward ice and snow (Iwasaki et al. 2010)
+    latent: f32,           // L, J/kg: solids hold e, water e - L
+    c_prev_scale: f32,     // dt / dt_prev (0 in a first step): the previous coefficients' scale
+    solid_bp: f32,         // weight of the solids' term of the pressure force (mirroring)
+    melt_decay: f32,       // exp(-dt / tau) of a melted particle's rest excess
 }
 
 @group(0) @binding(0) var<uniform> P: Params;
@@ -133,14 +142,18 @@ const F_SPEED: u32 = 10u; // speed after the step, m/s
 const F_WALL_X: u32 = 11u; // force of the particle on the ground and container walls, N
 const F_WALL_Y: u32 = 12u;
 const F_WALL_Z: u32 = 13u;
-const N_SCALAR_FIELDS: u32 = 14u;
+const F_EXCESS: u32 = 14u; // rest excess of melted water (Particles::rest_excess); < 0: just melted
+const N_SCALAR_FIELDS: u32 = 15u;
 
 const V_BGRAD: u32 = 0u;  // sum_b V_b grad W_kb (w: 1 if in the divergence solve)
 const V_WGRAD: u32 = 1u;  // sum_j V_j grad W_kj (w: wall neighbours)
 const V_WALL_MD: u32 = 2u; // WallSums.m_diag (w: WallSums.w)
 const V_WALL_MO: u32 = 3u; // WallSums.m_off
-const V_WALL_ADH: u32 = 4u; // WallSums.adh
-const N_VECTOR_FIELDS: u32 = 5u;
+const V_WALL_ADH: u32 = 4u; // WallSums.adh (with the solids' adhesion and interfacial pull)
+const V_BGP: u32 = 5u;    // sum_b w_b V_b grad W_kb, pressure weights w_b (w: sum_b V_b v_b . grad W_kb)
+const V_WALLG: u32 = 6u;  // the walls' sum_b V_b grad W_kb (their load)
+const V_HYD: u32 = 7u;    // sum_b V_b delta_kb grad W_kb, the solids' hydrostatic part
+const N_VECTOR_FIELDS: u32 = 8u;
 
 const C_PHASE: u32 = 0u;
 const C_DIV_IT: u32 = 1u;
@@ -154,6 +167,7 @@ const C_WALL_X: u32 = 8u;  // the water's force on the walls, N (C_WALL_X + axis
 const C_HEAT_RC: u32 = 11u; // largest conduction rate S_f sum|dP/dT| / (m c), 1/s
 const C_HEAT_RN: u32 = 12u; // largest Newton rate S_f (h A) / (m c), 1/s
 const C_HEAT_SUB: u32 = 13u; // sub-steps whose sums are written in this submission
+const C_MELTED: u32 = 14u;  // particles that melted in this heat stage
 
 // Phases of a step: each guarded pass runs only in its phase, so the tail of a step can
 // be submitted again when a solve needs more iterations than one submission holds.
@@ -168,6 +182,7 @@ const FLAG_OUTSIDE: u32 = 2u;   // a particle left the domain
 const FLAG_OVERFLOW: u32 = 4u;  // more than MAXN water neighbours
 const FLAG_HEAT: u32 = 8u;      // a temperature non-finite or outside [t_lo, t_hi]
 const FLAG_FREEZE: u32 = 16u;   // water reached its melting point with freezing on
+const FLAG_MELT: u32 = 32u;     // ice or snow melted in the heat stage (C_MELTED of them)
 
 // Heat fields.
 const H_S: u32 = 0u;      // sensible enthalpy e - L of the water, J/kg (e - L: finer in f32)
@@ -184,7 +199,20 @@ const H_PG: u32 = 15u;
 const H_PK: u32 = 16u;
 const H_RC: u32 = 17u;    // conduction rate, 1/s (0 for a held particle)
 const H_RN: u32 = 18u;    // Newton rate, 1/s (0 for a held particle)
-const N_HEAT_FIELDS: u32 = 19u;
+// Each particle's material (HeatModel::particle_constants).
+const H_KIND: u32 = 19u;  // 0: water, 1: ice or snow (melts), 2: rigid
+const H_K: u32 = 20u;     // its material's conductivity, W/(m K)
+const H_C: u32 = 21u;     // specific heat (the solid's for a solid), J/(kg K)
+const H_HA: u32 = 22u;    // heat transfer coefficients with air, ground, container, W/(m^2 K)
+const H_HG: u32 = 23u;
+const H_HC: u32 = 24u;
+const H_ALPHA: u32 = 25u; // diffusivity (seed), m^2/s
+const H_RB: u32 = 26u;    // HeatModel::freezing_rate_bound
+const N_HEAT_FIELDS: u32 = 27u;
+const KIND_WATER: f32 = 0.0;
+const KIND_MELTS: f32 = 1.0;
+const KIND_RIGID: f32 = 2.0;
+fn is_water(i: u32) -> bool { return hf[H_KIND * P.n + i] == KIND_WATER; }
 fn hfi(field: u32, i: u32) -> u32 { return field * P.n + i; }
 // Sub-step k's sums of air, ground, container and source powers, W.
 fn heat_sums_at(k: u32) -> u32 { return N_HEAT_FIELDS * P.n + 4u * k; }

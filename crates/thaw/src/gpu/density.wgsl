@@ -1,10 +1,21 @@
 // Densities, DFSPH factors and each particle's water neighbours (crate::fluid's
 // `gather` and `densities`, in volume form: rho^ = rho / rho_0, V_j = m_j / rho_0):
-// - rho^_i = V_i W(0) + sum_j V_j W_ij + sum_b V_b W_ib (Akinci et al. 2012 boundary);
-// - alpha_i = 1 / (|sum_j V_j grad W_ij + sum_b V_b grad W_ib|^2
-//   + V_i (sum_j V_j |grad W_ij|^2 + sum_b V_b |grad W_ib|^2)) (Bender & Koschier 2017,
-//   eq. 8, in volume form; the boundary's own sum as the CPU keeps it);
-// - the output's SPH density rho_i = sum_j m_j W_ij (Monaghan 1992), kg/m^3.
+// - rho^_i = V_i W(0) + sum_j V_j W_ij + sum_b V_b W_ib (Akinci et al. 2012 boundary:
+//   the walls and the solid particles, V_b = d^3);
+// - alpha_i = 1 / (|g_t|^2 + max(g_t . (sum_b (w_b - 1) V_b grad W_ib), 0)
+//   + V_i (sum_j V_j |grad W_ij|^2 + sum_b V_b |grad W_ib|^2)) with
+//   g_t = sum_j V_j grad W_ij + sum_b V_b grad W_ib (Bender & Koschier 2017, eq. 8, in
+//   volume form, with the boundary's pressure weights w_b and its own sum as the CPU
+//   keeps them);
+// - the output's SPH density rho_i = sum_j m_j W_ij over every particle (Monaghan 1992),
+//   kg/m^3, for solids too.
+// The solids' sums of the forces are kept with the walls' (a fixed solid is a wall
+// particle off the lattice: friction, adhesion with `adhesion` rather than
+// `wall_adhesion`, the Iwasaki et al. 2010 pull of ice and snow), and the hydrostatic part
+// of their mirrored pressure, sum_b V_b delta_kb grad W_kb with
+// delta_kb = max(dt g . (x_b - x_k), -c_prev_k) (Adami et al. 2012, eq. 27).
+// A melted particle's rest excess (crate::fluid's melting hand-over) is set from its first
+// density (max(rho^ - 1, 0)) and decays by exp(-dt / tau) a step.
 // Neighbours come from the 27 cells around the particle's, bucket by bucket in a fixed
 // order, each bucket in increasing particle index.
 
@@ -14,6 +25,7 @@ fn densities(@builtin(global_invocation_id) gid: vec3<u32>) {
     if (i >= P.n) { return; }
     let xi = pos[i].xyz;
     let mi = pos[i].w;
+    let water = is_water(i);
     let vi = mi / P.rest_density;
     let h2 = P.h * P.h;
     let w0 = kernel_w(0.0);
@@ -22,6 +34,17 @@ fn densities(@builtin(global_invocation_id) gid: vec3<u32>) {
     var g = vec3<f32>(0.0);
     var s2 = 0.0;
     var cnt = 0u;
+    // The solids' sums.
+    var sw = 0.0;
+    var sg = vec3<f32>(0.0);
+    var sg2 = 0.0;
+    var sdiv = 0.0;
+    var scount = 0u;
+    var smd = vec3<f32>(0.0);
+    var smo = vec3<f32>(0.0);
+    var sadh = vec3<f32>(0.0);
+    var shyd = vec3<f32>(0.0);
+    let c_prev = P.c_prev_scale * (sf[sfi(F_WDEN, i)] + sf[sfi(F_WDIV, i)]);
     let c = cell_of(xi);
     let sorted = sorted_at();
     for (var dz = -1; dz <= 1; dz++) {
@@ -40,11 +63,35 @@ fn densities(@builtin(global_invocation_id) gid: vec3<u32>) {
                     if (r2 >= h2) { continue; }
                     // The bucket may hold other cells' particles too.
                     if (any(cell_of(pj.xyz) != cc)) { continue; }
-                    let vj = pj.w / P.rest_density;
                     let rl = sqrt(r2);
                     let wk = kernel_w(rl);
-                    rho += vj * wk;
                     dens += pj.w * wk;
+                    if (!water) { continue; }
+                    if (!is_water(j)) {
+                        // A solid particle b: boundary of volume V_b = d^3.
+                        let s = kernel_s(rl);
+                        let gr = r * s;
+                        let gv = gr * P.vb;
+                        sw += P.vb * wk;
+                        sg += gv;
+                        sg2 += P.vb * dot(gr, gr);
+                        sdiv += dot(vel[j].xyz, gv);
+                        scount += 1u;
+                        let f = P.vb * s / (r2 + 0.01 * h2);
+                        smd += r * r * f;
+                        smo += vec3<f32>(r.x * r.y, r.x * r.z, r.y * r.z) * f;
+                        if (P.beta_solid != 0.0 && r2 > 0.0) {
+                            sadh += r * (-P.beta_solid * P.rest_density * P.vb * adhesion_a(rl) / rl);
+                        }
+                        if (P.kice != 0.0 && hf[hfi(H_KIND, j)] == KIND_MELTS) {
+                            sadh -= r * (P.kice * interfacial_w(r2) / mi);
+                        }
+                        let delta = max(P.dt * dot(P.gravity.xyz, pj.xyz - xi), -c_prev);
+                        shyd += gr * (P.vb * delta);
+                        continue;
+                    }
+                    let vj = pj.w / P.rest_density;
+                    rho += vj * wk;
                     let f = vj * kernel_s(rl);
                     let gv = r * f;
                     g += gv;
@@ -58,25 +105,51 @@ fn densities(@builtin(global_invocation_id) gid: vec3<u32>) {
             }
         }
     }
+    sf[sfi(F_DOUT, i)] = dens;
+    if (!water) {
+        // A solid takes no part in the water's step.
+        sf[sfi(F_RHO, i)] = 0.0;
+        sf[sfi(F_ALPHA, i)] = 0.0;
+        for (var v = 0u; v < N_VECTOR_FIELDS; v++) { vf[vfi(v, i)] = vec4<f32>(0.0); }
+        ints[nbcount_at() + i] = 0u;
+        return;
+    }
     let wl = walls(xi);
     var ok = 0.0;
-    if (cnt + wl.count >= P.min_neighbors) { ok = 1.0; }
+    if (cnt + wl.count + scount >= P.min_neighbors) { ok = 1.0; }
     if (cnt > MAXN) {
         atomicOr(&ctl[C_FLAGS], FLAG_OVERFLOW);
         cnt = MAXN;
     }
+    rho += sw;
     rho += wl.w;
-    let gt = g + wl.g;
-    let denom = dot(gt, gt) + vi * (s2 + wl.g2);
+    let bg = sg + wl.g;
+    let bgp = sg * P.solid_bp + wl.g * P.boundary_pressure;
+    let gt = g + bg;
+    // The cross term of the diagonal can be negative next to a wall: only its positive
+    // part is kept (crate::fluid's `densities`).
+    let cross = dot(gt, bgp - bg);
+    let denom = dot(gt, gt) + max(cross, 0.0) + vi * (s2 + (sg2 + wl.g2));
     var alpha = 0.0;
     if (denom > P.alpha_eps) { alpha = 1.0 / denom; }
+    // The melting hand-over's rest excess.
+    var excess = sf[sfi(F_EXCESS, i)];
+    if (excess < 0.0) {
+        excess = max(rho - 1.0, 0.0);
+    } else {
+        excess *= P.melt_decay;
+        if (excess < 1e-9) { excess = 0.0; }
+    }
+    sf[sfi(F_EXCESS, i)] = excess;
     sf[sfi(F_RHO, i)] = rho;
     sf[sfi(F_ALPHA, i)] = alpha;
-    sf[sfi(F_DOUT, i)] = dens;
-    vf[vfi(V_BGRAD, i)] = vec4<f32>(wl.g, ok);
+    vf[vfi(V_BGRAD, i)] = vec4<f32>(bg, ok);
     vf[vfi(V_WGRAD, i)] = vec4<f32>(g, f32(wl.count));
-    vf[vfi(V_WALL_MD, i)] = vec4<f32>(wl.m_diag, wl.w);
-    vf[vfi(V_WALL_MO, i)] = vec4<f32>(wl.m_off, 0.0);
-    vf[vfi(V_WALL_ADH, i)] = vec4<f32>(wl.adh, 0.0);
+    vf[vfi(V_WALL_MD, i)] = vec4<f32>(wl.m_diag + smd, wl.w + sw);
+    vf[vfi(V_WALL_MO, i)] = vec4<f32>(wl.m_off + smo, 0.0);
+    vf[vfi(V_WALL_ADH, i)] = vec4<f32>(wl.adh + sadh, 0.0);
+    vf[vfi(V_BGP, i)] = vec4<f32>(bgp, sdiv);
+    vf[vfi(V_WALLG, i)] = vec4<f32>(wl.g, 0.0);
+    vf[vfi(V_HYD, i)] = vec4<f32>(shyd, 0.0);
     ints[nbcount_at() + i] = cnt;
 }

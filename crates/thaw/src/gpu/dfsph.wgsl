@@ -1,7 +1,10 @@
 // The two DFSPH solves (Bender & Koschier 2017), as crate::fluid's `solve`: Jacobi
 // iterations on coefficients c that change velocities by
 // dv_k = -sum_j V_j (c_k + c_j) grad W_kj - c_k sum_b V_b grad W_kb (eqs. 9 and 12), with
-// D rho^_k/Dt = sum_j V_j (v_k - v_j) . grad W_kj + v_k . sum_b V_b grad W_kb.
+// D rho^_k/Dt = sum_j V_j (v_k - v_j) . grad W_kj + sum_b V_b (v_k - v_b) . grad W_kb, and
+// the boundary's share of the pressure force weighted by w_b (1 for the walls, mirroring
+// for the solids: crate::fluid's BOUNDARY_PRESSURE and SOLID_BOUNDARY_PRESSURE).
+// Solid particles have no neighbour rows and no coefficients: they do not move.
 // - divergence solve: c_k = relax alpha_k max(D rho^_k/Dt, 0) (particles with enough
 //   neighbours only, section 4.2), error max(D rho^/Dt, 0) dt;
 // - density solve: c_k = relax alpha_k max(rho^_k + dt D rho^_k/Dt - 1, 0) / dt (eq. 12's
@@ -19,7 +22,7 @@ fn divergence(k: u32) -> f32 {
         let j = nbj[nb_at(k, e)];
         s += dot(vk - vs[j].xyz, xk - pos[j].xyz) * nbf[nb_at(k, e)];
     }
-    return dot(vk, vf[vfi(V_BGRAD, k)].xyz) + s;
+    return dot(vk, vf[vfi(V_BGRAD, k)].xyz) - vf[vfi(V_BGP, k)].w + s;
 }
 
 // The change of v_k by the coefficients in `field`, negated.
@@ -32,7 +35,7 @@ fn apply_row(k: u32, field: u32) -> vec3<f32> {
         let j = nbj[nb_at(k, e)];
         s += (xk - pos[j].xyz) * (nbf[nb_at(k, e)] * (ck + sf[sfi(field, j)]));
     }
-    return vf[vfi(V_BGRAD, k)].xyz * ck + s;
+    return vf[vfi(V_BGP, k)].xyz * ck + s;
 }
 
 fn in_divergence_solve(k: u32) -> bool {
@@ -106,7 +109,11 @@ fn den_apply_total(@builtin(global_invocation_id) gid: vec3<u32>) {
 fn den_coef(@builtin(global_invocation_id) gid: vec3<u32>) {
     let k = gid.x;
     if (k >= P.n || phase() != PH_DEN) { return; }
-    let err = max(sf[sfi(F_RHO, k)] + P.dt * divergence(k) - 1.0, 0.0);
+    var err = 0.0;
+    if (is_water(k)) {
+        let excess = sf[sfi(F_EXCESS, k)];
+        err = max(sf[sfi(F_RHO, k)] + P.dt * divergence(k) - 1.0 - excess, 0.0);
+    }
     let relax = relaxation(atomicLoad(&ctl[C_DEN_IT]));
     sf[sfi(F_C, k)] = relax * sf[sfi(F_ALPHA, k)] * err / P.dt;
     sf[sfi(F_ERR, k)] = err;
@@ -125,7 +132,7 @@ fn mean_error() -> f32 {
     let groups = (P.n + RWG - 1u) / RWG;
     var s = 0.0;
     for (var g = 0u; g < groups; g++) { s += partials[g]; }
-    return s / f32(max(P.n, 1u));
+    return s / f32(max(P.n_water, 1u));
 }
 
 @compute @workgroup_size(1)

@@ -19,8 +19,9 @@
 
 use super::{GpuDevice, GpuError};
 use crate::fluid;
+use crate::materials::Phase;
 use crate::particles::{Particles, flags};
-use crate::thermal::{WaterHeatConstants, exchange};
+use crate::thermal::{ParticleHeatConstants, WaterHeatConstants, exchange};
 use glam::DVec3;
 use wgpu::util::DeviceExt;
 
@@ -31,19 +32,32 @@ const BOUNDARY: &str = include_str!("boundary.wgsl");
 /// stops the run with an error naming it.
 pub const MAX_NEIGHBORS: u64 = 64;
 /// Scalar and vector fields of `common.wgsl` (`N_SCALAR_FIELDS`, `N_VECTOR_FIELDS`).
-const SCALAR_FIELDS: u64 = 14;
-const VECTOR_FIELDS: u64 = 5;
+const SCALAR_FIELDS: u64 = 15;
+const VECTOR_FIELDS: u64 = 8;
 const F_RHO: u64 = 0;
 const F_ALPHA: u64 = 1;
 const F_WDIV: u64 = 6;
 const F_WDEN: u64 = 7;
 const F_DOUT: u64 = 8;
+const F_EXCESS: u64 = 14;
 /// Heat fields (`N_HEAT_FIELDS`, `H_*` in `common.wgsl`).
-const HEAT_FIELDS: u64 = 19;
+const HEAT_FIELDS: u64 = 27;
 const H_S: u64 = 0;
 const H_T: u64 = 1;
 const H_VOL: u64 = 2;
 const H_FIXED: u64 = 3;
+const H_KIND: u64 = 19;
+const H_K: u64 = 20;
+const H_C: u64 = 21;
+const H_HA: u64 = 22;
+const H_HG: u64 = 23;
+const H_HC: u64 = 24;
+const H_ALPHA: u64 = 25;
+const H_RB: u64 = 26;
+/// `KIND_*` of `common.wgsl`.
+const KIND_WATER: f32 = 0.0;
+const KIND_MELTS: f32 = 1.0;
+const KIND_RIGID: f32 = 2.0;
 /// Thermal sub-steps encoded per submission (their sums are read back after each).
 const SUBSTEPS_PER_SUBMIT: usize = 64;
 /// A second-moment tensor within this of the identity marks a full neighbourhood on the
@@ -56,6 +70,7 @@ const C_FLAGS: usize = 7;
 const C_HEAT_RC: usize = 11;
 const C_HEAT_RN: usize = 12;
 const C_HEAT_SUB: usize = 13;
+const C_MELTED: usize = 14;
 const PH_DIV: u32 = 1;
 const PH_DONE: u32 = 5;
 /// Flags of the control word `C_FLAGS`.
@@ -66,6 +81,8 @@ pub const FLAG_OVERFLOW: u32 = 4;
 pub const FLAG_HEAT: u32 = 8;
 /// Water reached its melting point with freezing on (freezing is not on the device).
 pub const FLAG_FREEZE: u32 = 16;
+/// Ice or snow melted in a heat stage (`GpuHeatReport::melted` of them).
+pub const FLAG_MELT: u32 = 32;
 /// Iterations of an unfinished solve encoded per further submission. The first
 /// submission of a step encodes one more iteration of each solve than the previous step
 /// took (their counts change slowly): passes past a solve's end do nothing, and a solve
@@ -149,6 +166,14 @@ struct Params {
     heat_pad: [f32; 3],
     hc_min: [f32; 4],
     hc_max: [f32; 4],
+    n_water: u32,
+    has_solids: u32,
+    beta_solid: f32,
+    kice: f32,
+    latent: f32,
+    c_prev_scale: f32,
+    solid_bp: f32,
+    melt_decay: f32,
 }
 
 /// What one device step reported.
@@ -176,6 +201,8 @@ pub struct GpuHeatReport {
     pub sums: Vec<[f64; 4]>,
     /// `FLAG_*` bits.
     pub flags: u32,
+    /// Particles that melted (ice or snow that became water, `FLAG_MELT`).
+    pub melted: u32,
 }
 
 /// The largest stability rates of the particles not held at a fixed temperature, 1/s
@@ -186,8 +213,8 @@ pub struct GpuHeatRates {
     pub newton: f64,
 }
 
-/// The heat stage's constants of a water-only scene, from the CPU's
-/// [`crate::thermal::HeatModel`].
+/// The heat stage's scene-wide constants (the water's, also for particles that melt into
+/// it), from the CPU's [`crate::thermal::HeatModel`].
 #[derive(Clone, Copy, Debug)]
 pub struct HeatSetup {
     pub water: WaterHeatConstants,
@@ -336,9 +363,20 @@ pub struct GpuFluid {
     latent_heat: f64,
     /// `S_f`.
     thermal_time_scale: f64,
+    /// `fluid`'s `MELT_RELAXATION_TIME`, s.
+    melt_relaxation_time: f64,
     /// True when the grid was built from the current positions by a heat stage, so the
     /// step that follows it reuses it.
     grid_fresh: bool,
+}
+
+/// A particle's kind on the device (`H_KIND`).
+fn kind_of(phase: Phase, c: &ParticleHeatConstants) -> f32 {
+    match phase {
+        Phase::Water => KIND_WATER,
+        _ if c.melts => KIND_MELTS,
+        _ => KIND_RIGID,
+    }
 }
 
 fn ceil_div(a: u64, b: u64) -> u32 {
@@ -426,6 +464,7 @@ impl GpuFluid {
             heat_on: false,
             latent_heat: heat.water.latent_heat,
             thermal_time_scale: heat.water.thermal_time_scale,
+            melt_relaxation_time: fluid.gpu_constants().melt_relaxation_time,
             grid_fresh: false,
         })
     }
@@ -495,6 +534,9 @@ impl GpuFluid {
             confine: (k.confine * k.d) as f32,
             interf_eps2: (0.25 * k.d * k.d) as f32,
             boundary_pressure: k.boundary_pressure as f32,
+            beta_solid: s.adhesion as f32,
+            kice: s.interfacial_tension_ice as f32,
+            solid_bp: k.solid_boundary_pressure as f32,
             ..Default::default()
         }
     }
@@ -531,6 +573,7 @@ impl GpuFluid {
         p.t_ground = w.ground_temperature as f32;
         p.t_cont = w.container_temperature as f32;
         p.t_melt = w.melting_point as f32;
+        p.latent = w.latent_heat as f32;
         p.t_lo = h.temperature_bounds.0 as f32;
         p.t_hi = h.temperature_bounds.1 as f32;
         p.rc2 = (exchange::CONTACT_RADIUS * d).powi(2) as f32;
@@ -574,10 +617,24 @@ impl GpuFluid {
         })
     }
 
-    /// Put the particles on the device (every one must be water), with their temperatures
-    /// and enthalpies when `heat_on` (out of thermal equilibrium: the heat stage runs).
-    /// Buffers are made for this count, and kept while it does not change.
-    pub fn upload(&mut self, p: &Particles, heat_on: bool) -> Result<(), GpuError> {
+    /// Put the particles on the device (water, and solids that do not move), with their
+    /// temperatures and enthalpies when `heat_on` (out of thermal equilibrium: the heat
+    /// stage runs) and each particle's heat constants `heat` (from
+    /// [`crate::thermal::HeatModel::particle_constants`]). Buffers are made for this
+    /// count, and kept while it does not change.
+    pub fn upload(
+        &mut self,
+        p: &Particles,
+        heat_on: bool,
+        heat: &[ParticleHeatConstants],
+    ) -> Result<(), GpuError> {
+        if heat.len() != p.len() {
+            return Err(GpuError::Device(format!(
+                "{} particles and {} particles' heat constants",
+                p.len(),
+                heat.len()
+            )));
+        }
         let n = p.len() as u64;
         let table = (2 * n).next_power_of_two().max(256);
         // Per-particle passes run 64 invocations a workgroup, the table's 256, in one
@@ -615,6 +672,12 @@ impl GpuFluid {
         for i in 0..nu {
             sf[F_WDIV as usize * nu + i] = p.warm_divergence[i] as f32;
             sf[F_WDEN as usize * nu + i] = p.warm_density[i] as f32;
+            // A particle that just melted measures its rest excess at its first density.
+            sf[F_EXCESS as usize * nu + i] = if p.has(i, flags::JUST_MELTED) {
+                -1.0
+            } else {
+                p.rest_excess[i] as f32
+            };
         }
         let Some(b) = &self.bufs else {
             return Err(GpuError::Device("no device buffers".into()));
@@ -624,22 +687,42 @@ impl GpuFluid {
         q.write_buffer(&b.vel, 0, bytemuck::cast_slice(&vel));
         q.write_buffer(&b.sf, 0, bytemuck::cast_slice(&sf));
         let mut hf = vec![0f32; (HEAT_FIELDS * n) as usize];
-        for i in 0..nu {
+        for (i, c) in heat.iter().enumerate() {
             let at = |f: u64| f as usize * nu + i;
-            hf[at(H_S)] = (p.enthalpy[i] - self.latent_heat) as f32;
+            let kind = kind_of(p.phase[i], c);
+            // Water holds e - L, finer in single precision; solids e.
+            let offset = if kind == KIND_WATER {
+                self.latent_heat
+            } else {
+                0.0
+            };
+            hf[at(H_S)] = (p.enthalpy[i] - offset) as f32;
             hf[at(H_T)] = p.temperature[i] as f32;
             hf[at(H_VOL)] = p.volume[i] as f32;
             hf[at(H_FIXED)] = f32::from(u8::from(p.has(i, flags::FIXED_TEMPERATURE)));
+            hf[at(H_KIND)] = kind;
+            hf[at(H_K)] = c.conductivity as f32;
+            hf[at(H_C)] = c.specific_heat as f32;
+            hf[at(H_HA)] = c.h_air as f32;
+            hf[at(H_HG)] = c.h_ground as f32;
+            hf[at(H_HC)] = c.h_container as f32;
+            hf[at(H_ALPHA)] = c.diffusivity as f32;
+            hf[at(H_RB)] = c.rate_bound as f32;
         }
+        let n_water = p.phase.iter().filter(|&&ph| ph == Phase::Water).count();
         q.write_buffer(&b.hf, 0, bytemuck::cast_slice(&hf));
         self.heat_on = heat_on;
         self.grid_fresh = false;
         self.params.n = n as u32;
+        self.params.n_water = n_water as u32;
+        self.params.has_solids = u32::from(n_water < nu);
         self.params.table_mask = (table - 1) as u32;
-        // As the integration pass computes it, in single precision.
+        // As the integration pass computes it, in single precision, over the water.
         self.max_speed = vel
             .iter()
-            .map(|v| f64::from((v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()))
+            .zip(&p.phase)
+            .filter(|(_, ph)| **ph == Phase::Water)
+            .map(|(v, _)| f64::from((v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()))
             .fold(0.0, f64::max);
         self.uploaded = true;
         Ok(())
@@ -674,7 +757,7 @@ impl GpuFluid {
         });
         let staging = self.dev.device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("frame staging"),
-            size: (16 + 16 + 4 * SCALAR_FIELDS + 4 + 8) * n.max(1),
+            size: (16 + 16 + 4 * SCALAR_FIELDS + 4 + 12) * n.max(1),
             usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
@@ -728,8 +811,15 @@ impl GpuFluid {
     }
 
     /// One step of `dt` seconds; `warm_ratio` is the share of the previous coefficients
-    /// the solves start from (the CPU's rule, [`fluid::Fluid::warm_ratio`]).
-    pub fn step(&mut self, dt: f64, warm_ratio: f64) -> Result<GpuStepReport, GpuError> {
+    /// the solves start from (the CPU's rule, [`fluid::Fluid::warm_ratio`]),
+    /// `pressure_scale` the factor of the previous pressures the solids' hydrostatic
+    /// part takes ([`fluid::Fluid::previous_pressure_scale`]).
+    pub fn step(
+        &mut self,
+        dt: f64,
+        warm_ratio: f64,
+        pressure_scale: f64,
+    ) -> Result<GpuStepReport, GpuError> {
         let Some(b) = &self.bufs else {
             return Err(GpuError::Device(
                 "the particles are not on the device".into(),
@@ -742,6 +832,8 @@ impl GpuFluid {
         }
         self.params.dt = dt as f32;
         self.params.warm_ratio = warm_ratio as f32;
+        self.params.c_prev_scale = pressure_scale as f32;
+        self.params.melt_decay = (-dt / self.melt_relaxation_time).exp() as f32;
         let q = &self.dev.queue;
         q.write_buffer(&self.params_buf, 0, bytemuck::bytes_of(&self.params));
         let mut ctl = [0u32; CONTROL_WORDS];
@@ -934,6 +1026,7 @@ impl GpuFluid {
             }
             let (ctl, sums) = self.submit_and_read(enc, b, k)?;
             report.flags |= ctl[C_FLAGS];
+            report.melted = ctl[C_MELTED];
             report.sums.extend(sums);
         }
         Ok(report)
@@ -1086,6 +1179,7 @@ impl GpuFluid {
             );
             // The heat stage's e - L and temperatures (fields H_S and H_T, adjacent).
             enc.copy_buffer_to_buffer(&b.hf, 0, &b.staging, 36 * n + sfb, 8 * n);
+            enc.copy_buffer_to_buffer(&b.hf, 4 * H_KIND * n, &b.staging, 44 * n + sfb, 4 * n);
         }
         self.dev.queue.submit([enc.finish()]);
         self.wait_map(&b.staging)?;
@@ -1104,10 +1198,20 @@ impl GpuFluid {
             let nbo = sfo + SCALAR_FIELDS as usize * nu;
             let hfo = nbo + nu;
             let heat = |f: u64, i: usize| f64::from(fl(hfo + f as usize * nu + i));
+            let kind = |i: usize| fl(hfo + 2 * nu + i);
             let (temperature, enthalpy) = if self.heat_on {
                 (
                     (0..nu).map(|i| heat(H_T, i)).collect(),
-                    (0..nu).map(|i| self.latent_heat + heat(H_S, i)).collect(),
+                    (0..nu)
+                        .map(|i| {
+                            let offset = if kind(i) == KIND_WATER {
+                                self.latent_heat
+                            } else {
+                                0.0
+                            };
+                            offset + heat(H_S, i)
+                        })
+                        .collect(),
                 )
             } else {
                 (Vec::new(), Vec::new())
@@ -1122,15 +1226,21 @@ impl GpuFluid {
                 alpha: (0..nu).map(|i| field(F_ALPHA, i)).collect(),
                 warm_divergence: (0..nu).map(|i| field(F_WDIV, i)).collect(),
                 warm_density: (0..nu).map(|i| field(F_WDEN, i)).collect(),
+                rest_excess: (0..nu).map(|i| field(F_EXCESS, i)).collect(),
                 neighbors: (0..nu).map(|i| words[nbo + i]).collect(),
+                water: (0..nu).map(|i| kind(i) == KIND_WATER).collect(),
             }
         };
         b.staging.unmap();
         Ok(state)
     }
 
-    /// Copy the device's particle state into the CPU's arrays (positions, velocities, the
-    /// output's SPH densities, the solves' warm starts).
+    /// Copy the device's particle state into the CPU's arrays: the water's positions,
+    /// velocities, solves' warm starts and rest excesses (the solids do not move on the
+    /// device: theirs stay as they are), every particle's output SPH density, and, when
+    /// the heat stage runs, every particle's temperature and enthalpy. A particle's phase
+    /// and melted fraction are the caller's to set from the enthalpy (the device's own are
+    /// in [`DeviceState::water`]).
     pub fn read_back(&self, p: &mut Particles) -> Result<(), GpuError> {
         let s = self.read_state()?;
         if s.position.len() != p.len() {
@@ -1140,11 +1250,21 @@ impl GpuFluid {
                 p.len()
             )));
         }
-        p.position.copy_from_slice(&s.position);
-        p.velocity.copy_from_slice(&s.velocity);
         p.density.copy_from_slice(&s.density);
-        p.warm_divergence.copy_from_slice(&s.warm_divergence);
-        p.warm_density.copy_from_slice(&s.warm_density);
+        for i in 0..p.len() {
+            if p.phase[i] != Phase::Water {
+                continue;
+            }
+            p.position[i] = s.position[i];
+            p.velocity[i] = s.velocity[i];
+            p.warm_divergence[i] = s.warm_divergence[i];
+            p.warm_density[i] = s.warm_density[i];
+            // Negative: the particle has not been through a step since it melted.
+            if s.rest_excess[i] >= 0.0 {
+                p.rest_excess[i] = s.rest_excess[i];
+                p.flags[i] &= !flags::JUST_MELTED;
+            }
+        }
         if self.heat_on {
             p.temperature.copy_from_slice(&s.temperature);
             p.enthalpy.copy_from_slice(&s.enthalpy);
@@ -1170,6 +1290,10 @@ pub struct DeviceState {
     pub warm_density: Vec<f64>,
     /// Water neighbours within the kernel support at the last step's start.
     pub neighbors: Vec<u32>,
+    /// The melting hand-over's rest excess (negative: not yet through a step).
+    pub rest_excess: Vec<f64>,
+    /// Whether each particle is water on the device (ice and snow melt there).
+    pub water: Vec<bool>,
     /// K, J/kg: the heat stage's state (empty when it does not run, in thermal
     /// equilibrium).
     pub temperature: Vec<f64>,

@@ -1,5 +1,6 @@
 // The water's non-pressure forces (crate::fluid's `accelerate`, `water_forces` and
-// `smooth_velocities`), for water among the ground and container walls:
+// `smooth_velocities`), for water among the ground and container walls and fixed solids
+// (their sums from the densities pass):
 // - viscosity, Monaghan (1992, eq. 4.8) in the form of Akinci et al. (2012, eq. 13):
 //   a_k = 10 nu sum_j V_j (v_kj . x_kj) / (|x_kj|^2 + 0.01 h^2) grad W_kj, and the same
 //   with the walls (boundary_viscosity);
@@ -8,7 +9,10 @@
 //   K_kj = 2 / (rho^_k + rho^_j);
 // - interfacial tension between water particles, Iwasaki et al. (2010), regularised:
 //   -k_w x_kj (1 - r^2/h^2)^2 / (r^2 + (d/2)^2);
-// - wall adhesion, Akinci et al. (2013, eq. 6);
+// - wall and solid adhesion, Akinci et al. (2013, eq. 6), and the Iwasaki et al. (2010)
+//   pull toward ice and snow;
+// - the hydrostatic part of the solids' mirrored pressure (Adami et al. 2012, eq. 27):
+//   -m_k V_b delta_kb grad W_kb / dt;
 // - skin friction of the walls, a = -c_f |v_t| v_t (sum_b V_b W_kb) / d (Dressler 1952),
 //   never reversing v_t within a step;
 // - contact-line pinning (Furmidge 1962) at wall particles on the free surface;
@@ -23,13 +27,6 @@ fn cohesion_over_r(r: f32) -> f32 {
     return P.coh_k * a / r;
 }
 
-// Iwasaki et al. (2010) interfacial weight, as forces.rs's InterfacialWeight.
-fn interfacial_w(r2: f32) -> f32 {
-    let h2 = P.h * P.h;
-    if (r2 >= h2) { return 0.0; }
-    let s = 1.0 - r2 / h2;
-    return s * s / (r2 + P.interf_eps2);
-}
 
 @compute @workgroup_size(64)
 fn copy_vs_vt(@builtin(global_invocation_id) gid: vec3<u32>) {
@@ -49,6 +46,11 @@ fn copy_vt_vs(@builtin(global_invocation_id) gid: vec3<u32>) {
 fn forces(@builtin(global_invocation_id) gid: vec3<u32>) {
     let k = gid.x;
     if (k >= P.n || phase() != PH_FORCES) { return; }
+    if (!is_water(k)) {
+        // A solid does not move.
+        sf[sfi(F_AMAG, k)] = 0.0;
+        return;
+    }
     let xk = pos[k].xyz;
     let mk = pos[k].w;
     let vk = vt[k].xyz;
@@ -82,6 +84,8 @@ fn forces(@builtin(global_invocation_id) gid: vec3<u32>) {
     let wall_count = vf[vfi(V_WGRAD, k)].w;
     let fric = wall_friction(md.xyz, vf[vfi(V_WALL_MO, k)].xyz, vk);
     f += vf[vfi(V_WALL_ADH, k)].xyz * mk;
+    // The solids' mirrored pressure's hydrostatic part (Adami et al. 2012, eq. 27).
+    f -= vf[vfi(V_HYD, k)].xyz * (mk / dt);
     var shear = vec3<f32>(0.0);
     if (P.cf > 0.0 && wsum > 0.0) {
         let nrm = -normalize_or_zero(bg);

@@ -1,4 +1,4 @@
-// The heat stage of water particles (crate::thermal: mod.rs, diffusion.rs, exchange.rs),
+// The heat stage of water and fixed solids (crate::thermal: mod.rs, diffusion.rs, exchange.rs),
 // one sub-step at a time, from the positions at the step's start:
 // - `heat_geometry`: each particle's exposed faces (exchange.rs, `exposed_areas_into`)
 //   and the surface correction Q_i of the conduction sum (diffusion.rs,
@@ -10,8 +10,8 @@
 //   normalisation gamma) or the `seed` form (the design notes' section 1), and Newton's law
 //   of cooling with the air, the ground and the container (SPEC 3.3), integrated exactly
 //   on the liquid branch: Q = h A (T_ext - T) dt (1 - exp(-x))/x, x = S_f dt h A/(m c);
-// - `heat_update`: e += S_f dt P / m and the temperature from the water's enthalpy curve
-//   (SPEC 3.5), T = T_m + (e - L)/c_w;
+// - `heat_update`: e += S_f dt P / m and the temperature from the particle's enthalpy
+//   curve (SPEC 3.5), melting ice and snow into water (SPEC 3.6);
 // - fixed-order reductions: the largest stability rates (for the sub-step count) and each
 //   sub-step's powers from the air, the ground, the container and the held particles (the
 //   energy ledger, summed in f64 on the host).
@@ -230,6 +230,56 @@ fn relax(x: f32) -> f32 {
     return (1.0 - exp(-x)) / x;
 }
 
+// Particle i's entry of the conduction column (thermal::conduction_entry), its fixed
+// temperature apart (`held`): -k_solid for ice or snow on its melting plateau with
+// some of it melted (0 < e < L), else its material's k.
+fn conduction_entry(i: u32) -> f32 {
+    let k = hf[hfi(H_K, i)];
+    if (hf[hfi(H_FIXED, i)] != 0.0) { return k; }
+    let s = hf[hfi(H_S, i)];
+    if (hf[hfi(H_KIND, i)] == KIND_MELTS && s > 0.0 && s < P.latent) { return -k; }
+    return k;
+}
+
+fn held(i: u32) -> bool { return hf[hfi(H_FIXED, i)] != 0.0; }
+
+// The conductivity a particle with entry k presents to a neighbour (diffusion.rs
+// `facing`): a particle with both phases conducts as its melt (water's) toward a warmer
+// neighbour and as its solid toward a colder one.
+fn facing(k: f32, neighbour_warmer: bool) -> f32 {
+    if (k < 0.0) {
+        if (neighbour_warmer) { return P.k_w; }
+        return -k;
+    }
+    return k;
+}
+
+// The largest conductivity it may present (diffusion.rs `largest_facing`).
+fn largest_facing(k: f32) -> f32 {
+    if (k < 0.0) { return max(-k, P.k_w); }
+    return k;
+}
+
+// The harmonic-mean pair conductivity 2 k_i k_j / (k_i + k_j) (diffusion.rs
+// `pair_conductivity`); a particle held at a fixed temperature is a perfect conductor
+// (the CPU's entry +inf): 2 k of the other, and nothing between two of them.
+fn pair_k(ki: f32, hi: bool, kj: f32, hj: bool) -> f32 {
+    if (hi && hj) { return 0.0; }
+    if (hi) { return 2.0 * kj; }
+    if (hj) { return 2.0 * ki; }
+    if (ki == kj) { return ki; }
+    let s = ki + kj;
+    if (s > 0.0) { return 2.0 * (ki * kj) / s; }
+    return 0.0;
+}
+
+// On the melting plateau of its curve (thermal's `on_plateau`): T = T_m while heat
+// changes beta; Newton's exchange is explicit there.
+fn on_plateau(i: u32) -> bool {
+    let s = hf[hfi(H_S, i)];
+    return hf[hfi(H_KIND, i)] == KIND_MELTS && s >= 0.0 && s < P.latent;
+}
+
 @compute @workgroup_size(64)
 fn heat_powers(@builtin(global_invocation_id) gid: vec3<u32>) {
     let i = gid.x;
@@ -240,6 +290,9 @@ fn heat_powers(@builtin(global_invocation_id) gid: vec3<u32>) {
     let vi = hf[hfi(H_VOL, i)];
     var qi = q_of(i);
     let qi_id = q_is_identity(qi);
+    let ki = conduction_entry(i);
+    let hi = held(i);
+    let ki_max = largest_facing(ki);
     let hh2 = P.hh * P.hh;
     var power = 0.0;
     var diag = 0.0;
@@ -273,10 +326,22 @@ fn heat_powers(@builtin(global_invocation_id) gid: vec3<u32>) {
                     let vj = hf[hfi(H_VOL, j)];
                     if (P.heat_formulation == 0u) {
                         // Cleary & Monaghan (1999, eq. 22): V_i V_j kbar (T_j - T_i) gamma
-                        // lapW, kbar the harmonic mean (one material: k_w).
-                        let gp = (vi * vj) * P.k_w * (w * cij);
-                        power += gp * (tj - ti);
-                        diag += gp;
+                        // lapW, kbar the harmonic mean of the conductivities each particle
+                        // presents to the other.
+                        let vw = (vi * vj) * (w * cij);
+                        let kj = conduction_entry(j);
+                        let hj = held(j);
+                        var k: f32;
+                        var k_max: f32;
+                        if (ki >= 0.0 && kj >= 0.0) {
+                            k = pair_k(ki, hi, kj, hj);
+                            k_max = k;
+                        } else {
+                            k = pair_k(facing(ki, tj > ti), hi, facing(kj, ti > tj), hj);
+                            k_max = pair_k(ki_max, hi, largest_facing(kj), hj);
+                        }
+                        power += (vw * k) * (tj - ti);
+                        diag += vw * k_max;
                     } else {
                         let wv = (w * cij) * vj;
                         power += wv * (tj - ti);
@@ -286,47 +351,87 @@ fn heat_powers(@builtin(global_invocation_id) gid: vec3<u32>) {
             }
         }
     }
-    let mc = mi * P.c_w;
+    let mc = mi * hf[hfi(H_C, i)];
     var pc: f32;
     var rate: f32;
     if (P.heat_formulation == 0u) {
         pc = power;
         rate = diag / mc;
     } else {
-        pc = mc * P.alpha_w * power;
-        rate = P.alpha_w * diag;
+        // The seed form: the particle's own diffusivity.
+        let alpha = hf[hfi(H_ALPHA, i)];
+        pc = mc * alpha * power;
+        rate = alpha * diag;
     }
-    let ha = P.h_air * hf[hfi(H_AAIR, i)];
-    let hg = P.h_ground * hf[hfi(H_AGND, i)];
-    let hc = P.h_cont * hf[hfi(H_ACONT, i)];
+    let ha = hf[hfi(H_HA, i)] * hf[hfi(H_AAIR, i)];
+    let hg = hf[hfi(H_HG, i)] * hf[hfi(H_AGND, i)];
+    let hc = hf[hfi(H_HC, i)] * hf[hfi(H_ACONT, i)];
     let newton = (ha + hg + hc) / mc;
-    let phi = relax(P.sdt * newton);
+    // Exact on the sensible branches, explicit on the melting plateau.
+    var phi = 1.0;
+    if (!on_plateau(i)) { phi = relax(P.sdt * newton); }
     hf[hfi(H_PC, i)] = pc;
     hf[hfi(H_PA, i)] = ha * (P.t_air - ti) * phi;
     hf[hfi(H_PG, i)] = hg * (P.t_ground - ti) * phi;
     hf[hfi(H_PK, i)] = hc * (P.t_cont - ti) * phi;
-    if (hf[hfi(H_FIXED, i)] != 0.0) {
+    if (hi) {
         hf[hfi(H_RC, i)] = 0.0;
         hf[hfi(H_RN, i)] = 0.0;
     } else {
-        hf[hfi(H_RC, i)] = P.sf * rate * P.rate_bound;
+        hf[hfi(H_RC, i)] = P.sf * rate * hf[hfi(H_RB, i)];
         hf[hfi(H_RN, i)] = P.sf * newton;
     }
 }
 
+// The water's e - L rounded to a multiple of 2^-32 J/kg (1e-13 K; a change only where
+// |e - L| < 2^-9 J/kg, within 5e-7 K of the melting point): the host's e = L + (e - L)
+// in double precision is then exact, so that the state read back (a checkpoint) uploads
+// again to the very same values.
+fn on_water_grid(s: f32) -> f32 {
+    return round(s * 4294967296.0) / 4294967296.0;
+}
+
+// e += S_f dt P / m and the temperature from the particle's enthalpy curve
+// (crate::materials' EnthalpyCurve, SPEC 3.5): water T = T_m + (e - L)/c_w (the device
+// holds e - L); ice and snow (the device holds e) T = T_m + e/c_s below the plateau, T_m
+// on it (0 <= e <= L) and water once e >= L (SPEC 3.6: the particle melts, flagged for
+// the host's hand-over, and holds e - L from then on); rigid T = T_m + e/c_s.
 @compute @workgroup_size(64)
 fn heat_update(@builtin(global_invocation_id) gid: vec3<u32>) {
     let i = gid.x;
     if (i >= P.n) { return; }
-    if (hf[hfi(H_FIXED, i)] != 0.0) { return; }
+    if (held(i)) { return; }
     let total = hf[hfi(H_PC, i)] + hf[hfi(H_PA, i)] + hf[hfi(H_PG, i)] + hf[hfi(H_PK, i)];
-    let s = hf[hfi(H_S, i)] + P.sdt * total / pos[i].w;
-    let t = P.t_melt + s / P.c_w;
+    var s = hf[hfi(H_S, i)] + P.sdt * total / pos[i].w;
+    let kind = hf[hfi(H_KIND, i)];
+    var t: f32;
+    if (kind == KIND_WATER) {
+        s = on_water_grid(s);
+        t = P.t_melt + s / P.c_w;
+        if (P.freezing != 0u && s <= 0.0) {
+            atomicOr(&ctl[C_FLAGS], FLAG_FREEZE);
+        }
+    } else if (kind == KIND_MELTS && s >= P.latent) {
+        // Melted: water from now on, with water's constants.
+        s = on_water_grid(s - P.latent);
+        t = P.t_melt + s / P.c_w;
+        hf[hfi(H_KIND, i)] = KIND_WATER;
+        hf[hfi(H_K, i)] = P.k_w;
+        hf[hfi(H_C, i)] = P.c_w;
+        hf[hfi(H_HA, i)] = P.h_air;
+        hf[hfi(H_HG, i)] = P.h_ground;
+        hf[hfi(H_HC, i)] = P.h_cont;
+        hf[hfi(H_ALPHA, i)] = P.alpha_w;
+        hf[hfi(H_RB, i)] = P.rate_bound;
+        atomicOr(&ctl[C_FLAGS], FLAG_MELT);
+        atomicAdd(&ctl[C_MELTED], 1u);
+    } else if (kind == KIND_MELTS && s >= 0.0) {
+        t = P.t_melt;
+    } else {
+        t = P.t_melt + s / hf[hfi(H_C, i)];
+    }
     hf[hfi(H_S, i)] = s;
     hf[hfi(H_T, i)] = t;
-    if (P.freezing != 0u && s <= 0.0) {
-        atomicOr(&ctl[C_FLAGS], FLAG_FREEZE);
-    }
     if (!is_finite(s) || !is_finite(t) || t < P.t_lo || t > P.t_hi) {
         atomicOr(&ctl[C_FLAGS], FLAG_HEAT);
     }

@@ -36,6 +36,14 @@ fn confine(start: vec3<f32>, xin: vec3<f32>, vin: vec3<f32>) -> array<vec3<f32>,
 fn integrate(@builtin(global_invocation_id) gid: vec3<u32>) {
     let k = gid.x;
     if (k >= P.n || phase() != PH_INTEGRATE) { return; }
+    if (!is_water(k)) {
+        // A fixed solid stays where it is.
+        sf[sfi(F_SPEED, k)] = 0.0;
+        sf[sfi(F_WALL_X, k)] = 0.0;
+        sf[sfi(F_WALL_Y, k)] = 0.0;
+        sf[sfi(F_WALL_Z, k)] = 0.0;
+        return;
+    }
     let p = pos[k];
     let v = vs[k].xyz;
     let out = confine(p.xyz, p.xyz + P.dt * v, v);
@@ -52,7 +60,7 @@ fn integrate(@builtin(global_invocation_id) gid: vec3<u32>) {
     // Koschier 2017, eq. 12's boundary term; Akinci et al. 2012, eq. 11's reaction), and
     // the momentum the confinement took.
     let c = sf[sfi(F_DIVC, k)] + sf[sfi(F_DENC, k)];
-    let wf = vf[vfi(V_BGRAD, k)].xyz * (P.boundary_pressure * p.w * c / P.dt)
+    let wf = vf[vfi(V_WALLG, k)].xyz * (P.boundary_pressure * p.w * c / P.dt)
         + (v - vn) * (p.w / P.dt);
     sf[sfi(F_WALL_X, k)] = wf.x;
     sf[sfi(F_WALL_Y, k)] = wf.y;

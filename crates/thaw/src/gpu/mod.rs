@@ -4,9 +4,10 @@
 //!
 //! [`select`] picks the adapter for a [`DeviceRequest`]; [`unsupported`] names the first
 //! part of a scene the device does not run yet; [`crate::simulation::Simulation::attach_gpu`]
-//! moves a simulation's water onto the device. The shaders compute in single precision with
-//! positions relative to the scene's centre; parameters, kernels and the step-size rules
-//! come from the CPU's code ([`crate::fluid::Fluid`], [`crate::thermal::HeatModel`]).
+//! moves a simulation's water and fixed solids onto the device. The shaders compute in
+//! single precision with positions relative to the scene's centre; parameters, kernels
+//! and the step-size rules come from the CPU's code ([`crate::fluid::Fluid`],
+//! [`crate::thermal::HeatModel`]).
 
 pub mod fluid;
 
@@ -196,12 +197,12 @@ fn open(adapter: wgpu::Adapter) -> Result<GpuDevice, GpuError> {
 }
 
 /// The first part of a simulation the GPU backend does not run yet, as `(scene key, what)`;
-/// `None` when all of it runs there: water only (any shape, held at a fixed temperature or
-/// not), flowing, at any temperatures of the water, the air, the ground and the container
-/// (the heat stage runs on the device: conduction, exchange with air, ground and
-/// container, fixed-temperature sources), without radiation (no sun or sky out of
-/// equilibrium), and no water that may freeze (`freezing = true` with a temperature at
-/// or below the melting point).
+/// `None` when all of it runs there: water (any shape, flowing) and fixed solids (ice,
+/// snow and rigid objects with `fixed = true`, fixed-temperature sources among them), at
+/// any temperatures of the particles, the air, the ground and the container that melt
+/// nothing (the heat stage runs on the device: conduction, exchange with air, ground and
+/// container), without radiation (no sun or sky out of equilibrium), and no water that
+/// may freeze (`freezing = true` with a temperature at or below the melting point).
 pub fn unsupported(sim: &Simulation) -> Option<(String, String)> {
     let f = &sim.scene.file;
     if !f.fluid.flow {
@@ -212,40 +213,48 @@ pub fn unsupported(sim: &Simulation) -> Option<(String, String)> {
     }
     for (i, o) in f.objects.iter().enumerate() {
         let name = sim.scene.object_name(i);
-        if o.material != Phase::Water {
+        if o.material != Phase::Water && !o.fixed {
             return Some((
-                format!("{name}.material"),
+                format!("{name}.fixed"),
                 format!(
-                    "{} (only water runs on the GPU: solids, bodies, melting and freezing \
-                     do not yet)",
+                    "{} that moves (fixed = false: a rigid body; only fixed solids run on \
+                     the GPU)",
                     o.material.name()
                 ),
             ));
         }
-        if o.fixed {
-            return Some((format!("{name}.fixed"), "a fixed object".into()));
-        }
     }
-    if !sim.bodies.list().is_empty() {
-        return Some(("object".into(), "rigid bodies".into()));
+    if sim.bodies.list().iter().any(|b| !b.fixed) {
+        return Some(("object".into(), "rigid bodies that move".into()));
+    }
+    if sim
+        .particles
+        .phase
+        .iter()
+        .zip(&sim.particles.flags)
+        .any(|(&p, &fl)| p != Phase::Water && fl & crate::particles::flags::FIXED == 0)
+    {
+        return Some(("object".into(), "solid particles that move".into()));
     }
     if (f.sun.is_some() || f.sky.is_some()) && !sim.heat.in_equilibrium(&sim.particles) {
         let key = if f.sun.is_some() { "sun" } else { "sky" };
         return Some((key.into(), "radiation".into()));
     }
-    if f.simulation.freezing {
-        // Conduction and exchange keep every temperature between the scene's coldest and
-        // warmest: water above the melting point everywhere never reaches it.
-        let tm = sim.scene.materials.melting_point;
-        let coldest = f
-            .objects
+    // Conduction and exchange keep every temperature between the scene's coldest and
+    // warmest.
+    let tm = sim.scene.materials.melting_point;
+    let temperatures = || {
+        f.objects
             .iter()
             .map(|o| o.temperature)
             .chain([f.air.temperature])
             .chain(f.ground.as_ref().map(|g| g.temperature))
             .chain(f.container.as_ref().and_then(|c| c.temperature))
             .chain(sim.particles.temperature.iter().copied())
-            .fold(f64::INFINITY, f64::min);
+    };
+    if f.simulation.freezing {
+        // Water above the melting point everywhere never reaches it.
+        let coldest = temperatures().fold(f64::INFINITY, f64::min);
         if coldest <= tm {
             return Some((
                 "simulation.freezing".into(),
@@ -256,8 +265,18 @@ pub fn unsupported(sim: &Simulation) -> Option<(String, String)> {
             ));
         }
     }
-    if sim.particles.phase.iter().any(|&p| p != Phase::Water) {
-        return Some(("object".into(), "particles other than water".into()));
+    let warmest = temperatures().fold(f64::NEG_INFINITY, f64::max);
+    if warmest > tm
+        && let Some(i) = f.objects.iter().position(|o| o.material.melts())
+    {
+        return Some((
+            format!("{}.material", sim.scene.object_name(i)),
+            format!(
+                "{} that may melt ({warmest} K is above the melting point {tm} K): phase \
+                 change",
+                f.objects[i].material.name()
+            ),
+        ));
     }
     None
 }

@@ -8,7 +8,8 @@ use super::{DENSITY_ERROR_BLOWUP, HEAT_EVERY, Simulation, Stage, StepReport};
 use crate::error::SimError;
 use crate::fluid::FluidReport;
 use crate::gpu::fluid::{
-    FLAG_BAD, FLAG_FREEZE, FLAG_HEAT, FLAG_OUTSIDE, FLAG_OVERFLOW, MAX_NEIGHBORS, SceneConstants,
+    FLAG_BAD, FLAG_FREEZE, FLAG_HEAT, FLAG_MELT, FLAG_OUTSIDE, FLAG_OVERFLOW, MAX_NEIGHBORS,
+    SceneConstants,
 };
 use crate::gpu::{GpuDevice, GpuError, GpuFluid, heat_setup, unsupported};
 use crate::thermal::PhaseChanges;
@@ -67,9 +68,33 @@ impl Simulation {
             && g.is_uploaded()
         {
             g.read_back(&mut self.particles).map_err(device_error)?;
+            self.derive_melted_fractions();
             self.positions_changed = true;
             self.densities_stale = false;
         }
+        Ok(())
+    }
+
+    /// Each solid particle's melted fraction from its enthalpy read back from the
+    /// device, by its enthalpy curve ([`crate::materials::EnthalpyCurve::temperature_beta`]).
+    fn derive_melted_fractions(&mut self) {
+        let p = &mut self.particles;
+        for i in 0..p.len() {
+            if p.phase[i] == crate::materials::Phase::Water {
+                continue;
+            }
+            let c = self.heat.curve(p.phase[i], f64::from(p.snow_content[i]));
+            p.beta[i] = c.temperature_beta(p.phase[i], p.enthalpy[i]).1;
+        }
+    }
+
+    /// Read the device's state back into the particle arrays (see
+    /// [`GpuFluid::read_back`]), the solids' melted fractions derived.
+    fn read_back_from(&mut self, g: &GpuFluid) -> Result<(), SimError> {
+        g.read_back(&mut self.particles).map_err(device_error)?;
+        self.derive_melted_fractions();
+        self.positions_changed = true;
+        self.densities_stale = false;
         Ok(())
     }
 
@@ -90,8 +115,13 @@ impl Simulation {
             // A scene in thermal equilibrium stays so: its heat stage never runs, as on
             // the CPU.
             let heat_on = !self.heat.in_equilibrium(&self.particles);
+            let p = &self.particles;
+            let consts: Vec<_> = (0..p.len())
+                .map(|i| self.heat.particle_constants(p, i))
+                .collect();
             if let Some(g) = self.gpu.as_mut() {
-                g.upload(&self.particles, heat_on).map_err(device_error)?;
+                g.upload(&self.particles, heat_on, &consts)
+                    .map_err(device_error)?;
             }
         }
         // The step length by the CPU's rule, from the device's largest speed.
@@ -151,10 +181,17 @@ impl Simulation {
                 self.steps + 1
             )));
         }
+        if r.flags & FLAG_MELT != 0 {
+            return Err(SimError::Unstable(format!(
+                "at t = {:.6} s (step {}) {} particles of ice or snow melted; melting is not \
+                 on the GPU backend yet: run with --device cpu",
+                self.time + dt,
+                self.steps + 1,
+                r.melted
+            )));
+        }
         if r.flags & FLAG_HEAT != 0 {
-            g.read_back(&mut self.particles).map_err(device_error)?;
-            self.positions_changed = true;
-            self.densities_stale = false;
+            self.read_back_from(g)?;
             self.check_thermal_state(sub, dt_th, PhaseChanges::default())?;
         }
         Ok(n_sub)
@@ -163,7 +200,8 @@ impl Simulation {
     fn step_on(&mut self, g: &mut GpuFluid, max_dt: f64, dt: f64) -> Result<StepReport, SimError> {
         let n_sub = self.heat_on_device(g, max_dt, dt)?;
         let ratio = self.fluid.warm_ratio(dt);
-        let r = g.step(dt, ratio).map_err(device_error)?;
+        let scale = self.fluid.previous_pressure_scale(dt);
+        let r = g.step(dt, ratio, scale).map_err(device_error)?;
         let n = self.particles.len();
         let report = FluidReport {
             particles: n,
@@ -189,9 +227,7 @@ impl Simulation {
         let frame = dt == max_dt;
         let check = r.flags & FLAG_BAD != 0 || r.density_error > DENSITY_ERROR_BLOWUP;
         if frame || check || r.flags & FLAG_OUTSIDE != 0 {
-            g.read_back(&mut self.particles).map_err(device_error)?;
-            self.positions_changed = true;
-            self.densities_stale = false;
+            self.read_back_from(g)?;
         }
         if check {
             self.check_mechanics(&report, dt)?;

@@ -172,6 +172,26 @@ pub struct WaterHeatConstants {
     pub freezing: bool,
 }
 
+/// One particle's heat constants ([`HeatModel::particle_constants`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ParticleHeatConstants {
+    /// Its material's conductivity, W/(m K) (its entry of the conduction column is
+    /// [`conduction_entry`] of it).
+    pub conductivity: f64,
+    /// J/(kg K): the solid's for a solid particle (its curve below the melting point).
+    pub specific_heat: f64,
+    /// m^2/s (the `seed` formulation's).
+    pub diffusivity: f64,
+    /// W/(m^2 K).
+    pub h_air: f64,
+    pub h_ground: f64,
+    pub h_container: f64,
+    /// [`HeatModel::freezing_rate_bound`].
+    pub rate_bound: f64,
+    /// False for rigid material.
+    pub melts: bool,
+}
+
 /// What limits the thermal step, for messages.
 #[derive(Clone, Debug)]
 pub struct ThermalLimit {
@@ -853,8 +873,8 @@ impl HeatModel {
     }
 
     /// The constants of the heat stage for water particles, as this model computes them,
-    /// for the GPU backend ([`crate::gpu`], which runs the heat stage of water-only scenes):
-    /// the water's properties, its coefficients with air, ground and container, the rate
+    /// for the GPU backend ([`crate::gpu`], which runs the heat stage of water and fixed
+    /// solids): the water's properties, its coefficients with air, ground and container, the rate
     /// bound of [`HeatModel::freezing_rate_bound`], the kernel and its lattice
     /// normalisation.
     pub fn water_constants(&self) -> WaterHeatConstants {
@@ -894,9 +914,28 @@ impl HeatModel {
         }
     }
 
+    /// Particle `i`'s own heat constants, as this model takes them, for the GPU backend
+    /// ([`crate::gpu`]): its material's conductivity, specific heat and diffusivity, its
+    /// coefficients with the air, the ground and the container, and whether its material
+    /// melts (its enthalpy curve is [`HeatModel::curve`]'s).
+    pub fn particle_constants(&self, p: &Particles, i: usize) -> ParticleHeatConstants {
+        let pr = self.properties(p, i);
+        let curve = self.curve(p.phase[i], f64::from(p.snow_content[i]));
+        ParticleHeatConstants {
+            conductivity: pr.conductivity,
+            specific_heat: pr.specific_heat,
+            diffusivity: pr.diffusivity(),
+            h_air: pr.heat_transfer_coefficient,
+            h_ground: self.ground_htc(&pr),
+            h_container: self.container_htc(&pr),
+            rate_bound: self.freezing_rate_bound(p.phase[i], &pr),
+            melts: curve.melts,
+        }
+    }
+
     /// Set the stability rates behind [`HeatModel::time_step_limit`] from the largest
     /// conduction and Newton rates the GPU backend found (1/s, of the particles not held at
-    /// a fixed temperature), its particles all water.
+    /// a fixed temperature); a message names the first such particle's material.
     pub fn set_rates_from_device(&mut self, p: &Particles, conduction: f64, newton: f64) {
         let i = (0..p.len())
             .find(|&i| !p.has(i, flags::FIXED_TEMPERATURE))

@@ -129,6 +129,17 @@ velocity = [0.3, 0.0, 0.1]
     one_step_on_both(&scene, 2e-4);
 }
 
+/// Move each water particle by `jitter()` on each axis (the solids stay on their lattice:
+/// their bodies hold them there).
+fn jitter_water(sim: &mut Simulation, mut jitter: impl FnMut() -> f64) {
+    let p = &mut sim.particles;
+    for i in 0..p.len() {
+        if p.phase[i] == thaw::materials::Phase::Water {
+            p.position[i] += glam::DVec3::new(jitter(), jitter(), jitter());
+        }
+    }
+}
+
 /// A few CPU steps, jittered, then one step of `dt` on each backend from the same particles.
 fn one_step_on_both(scene: &Scene, dt: f64) {
     let mut start = new_sim(scene);
@@ -146,13 +157,17 @@ fn one_step_on_both(scene: &Scene, dt: f64) {
             .wrapping_add(1_442_695_040_888_963_407);
         ((seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 0.1 * d
     };
-    for x in &mut start.particles.position {
-        *x += glam::DVec3::new(jitter(), jitter(), jitter());
-    }
+    jitter_water(&mut start, &mut jitter);
     let mut cpu = copy(&start);
     let mut gpu = copy(&start);
     gpu.attach_gpu(device()).unwrap_or_else(|e| panic!("{e}"));
     let x0 = start.particles.position.clone();
+    let water: Vec<bool> = start
+        .particles
+        .phase
+        .iter()
+        .map(|&p| p == thaw::materials::Phase::Water)
+        .collect();
     let rc = cpu.step(dt).unwrap_or_else(|e| panic!("{e}"));
     let rg = gpu.step(dt).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(rc.dt, dt);
@@ -163,12 +178,13 @@ fn one_step_on_both(scene: &Scene, dt: f64) {
         .read_state()
         .unwrap_or_else(|e| panic!("{e}"));
 
-    // Neighbours within the kernel support (water), from the step's start positions.
+    // Water neighbours of the water within the kernel support, from the step's start
+    // positions (a solid has no rows).
     let h = 2.0 * d;
     let n = x0.len();
     for i in 0..n {
         let want = (0..n)
-            .filter(|&j| j != i && x0[i].distance_squared(x0[j]) < h * h)
+            .filter(|&j| water[i] && water[j] && j != i && x0[i].distance_squared(x0[j]) < h * h)
             .count() as u32;
         assert_eq!(state.neighbors[i], want, "neighbours of particle {i}");
     }
@@ -297,7 +313,17 @@ temperature = 263.15
 "#;
     let scene = parse_scene_str(ice, "ice.toml", Path::new(".")).unwrap_or_else(|e| panic!("{e}"));
     let sim = new_sim(&scene);
-    let (key, what) = unsupported(&sim).expect("ice is not on the GPU yet");
+    let (key, what) = unsupported(&sim).expect("moving ice is not on the GPU yet");
+    assert_eq!(key, "object 'cube'.fixed", "{what}");
+    // Fixed, it runs there while nothing can melt; in warmer air it may melt.
+    let fixed = ice.replace("temperature = 263.15", "temperature = 263.15\nfixed = true");
+    let cold = fixed.replace("temperature = 293.15", "temperature = 263.15");
+    let scene =
+        parse_scene_str(&cold, "ice.toml", Path::new(".")).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(unsupported(&new_sim(&scene)), None);
+    let scene =
+        parse_scene_str(&fixed, "ice.toml", Path::new(".")).unwrap_or_else(|e| panic!("{e}"));
+    let (key, what) = unsupported(&new_sim(&scene)).expect("melting is not on the GPU yet");
     assert_eq!(key, "object 'cube'.material", "{what}");
     let e = GpuError::Unsupported { key, what };
     assert!(e.to_string().contains("--device cpu"), "{e}");
@@ -583,9 +609,7 @@ fn one_heat_step_on_both(scene: &Scene, dt: f64, steps: usize) -> (f64, f64, usi
             .wrapping_add(1_442_695_040_888_963_407);
         ((seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 0.1 * d
     };
-    for x in &mut start.particles.position {
-        *x += glam::DVec3::new(jitter(), jitter(), jitter());
-    }
+    jitter_water(&mut start, &mut jitter);
     let mut cpu = copy(&start);
     let mut gpu = copy(&start);
     gpu.attach_gpu(device()).unwrap_or_else(|e| panic!("{e}"));
@@ -785,5 +809,226 @@ fn a_gpu_heat_run_resumed_from_a_checkpoint_equals_the_uninterrupted_one() {
     assert_eq!(resumed.particles.temperature, whole.particles.temperature);
     assert_eq!(resumed.particles.enthalpy, whole.particles.enthalpy);
     assert_eq!(resumed.particles.position, whole.particles.position);
+    assert_eq!(resumed.heat.totals, whole.heat.totals);
+}
+
+/// A water column collapsing against fixed solids in a tank: a fixed ice block on the floor
+/// beside it and a fixed rigid ledge above the block against its side (adhesion to solids
+/// and the interfacial pull of ice on), every
+/// temperature given by `temps` (water, ice, shelf, air: K).
+fn solid_scene(temps: [f64; 4], extra: &str) -> Scene {
+    let [tw, ti, ts, ta] = temps;
+    let src = format!(
+        r#"format = 1
+[simulation]
+particle_spacing = 0.008
+duration = 0.2
+frame_rate = 20
+thermal_time_scale = 300.0
+[air]
+temperature = {ta}
+[container]
+min = [0.0, 0.0, 0.0]
+max = [0.24, 0.16, 0.04]
+[fluid]
+interfacial_tension_ice = 0.001
+{extra}
+[[object]]
+name = "column"
+shape = "box"
+min = [0.0, 0.0, 0.0]
+max = [0.064, 0.096, 0.04]
+material = "water"
+temperature = {tw}
+[[object]]
+name = "block"
+shape = "box"
+min = [0.064, 0.0, 0.0]
+max = [0.104, 0.032, 0.04]
+material = "ice"
+temperature = {ti}
+fixed = true
+[[object]]
+name = "shelf"
+shape = "box"
+min = [0.064, 0.048, 0.0]
+max = [0.08, 0.064, 0.04]
+material = "rigid"
+temperature = {ts}
+fixed = true
+"#
+    );
+    parse_scene_str(&src, "gpu-solids.toml", Path::new(".")).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// Water at its melting point against cold ice and a colder shelf, under air at the
+/// melting point: nothing can melt.
+fn cold_solid_scene() -> Scene {
+    solid_scene([273.15, 258.15, 263.15, 273.15], "")
+}
+
+/// Warm water on a hot plate held at its temperature (a fixed-temperature source, rigid
+/// and fixed) in a tank, under cooler air.
+fn hot_plate_scene() -> Scene {
+    let src = r#"format = 1
+[simulation]
+particle_spacing = 0.008
+duration = 0.2
+frame_rate = 20
+thermal_time_scale = 300.0
+[air]
+temperature = 288.15
+[container]
+min = [0.0, 0.0, 0.0]
+max = [0.24, 0.16, 0.04]
+[[object]]
+name = "plate"
+shape = "box"
+min = [0.0, 0.0, 0.0]
+max = [0.096, 0.016, 0.04]
+material = "rigid"
+temperature = 330.15
+fixed = true
+fixed_temperature = true
+[[object]]
+name = "pool"
+shape = "box"
+min = [0.0, 0.016, 0.0]
+max = [0.064, 0.064, 0.04]
+material = "water"
+temperature = 293.15
+"#;
+    parse_scene_str(src, "gpu-hot-plate.toml", Path::new(".")).unwrap_or_else(|e| panic!("{e}"))
+}
+
+#[test]
+fn gpu_stages_with_fixed_solids_match_the_cpu_on_the_same_particles() {
+    let scene = cold_solid_scene();
+    assert_eq!(unsupported(&new_sim(&scene)), None);
+    // Adhesion to the solids limits the step (the largest acceleration).
+    one_step_on_both(&scene, 4e-4);
+    one_step_on_both(&hot_plate_scene(), 4e-4);
+}
+
+#[test]
+fn gpu_heat_with_fixed_solids_matches_the_cpu_on_the_same_particles() {
+    for (scene, what) in [
+        (cold_solid_scene(), "cold ice and shelf"),
+        (hot_plate_scene(), "hot plate"),
+    ] {
+        // Adhesion to the solids limits the step to about 5e-4 s; a faster thermal clock
+        // for a heat stage over it.
+        let mut scene = scene;
+        scene.file.simulation.thermal_time_scale = 1e4;
+        let (t, ledger, subs) = one_heat_step_on_both(&scene, 4e-4, 6);
+        eprintln!(
+            "{what}: {subs} sub-steps, temperatures {t:.2e} of the change apart, heats \
+             {ledger:.2e}"
+        );
+        assert!(t < 1e-3, "{what}: temperatures {t:e} of the change apart");
+        assert!(ledger < 1e-5, "{what}: heats {ledger:e} apart");
+    }
+}
+
+#[test]
+fn solid_scenes_on_the_gpu_follow_the_cpu_close_their_ledger_and_repeat_bit_for_bit() {
+    for scene in [cold_solid_scene(), hot_plate_scene()] {
+        let mut cpu = new_sim(&scene);
+        let mut gpu = new_sim(&scene);
+        let mut again = new_sim(&scene);
+        let e0 = cpu.stats(0).energy;
+        let t0 = temperatures_by_id(&cpu);
+        gpu.attach_gpu(device()).unwrap_or_else(|e| panic!("{e}"));
+        again.attach_gpu(device()).unwrap_or_else(|e| panic!("{e}"));
+        let frames = 3;
+        run_frames(&mut cpu, frames);
+        run_frames(&mut gpu, frames);
+        run_frames(&mut again, frames);
+        let (sc, sg) = (cpu.stats(frames), gpu.stats(frames));
+        let (gap, change) = temperature_gap(&gpu, &cpu, &t0);
+        let (kc, cc, _) = bulk(&cpu);
+        let (kg, cg, _) = bulk(&gpu);
+        eprintln!(
+            "{}: after {} s, cpu {} steps {} sub-steps, gpu {} steps {} sub-steps; KE {kc:.4e} \
+             / {kg:.4e} J, centre {cc:?} / {cg:?}; mean temperature cpu {:.6} K gpu {:.6} K; \
+             temperatures {gap:.3e} K apart (largest change {change:.3} K); air {:.5e} / \
+             {:.5e} J, container {:.5e} / {:.5e} J, sources {:.5e} / {:.5e} J",
+            scene.origin,
+            cpu.time,
+            cpu.steps,
+            cpu.thermal_substeps,
+            gpu.steps,
+            gpu.thermal_substeps,
+            sc.mean_temperature,
+            sg.mean_temperature,
+            sc.heat_air,
+            sg.heat_air,
+            sc.heat_container,
+            sg.heat_container,
+            sc.heat_sources,
+            sg.heat_sources
+        );
+        assert!(change > 1.0, "too little heat flowed: {change} K");
+        let d = scene.file.simulation.particle_spacing;
+        // The collapse against the solids is chaotic: a CPU run with its water moved by
+        // 1e-7 m ends with a kinetic energy 25 % from the unperturbed one's (measured).
+        assert!((kg - kc).abs() < 0.3 * kc, "kinetic energy {kg} vs {kc} J");
+        for a in 0..3 {
+            assert!(
+                (cg[a] - cc[a]).abs() < 0.1 * d,
+                "centre of mass {cg:?} vs {cc:?}"
+            );
+        }
+        assert!(
+            (sg.mean_temperature - sc.mean_temperature).abs() < 0.01 * change,
+            "mean temperatures {} vs {} K",
+            sg.mean_temperature,
+            sc.mean_temperature
+        );
+        // Single particles follow the water's different paths.
+        assert!(gap < 0.1 * change, "temperatures {gap} K apart");
+        for (what, c, g) in [
+            ("air", sc.heat_air, sg.heat_air),
+            ("sources", sc.heat_sources, sg.heat_sources),
+        ] {
+            assert!(
+                (g - c).abs() <= 0.02 * c.abs(),
+                "{what}: gpu {g} J, cpu {c} J"
+            );
+        }
+        let (ic, bc) = imbalance(&cpu, e0);
+        let (ig, bg) = imbalance(&gpu, e0);
+        eprintln!("ledger: cpu {ic:.3e} of {bc:.4e} J, gpu {ig:.3e} of {bg:.4e} J");
+        assert!(ic.abs() <= 1e-9 * bc.abs(), "cpu ledger {ic} J of {bc} J");
+        assert!(ig.abs() <= 1e-4 * bg.abs(), "gpu ledger {ig} J of {bg} J");
+        // The solids stayed where they were, to the bit.
+        let (ci, gi) = (by_id(&cpu), by_id(&gpu));
+        for id in 0..ci.len() {
+            let (a, b) = (ci[id], gi[id]);
+            if gpu.particles.phase[b] != thaw::materials::Phase::Water {
+                assert_eq!(gpu.particles.position[b], cpu.particles.position[a]);
+            }
+        }
+
+        assert_eq!(again.steps, gpu.steps);
+        assert_eq!(again.thermal_substeps, gpu.thermal_substeps);
+        assert_eq!(again.particles.temperature, gpu.particles.temperature);
+        assert_eq!(again.particles.enthalpy, gpu.particles.enthalpy);
+        assert_eq!(again.particles.position, gpu.particles.position);
+        assert_eq!(again.particles.velocity, gpu.particles.velocity);
+        assert_eq!(again.heat.totals, gpu.heat.totals);
+    }
+}
+
+#[test]
+fn a_gpu_run_with_fixed_solids_resumed_from_a_checkpoint_equals_the_uninterrupted_one() {
+    let (whole, resumed) = whole_and_resumed_on_the_device(&cold_solid_scene());
+    assert!(whole.thermal_substeps > 0, "no heat stage ran");
+    assert_eq!(resumed.steps, whole.steps);
+    assert_eq!(resumed.thermal_substeps, whole.thermal_substeps);
+    assert_eq!(resumed.particles.temperature, whole.particles.temperature);
+    assert_eq!(resumed.particles.enthalpy, whole.particles.enthalpy);
+    assert_eq!(resumed.particles.position, whole.particles.position);
+    assert_eq!(resumed.particles.velocity, whole.particles.velocity);
     assert_eq!(resumed.heat.totals, whole.heat.totals);
 }
