@@ -1140,25 +1140,7 @@ impl Simulation {
             self.check_thermal_state(sub, dt_th, changes)?;
         }
 
-        // Melting hand-over before the water moves: a particle that melted leaves its body
-        // with the body's velocity at its place and joins this step's fluid solve with it
-        // (handing it over after the fluid step threw away that step's pressure impulse).
-        if changes.melted > 0 || changes.frozen > 0 {
-            self.ensure_neighbor_rows_timed();
-            let t0 = Instant::now();
-            let m = self
-                .bodies
-                .update_membership(&mut self.particles, &self.neighbors);
-            self.positions_changed |= m.joined > 0;
-            if m.drained > 0 {
-                // Meltwater moved out from under its body: the water's lists are rebuilt
-                // before it moves.
-                self.verlet.reference.clear();
-                self.positions_changed = true;
-                self.update_neighbors();
-            }
-            self.stage_times.add(Stage::Bodies, t0);
-        }
+        self.hand_over_phase_changes(changes);
 
         let fluid = if self.has_water() {
             let before = self.fluid.times;
@@ -1210,6 +1192,29 @@ impl Simulation {
             phase_changes: changes,
             fluid,
         })
+    }
+
+    /// Melting hand-over before the water moves: a particle that melted leaves its body
+    /// with the body's velocity at its place and joins this step's fluid solve with it
+    /// (handing it over after the fluid step threw away that step's pressure impulse);
+    /// frozen ones join bodies ([`Bodies::update_membership`]). Nothing without changes.
+    pub(crate) fn hand_over_phase_changes(&mut self, changes: PhaseChanges) {
+        if changes.melted > 0 || changes.frozen > 0 {
+            self.ensure_neighbor_rows_timed();
+            let t0 = Instant::now();
+            let m = self
+                .bodies
+                .update_membership(&mut self.particles, &self.neighbors);
+            self.positions_changed |= m.joined > 0;
+            if m.drained > 0 {
+                // Meltwater moved out from under its body: the water's lists are rebuilt
+                // before it moves.
+                self.verlet.reference.clear();
+                self.positions_changed = true;
+                self.update_neighbors();
+            }
+            self.stage_times.add(Stage::Bodies, t0);
+        }
     }
 
     /// Retire the particles outside [`Simulation::domain`] ([`crate::domain`]): water and

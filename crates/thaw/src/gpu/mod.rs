@@ -199,10 +199,11 @@ fn open(adapter: wgpu::Adapter) -> Result<GpuDevice, GpuError> {
 /// The first part of a simulation the GPU backend does not run yet, as `(scene key, what)`;
 /// `None` when all of it runs there: water (any shape, flowing) and fixed solids (ice,
 /// snow and rigid objects with `fixed = true`, fixed-temperature sources among them), at
-/// any temperatures of the particles, the air, the ground and the container that melt
-/// nothing (the heat stage runs on the device: conduction, exchange with air, ground and
-/// container), without radiation (no sun or sky out of equilibrium), and no water that
-/// may freeze (`freezing = true` with a temperature at or below the melting point).
+/// any temperatures of the particles, the air, the ground and the container (the heat
+/// stage runs on the device: conduction, exchange with air, ground and container, ice and
+/// snow melting into the water, handed over on the host), without radiation (no sun or
+/// sky out of equilibrium), and no water that may freeze (`freezing = true` with a
+/// temperature at or below the melting point).
 pub fn unsupported(sim: &Simulation) -> Option<(String, String)> {
     let f = &sim.scene.file;
     if !f.fluid.flow {
@@ -243,18 +244,17 @@ pub fn unsupported(sim: &Simulation) -> Option<(String, String)> {
     // Conduction and exchange keep every temperature between the scene's coldest and
     // warmest.
     let tm = sim.scene.materials.melting_point;
-    let temperatures = || {
-        f.objects
+    if f.simulation.freezing {
+        // Water above the melting point everywhere never reaches it.
+        let coldest = f
+            .objects
             .iter()
             .map(|o| o.temperature)
             .chain([f.air.temperature])
             .chain(f.ground.as_ref().map(|g| g.temperature))
             .chain(f.container.as_ref().and_then(|c| c.temperature))
             .chain(sim.particles.temperature.iter().copied())
-    };
-    if f.simulation.freezing {
-        // Water above the melting point everywhere never reaches it.
-        let coldest = temperatures().fold(f64::INFINITY, f64::min);
+            .fold(f64::INFINITY, f64::min);
         if coldest <= tm {
             return Some((
                 "simulation.freezing".into(),
@@ -264,19 +264,6 @@ pub fn unsupported(sim: &Simulation) -> Option<(String, String)> {
                 ),
             ));
         }
-    }
-    let warmest = temperatures().fold(f64::NEG_INFINITY, f64::max);
-    if warmest > tm
-        && let Some(i) = f.objects.iter().position(|o| o.material.melts())
-    {
-        return Some((
-            format!("{}.material", sim.scene.object_name(i)),
-            format!(
-                "{} that may melt ({warmest} K is above the melting point {tm} K): phase \
-                 change",
-                f.objects[i].material.name()
-            ),
-        ));
     }
     None
 }

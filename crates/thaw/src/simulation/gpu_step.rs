@@ -112,16 +112,10 @@ impl Simulation {
                     ),
                 }));
             }
-            // A scene in thermal equilibrium stays so: its heat stage never runs, as on
-            // the CPU.
-            let heat_on = !self.heat.in_equilibrium(&self.particles);
-            let p = &self.particles;
-            let consts: Vec<_> = (0..p.len())
-                .map(|i| self.heat.particle_constants(p, i))
-                .collect();
-            if let Some(g) = self.gpu.as_mut() {
-                g.upload(&self.particles, heat_on, &consts)
-                    .map_err(device_error)?;
+            if let Some(mut g) = self.gpu.take() {
+                let r = self.upload_to(&mut g);
+                self.gpu = Some(g);
+                r?;
             }
         }
         // The step length by the CPU's rule, from the device's largest speed.
@@ -135,25 +129,101 @@ impl Simulation {
         result
     }
 
+    /// Put the particle arrays on the device, each particle's heat constants from the heat
+    /// model. A scene in thermal equilibrium stays so: its heat stage never runs, as on
+    /// the CPU.
+    fn upload_to(&self, g: &mut GpuFluid) -> Result<(), SimError> {
+        let heat_on = !self.heat.in_equilibrium(&self.particles);
+        let p = &self.particles;
+        let consts: Vec<_> = (0..p.len())
+            .map(|i| self.heat.particle_constants(p, i))
+            .collect();
+        g.upload(p, heat_on, &consts).map_err(device_error)
+    }
+
+    /// The phase-change event of a heat stage on the device that melted ice or snow
+    /// (`melted` particles, by the device's count): the particles are read back, each
+    /// takes the phase its enthalpy gives by the CPU's curve
+    /// ([`crate::materials::EnthalpyCurve::phase_after`]), the thermal state is checked as
+    /// the CPU checks it, the CPU's hand-over moves the melted ones from their bodies into
+    /// the water ([`Simulation::hand_over_phase_changes`]), and the particles go back onto
+    /// the device. Returns the phase changes.
+    fn melt_event(
+        &mut self,
+        g: &mut GpuFluid,
+        melted: u32,
+        sub: f64,
+        dt_th: f64,
+    ) -> Result<PhaseChanges, SimError> {
+        self.read_back_from(g)?;
+        let mut changes = PhaseChanges::default();
+        let p = &mut self.particles;
+        for i in 0..p.len() {
+            if p.has(i, crate::particles::flags::FIXED_TEMPERATURE) {
+                continue;
+            }
+            let (phase, eta) = (p.phase[i], f64::from(p.snow_content[i]));
+            let next = self
+                .heat
+                .curve(phase, eta)
+                .phase_after(phase, p.enthalpy[i]);
+            if next != phase {
+                p.phase[i] = next;
+                p.beta[i] = self
+                    .heat
+                    .curve(next, eta)
+                    .temperature_beta(next, p.enthalpy[i])
+                    .1;
+                if next == crate::materials::Phase::Water {
+                    changes.melted += 1;
+                } else {
+                    changes.frozen += 1;
+                }
+            }
+        }
+        if changes.melted != melted as usize || changes.frozen > 0 {
+            return Err(SimError::Unstable(format!(
+                "at t = {:.6} s (step {}) the device melted {melted} particles and their \
+                 enthalpies give {} melted and {} frozen",
+                self.time,
+                self.steps + 1,
+                changes.melted,
+                changes.frozen
+            )));
+        }
+        self.heat.refresh_properties(&self.particles);
+        self.check_thermal_state(sub, dt_th, changes)?;
+        // The lists of the current positions, as a CPU step starts with, built afresh (a
+        // function of the particles alone, so that a resumed run builds the same).
+        self.verlet.reference.clear();
+        self.positions_changed = true;
+        self.update_neighbors();
+        self.hand_over_phase_changes(changes);
+        self.upload_to(g)?;
+        Ok(changes)
+    }
+
     /// The heat stage of a step on the device, as [`Simulation::step_cpu`] runs it: every
     /// [`HEAT_EVERY`] steps and at the caller's target time, over the time since the last
     /// one, from the positions at this step's start, sub-stepped to the stability limit
-    /// from the device's largest rates. Returns the sub-steps taken.
+    /// from the device's largest rates. Returns the sub-steps taken and the phase changes
+    /// (handed over to the water, [`Simulation::melt_event`]).
     fn heat_on_device(
         &mut self,
         g: &mut GpuFluid,
         max_dt: f64,
         dt: f64,
-    ) -> Result<usize, SimError> {
+    ) -> Result<(usize, PhaseChanges), SimError> {
         self.heat_pending += dt;
         let heat_due = dt == max_dt || (self.steps + 1).is_multiple_of(HEAT_EVERY);
+        let none = PhaseChanges::default();
         if !heat_due {
-            return Ok(0);
+            return Ok((0, none));
         }
         let interval = std::mem::take(&mut self.heat_pending);
         if !g.heat_on() {
             // In thermal equilibrium (every power exactly zero), as the CPU skips it.
-            return Ok(0);
+            return Ok((0, none));
         }
         let t0 = Instant::now();
         let rates = g.heat_rates().map_err(device_error)?;
@@ -182,23 +252,18 @@ impl Simulation {
             )));
         }
         if r.flags & FLAG_MELT != 0 {
-            return Err(SimError::Unstable(format!(
-                "at t = {:.6} s (step {}) {} particles of ice or snow melted; melting is not \
-                 on the GPU backend yet: run with --device cpu",
-                self.time + dt,
-                self.steps + 1,
-                r.melted
-            )));
+            let changes = self.melt_event(g, r.melted, sub, dt_th)?;
+            return Ok((n_sub, changes));
         }
         if r.flags & FLAG_HEAT != 0 {
             self.read_back_from(g)?;
-            self.check_thermal_state(sub, dt_th, PhaseChanges::default())?;
+            self.check_thermal_state(sub, dt_th, none)?;
         }
-        Ok(n_sub)
+        Ok((n_sub, none))
     }
 
     fn step_on(&mut self, g: &mut GpuFluid, max_dt: f64, dt: f64) -> Result<StepReport, SimError> {
-        let n_sub = self.heat_on_device(g, max_dt, dt)?;
+        let (n_sub, phase_changes) = self.heat_on_device(g, max_dt, dt)?;
         let ratio = self.fluid.warm_ratio(dt);
         let scale = self.fluid.previous_pressure_scale(dt);
         let r = g.step(dt, ratio, scale).map_err(device_error)?;
@@ -245,7 +310,7 @@ impl Simulation {
         Ok(StepReport {
             dt,
             thermal_substeps: n_sub,
-            phase_changes: Default::default(),
+            phase_changes,
             fluid: report,
         })
     }

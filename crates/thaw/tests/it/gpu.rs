@@ -315,16 +315,14 @@ temperature = 263.15
     let sim = new_sim(&scene);
     let (key, what) = unsupported(&sim).expect("moving ice is not on the GPU yet");
     assert_eq!(key, "object 'cube'.fixed", "{what}");
-    // Fixed, it runs there while nothing can melt; in warmer air it may melt.
+    // Fixed, it runs there, melting in the warm air or not.
     let fixed = ice.replace("temperature = 263.15", "temperature = 263.15\nfixed = true");
     let cold = fixed.replace("temperature = 293.15", "temperature = 263.15");
-    let scene =
-        parse_scene_str(&cold, "ice.toml", Path::new(".")).unwrap_or_else(|e| panic!("{e}"));
-    assert_eq!(unsupported(&new_sim(&scene)), None);
-    let scene =
-        parse_scene_str(&fixed, "ice.toml", Path::new(".")).unwrap_or_else(|e| panic!("{e}"));
-    let (key, what) = unsupported(&new_sim(&scene)).expect("melting is not on the GPU yet");
-    assert_eq!(key, "object 'cube'.material", "{what}");
+    for src in [&fixed, &cold] {
+        let scene =
+            parse_scene_str(src, "ice.toml", Path::new(".")).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(unsupported(&new_sim(&scene)), None);
+    }
     let e = GpuError::Unsupported { key, what };
     assert!(e.to_string().contains("--device cpu"), "{e}");
 
@@ -1031,4 +1029,197 @@ fn a_gpu_run_with_fixed_solids_resumed_from_a_checkpoint_equals_the_uninterrupte
     assert_eq!(resumed.particles.position, whole.particles.position);
     assert_eq!(resumed.particles.velocity, whole.particles.velocity);
     assert_eq!(resumed.heat.totals, whole.heat.totals);
+}
+
+/// A fixed ice block at its melting point on a hot plate held at its temperature, beside
+/// warm water, in a tank, with a fast thermal clock: the block's lower layers melt within
+/// the run and their water joins the pool.
+fn melting_scene() -> Scene {
+    let src = r#"format = 1
+[simulation]
+particle_spacing = 0.008
+duration = 0.2
+frame_rate = 20
+thermal_time_scale = 3000.0
+[air]
+temperature = 293.15
+[container]
+min = [0.0, 0.0, 0.0]
+max = [0.24, 0.16, 0.04]
+[[object]]
+name = "plate"
+shape = "box"
+min = [0.0, 0.0, 0.0]
+max = [0.096, 0.016, 0.04]
+material = "rigid"
+temperature = 343.15
+fixed = true
+fixed_temperature = true
+[[object]]
+name = "block"
+shape = "box"
+min = [0.048, 0.016, 0.0]
+max = [0.08, 0.048, 0.04]
+material = "ice"
+temperature = 273.15
+fixed = true
+[[object]]
+name = "pool"
+shape = "box"
+min = [0.0, 0.016, 0.0]
+max = [0.04, 0.048, 0.04]
+material = "water"
+temperature = 303.15
+"#;
+    parse_scene_str(src, "gpu-melting.toml", Path::new(".")).unwrap_or_else(|e| panic!("{e}"))
+}
+
+#[test]
+fn a_fixed_ice_block_melting_on_the_gpu_follows_the_cpu_closes_its_ledger_and_repeats() {
+    let scene = melting_scene();
+    assert_eq!(unsupported(&new_sim(&scene)), None);
+    let mut cpu = new_sim(&scene);
+    let mut gpu = new_sim(&scene);
+    let mut again = new_sim(&scene);
+    let e0 = cpu.stats(0).energy;
+    gpu.attach_gpu(device()).unwrap_or_else(|e| panic!("{e}"));
+    again.attach_gpu(device()).unwrap_or_else(|e| panic!("{e}"));
+    let frames = 3;
+    run_frames(&mut cpu, frames);
+    run_frames(&mut gpu, frames);
+    run_frames(&mut again, frames);
+    let (sc, sg) = (cpu.stats(frames), gpu.stats(frames));
+    eprintln!(
+        "after {} s: cpu {} steps {} sub-steps, gpu {} steps {} sub-steps; ice {} / {}, water \
+         {} / {}, melted mass {:.5e} / {:.5e} kg, water mass {:.5e} / {:.5e} kg, mean \
+         temperature {:.5} / {:.5} K, air {:.5e} / {:.5e} J, sources {:.5e} / {:.5e} J",
+        cpu.time,
+        cpu.steps,
+        cpu.thermal_substeps,
+        gpu.steps,
+        gpu.thermal_substeps,
+        sc.ice,
+        sg.ice,
+        sc.water,
+        sg.water,
+        sc.melted_mass,
+        sg.melted_mass,
+        sc.water_mass,
+        sg.water_mass,
+        sc.mean_temperature,
+        sg.mean_temperature,
+        sc.heat_air,
+        sg.heat_air,
+        sc.heat_sources,
+        sg.heat_sources
+    );
+    let ice0 = new_sim(&scene).stats(0).ice;
+    assert!(sc.ice < ice0, "nothing melted on the CPU");
+    let (ic, bc) = imbalance(&cpu, e0);
+    let (ig, bg) = imbalance(&gpu, e0);
+    eprintln!("ledger: cpu {ic:.3e} of {bc:.4e} J, gpu {ig:.3e} of {bg:.4e} J");
+    assert!(ic.abs() <= 1e-9 * bc.abs(), "cpu ledger {ic} J of {bc} J");
+    assert!(ig.abs() <= 1e-4 * bg.abs(), "gpu ledger {ig} J of {bg} J");
+    // The same particles melt (the melt front is set by the plate's conduction, which the
+    // water's motion barely touches); the melted mass (the ice's melted fractions too).
+    let melted = |s: &thaw::stats::FrameStats| ice0 - s.ice;
+    assert!(
+        melted(&sg).abs_diff(melted(&sc)) <= melted(&sc) / 20,
+        "melted particles {} vs {}",
+        melted(&sg),
+        melted(&sc)
+    );
+    assert!(
+        (sg.melted_mass - sc.melted_mass).abs() <= 0.02 * sc.melted_mass,
+        "melted mass {} vs {} kg",
+        sg.melted_mass,
+        sc.melted_mass
+    );
+    assert!(
+        (sg.heat_sources - sc.heat_sources).abs() <= 0.01 * sc.heat_sources.abs(),
+        "sources {} vs {} J",
+        sg.heat_sources,
+        sc.heat_sources
+    );
+    // The CPU's hand-over: the meltwater left the block's body, which the CPU keeps as
+    // it keeps its own.
+    let p = &gpu.particles;
+    for i in 0..p.len() {
+        if p.phase[i] == thaw::materials::Phase::Water {
+            assert_eq!(
+                p.body[i], -1,
+                "water particle {} in body {}",
+                p.id[i], p.body[i]
+            );
+        }
+    }
+    assert_eq!(sg.bodies, sc.bodies, "bodies");
+    let members = |s: &Simulation| {
+        s.bodies
+            .list()
+            .iter()
+            .map(|b| b.particles)
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(members(&gpu), members(&cpu), "the bodies' particles");
+    // Measured on lavapipe: 4e-4 K apart.
+    assert!(
+        (sg.mean_temperature - sc.mean_temperature).abs() < 0.02,
+        "mean temperatures {} vs {} K",
+        sg.mean_temperature,
+        sc.mean_temperature
+    );
+    // The meltwater joins the pool: the water's motion (the melted particles measure their
+    // overlap as their rest excess, and leave it slowly).
+    let (kc, cc) = water_motion(&cpu);
+    let (kg, cg) = water_motion(&gpu);
+    let d = scene.file.simulation.particle_spacing;
+    eprintln!("water: KE {kc:.4e} / {kg:.4e} J, centre {cc:?} / {cg:?}");
+    assert!((kg - kc).abs() < 0.1 * kc, "kinetic energy {kg} vs {kc} J");
+    for a in 0..3 {
+        assert!(
+            (cg[a] - cc[a]).abs() < 0.1 * d,
+            "centre of mass {cg:?} vs {cc:?}"
+        );
+    }
+    assert_eq!(again.steps, gpu.steps);
+    assert_eq!(again.particles.id, gpu.particles.id);
+    assert_eq!(again.particles.phase, gpu.particles.phase);
+    assert_eq!(again.particles.enthalpy, gpu.particles.enthalpy);
+    assert_eq!(again.particles.position, gpu.particles.position);
+    assert_eq!(again.heat.totals, gpu.heat.totals);
+}
+
+#[test]
+fn a_melting_gpu_run_resumed_from_a_checkpoint_equals_the_uninterrupted_one() {
+    let (whole, resumed) = whole_and_resumed_on_the_device(&melting_scene());
+    let ice0 = new_sim(&melting_scene()).stats(0).ice;
+    assert!(whole.stats(2).ice < ice0, "nothing melted");
+    assert_eq!(resumed.steps, whole.steps);
+    assert_eq!(resumed.thermal_substeps, whole.thermal_substeps);
+    assert_eq!(resumed.particles.id, whole.particles.id);
+    assert_eq!(resumed.particles.phase, whole.particles.phase);
+    assert_eq!(resumed.particles.enthalpy, whole.particles.enthalpy);
+    assert_eq!(resumed.particles.position, whole.particles.position);
+    assert_eq!(resumed.particles.velocity, whole.particles.velocity);
+    assert_eq!(resumed.heat.totals, whole.heat.totals);
+}
+
+/// Kinetic energy (J) and centre of mass (m) of the water.
+fn water_motion(sim: &Simulation) -> (f64, [f64; 3]) {
+    let p = &sim.particles;
+    let water: Vec<usize> = (0..p.len())
+        .filter(|&i| p.phase[i] == thaw::materials::Phase::Water)
+        .collect();
+    let m: f64 = water.iter().map(|&i| p.mass[i]).sum();
+    let ke: f64 = water
+        .iter()
+        .map(|&i| 0.5 * p.mass[i] * p.velocity[i].length_squared())
+        .sum();
+    let c = water
+        .iter()
+        .map(|&i| p.position[i] * p.mass[i])
+        .fold(glam::DVec3::ZERO, |a, b| a + b)
+        / m;
+    (ke, c.to_array())
 }
