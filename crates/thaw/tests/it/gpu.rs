@@ -910,8 +910,15 @@ fn gpu_stages_with_fixed_solids_match_the_cpu_on_the_same_particles() {
 
 #[test]
 fn gpu_heat_with_fixed_solids_matches_the_cpu_on_the_same_particles() {
+    // Snow (its content interpolating between ice and pure snow) in the seed formulation,
+    // each material with its own diffusivity.
+    let mut snow = cold_solid_scene();
+    snow.file.simulation.heat_formulation = thaw::scene::HeatFormulation::Seed;
+    snow.file.objects[1].material = thaw::materials::Phase::Snow;
+    snow.file.objects[1].snow_content = Some(0.6);
     for (scene, what) in [
         (cold_solid_scene(), "cold ice and shelf"),
+        (snow, "cold snow and shelf, seed"),
         (hot_plate_scene(), "hot plate"),
     ] {
         // Adhesion to the solids limits the step to about 5e-4 s; a faster thermal clock
