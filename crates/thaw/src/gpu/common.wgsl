@@ -168,6 +168,7 @@ const C_HEAT_RC: u32 = 11u; // largest conduction rate S_f sum|dP/dT| / (m c), 1
 const C_HEAT_RN: u32 = 12u; // largest Newton rate S_f (h A) / (m c), 1/s
 const C_HEAT_SUB: u32 = 13u; // sub-steps whose sums are written in this submission
 const C_MELTED: u32 = 14u;  // particles that melted in this heat stage
+const C_RC_ARG: u32 = 15u;  // the first particle of the largest conduction rate (integer min)
 
 // Phases of a step: each guarded pass runs only in its phase, so the tail of a step can
 // be submitted again when a solve needs more iterations than one submission holds.

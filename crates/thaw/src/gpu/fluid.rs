@@ -71,6 +71,7 @@ const C_HEAT_RC: usize = 11;
 const C_HEAT_RN: usize = 12;
 const C_HEAT_SUB: usize = 13;
 const C_MELTED: usize = 14;
+const C_RC_ARG: usize = 15;
 const PH_DIV: u32 = 1;
 const PH_DONE: u32 = 5;
 /// Flags of the control word `C_FLAGS`.
@@ -211,6 +212,8 @@ pub struct GpuHeatReport {
 pub struct GpuHeatRates {
     pub conduction: f64,
     pub newton: f64,
+    /// The first particle of the largest conduction rate (none when it is zero).
+    pub limiting: Option<usize>,
 }
 
 /// The heat stage's scene-wide constants (the water's, also for particles that melt into
@@ -332,6 +335,7 @@ const STAGES: [(&str, &str, &[&str]); 7] = [
             "heat_update",
             "heat_reduce_rates",
             "heat_rates_finish",
+            "heat_rate_argmax",
             "heat_reduce_sums",
             "heat_sums_finish",
         ],
@@ -948,6 +952,7 @@ impl GpuFluid {
         let q = &self.dev.queue;
         q.write_buffer(&self.params_buf, 0, bytemuck::bytes_of(&params));
         q.write_buffer(&b.ctl, 0, bytemuck::cast_slice(&[0u32; CONTROL_WORDS]));
+        q.write_buffer(&b.ctl, 4 * C_RC_ARG as u64, bytemuck::bytes_of(&u32::MAX));
         let pg = ceil_div(b.n, 64);
         let rg = ceil_div(b.n, 256);
         let mut enc = self
@@ -972,6 +977,7 @@ impl GpuFluid {
             run("heat_powers", pg);
             run("heat_reduce_rates", rg);
             run("heat_rates_finish", 1);
+            run("heat_rate_argmax", pg);
         }
         let (ctl, _) = self.submit_and_read(enc, b, 0)?;
         self.grid_fresh = true;
@@ -979,6 +985,7 @@ impl GpuFluid {
         Ok(GpuHeatRates {
             conduction: f(ctl[C_HEAT_RC]),
             newton: f(ctl[C_HEAT_RN]),
+            limiting: (ctl[C_RC_ARG] != u32::MAX).then_some(ctl[C_RC_ARG] as usize),
         })
     }
 

@@ -481,6 +481,17 @@ fn heat_rates_finish() {
     atomicStore(&ctl[C_HEAT_RN], bitcast<u32>(rn));
 }
 
+// The first particle (smallest index) whose conduction rate is the largest, as the CPU's
+// scan finds it, for the messages naming the limit's material (an integer atomic min: the
+// same particle whatever the order of the invocations).
+@compute @workgroup_size(64)
+fn heat_rate_argmax(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let i = gid.x;
+    if (i >= P.n || held(i)) { return; }
+    let rc = bitcast<f32>(atomicLoad(&ctl[C_HEAT_RC]));
+    if (rc > 0.0 && hf[hfi(H_RC, i)] == rc) { atomicMin(&ctl[C_RC_ARG], i); }
+}
+
 // Air, ground, container and sources (the conduction out of held particles).
 @compute @workgroup_size(256)
 fn heat_reduce_sums(@builtin(local_invocation_id) lid: vec3<u32>,

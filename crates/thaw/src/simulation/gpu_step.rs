@@ -227,8 +227,12 @@ impl Simulation {
         }
         let t0 = Instant::now();
         let rates = g.heat_rates().map_err(device_error)?;
-        self.heat
-            .set_rates_from_device(&self.particles, rates.conduction, rates.newton);
+        self.heat.set_rates_from_device(
+            &self.particles,
+            rates.conduction,
+            rates.newton,
+            rates.limiting,
+        );
         let dt_th = self.check_time_step()?;
         let n_sub = (interval / dt_th).ceil().max(1.0) as usize;
         let sub = interval / n_sub as f64;

@@ -935,11 +935,20 @@ impl HeatModel {
 
     /// Set the stability rates behind [`HeatModel::time_step_limit`] from the largest
     /// conduction and Newton rates the GPU backend found (1/s, of the particles not held at
-    /// a fixed temperature); a message names the first such particle's material.
-    pub fn set_rates_from_device(&mut self, p: &Particles, conduction: f64, newton: f64) {
-        let i = (0..p.len())
-            .find(|&i| !p.has(i, flags::FIXED_TEMPERATURE))
-            .unwrap_or(0);
+    /// a fixed temperature) and the first particle of the largest conduction rate, if the
+    /// device names it (its material is the limit's, in messages).
+    pub fn set_rates_from_device(
+        &mut self,
+        p: &Particles,
+        conduction: f64,
+        newton: f64,
+        limiting: Option<usize>,
+    ) {
+        let i = limiting.filter(|&i| i < p.len()).unwrap_or_else(|| {
+            (0..p.len())
+                .find(|&i| !p.has(i, flags::FIXED_TEMPERATURE))
+                .unwrap_or(0)
+        });
         self.max_rates = (conduction, i, newton, i);
         self.limit_properties = (conduction > 0.0 && i < p.len()).then(|| self.properties(p, i));
         self.rates_stale = false;

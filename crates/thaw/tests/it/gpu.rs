@@ -621,6 +621,13 @@ fn one_heat_step_on_both(scene: &Scene, dt: f64, steps: usize) -> (f64, f64, usi
         "thermal sub-steps"
     );
     let (gap, change) = temperature_gap(&gpu, &cpu, &t0);
+    // The limit of the thermal step names the same material (the device finds the
+    // particle of the largest rate as the CPU does).
+    assert_eq!(
+        gpu.heat.time_step_limit().cause,
+        cpu.heat.time_step_limit().cause,
+        "what limits the thermal step"
+    );
     let (hc, hg) = (cpu.heat.totals, gpu.heat.totals);
     let pairs = [
         ("air", hc.air - h0c.air, hg.air - h0g.air),
