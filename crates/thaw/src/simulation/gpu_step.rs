@@ -76,7 +76,9 @@ impl Simulation {
     }
 
     /// Each solid particle's melted fraction from its enthalpy read back from the
-    /// device, by its enthalpy curve ([`crate::materials::EnthalpyCurve::temperature_beta`]).
+    /// device, by its enthalpy curve ([`crate::materials::EnthalpyCurve::temperature_beta`]),
+    /// and on the melting plateau its temperature, the melting point exactly (the
+    /// device's is the melting point in single precision, to which it uploads again).
     fn derive_melted_fractions(&mut self) {
         let p = &mut self.particles;
         for i in 0..p.len() {
@@ -84,7 +86,11 @@ impl Simulation {
                 continue;
             }
             let c = self.heat.curve(p.phase[i], f64::from(p.snow_content[i]));
-            p.beta[i] = c.temperature_beta(p.phase[i], p.enthalpy[i]).1;
+            let (t, beta) = c.temperature_beta(p.phase[i], p.enthalpy[i]);
+            p.beta[i] = beta;
+            if c.melts && t == c.melting_point {
+                p.temperature[i] = t;
+            }
         }
     }
 
