@@ -952,6 +952,15 @@ fn solid_scenes_on_the_gpu_follow_the_cpu_close_their_ledger_and_repeat_bit_for_
         let t0 = temperatures_by_id(&cpu);
         gpu.attach_gpu(device()).unwrap_or_else(|e| panic!("{e}"));
         again.attach_gpu(device()).unwrap_or_else(|e| panic!("{e}"));
+        // After the first frame, before the collapse against the solids turns chaotic.
+        run_frames(&mut cpu, 1);
+        run_frames(&mut gpu, 1);
+        let ((k1c, _, _), (k1g, _, _)) = (bulk(&cpu), bulk(&gpu));
+        eprintln!("after one frame: KE {k1c:.5e} / {k1g:.5e} J");
+        assert!(
+            (k1g - k1c).abs() < 0.01 * k1c,
+            "kinetic energy {k1g} vs {k1c} J"
+        );
         let frames = 3;
         run_frames(&mut cpu, frames);
         run_frames(&mut gpu, frames);
