@@ -4,9 +4,10 @@
 //!
 //! [`select`] picks the adapter for a [`DeviceRequest`]; [`unsupported`] names the first
 //! part of a scene the device does not run yet; [`crate::simulation::Simulation::attach_gpu`]
-//! moves a simulation's water onto the device. The shaders compute in single precision with
-//! positions relative to the scene's centre; parameters, kernels and the step-size rules
-//! come from the CPU's code ([`crate::fluid::Fluid`], [`crate::thermal::HeatModel`]).
+//! moves a simulation's water and fixed solids onto the device. The shaders compute in
+//! single precision with positions relative to the scene's centre; parameters, kernels
+//! and the step-size rules come from the CPU's code ([`crate::fluid::Fluid`],
+//! [`crate::thermal::HeatModel`]).
 
 pub mod fluid;
 
@@ -196,12 +197,13 @@ fn open(adapter: wgpu::Adapter) -> Result<GpuDevice, GpuError> {
 }
 
 /// The first part of a simulation the GPU backend does not run yet, as `(scene key, what)`;
-/// `None` when all of it runs there: water only (any shape, held at a fixed temperature or
-/// not), flowing, at any temperatures of the water, the air, the ground and the container
-/// (the heat stage runs on the device: conduction, exchange with air, ground and
-/// container, fixed-temperature sources), without radiation (no sun or sky out of
-/// equilibrium), and no water that may freeze (`freezing = true` with a temperature at
-/// or below the melting point).
+/// `None` when all of it runs there: water (any shape, flowing) and fixed solids (ice,
+/// snow and rigid objects with `fixed = true`, fixed-temperature sources among them), at
+/// any temperatures of the particles, the air, the ground and the container (the heat
+/// stage runs on the device: conduction, exchange with air, ground and container, ice and
+/// snow melting into the water, handed over on the host), without radiation (no sun or
+/// sky out of equilibrium), and no water that may freeze (`freezing = true` with a
+/// temperature at or below the melting point).
 pub fn unsupported(sim: &Simulation) -> Option<(String, String)> {
     let f = &sim.scene.file;
     if !f.fluid.flow {
@@ -212,31 +214,38 @@ pub fn unsupported(sim: &Simulation) -> Option<(String, String)> {
     }
     for (i, o) in f.objects.iter().enumerate() {
         let name = sim.scene.object_name(i);
-        if o.material != Phase::Water {
+        if o.material != Phase::Water && !o.fixed {
             return Some((
-                format!("{name}.material"),
+                format!("{name}.fixed"),
                 format!(
-                    "{} (only water runs on the GPU: solids, bodies, melting and freezing \
-                     do not yet)",
+                    "{} that moves (fixed = false: a rigid body; only fixed solids run on \
+                     the GPU)",
                     o.material.name()
                 ),
             ));
         }
-        if o.fixed {
-            return Some((format!("{name}.fixed"), "a fixed object".into()));
-        }
     }
-    if !sim.bodies.list().is_empty() {
-        return Some(("object".into(), "rigid bodies".into()));
+    if sim.bodies.list().iter().any(|b| !b.fixed) {
+        return Some(("object".into(), "rigid bodies that move".into()));
+    }
+    if sim
+        .particles
+        .phase
+        .iter()
+        .zip(&sim.particles.flags)
+        .any(|(&p, &fl)| p != Phase::Water && fl & crate::particles::flags::FIXED == 0)
+    {
+        return Some(("object".into(), "solid particles that move".into()));
     }
     if (f.sun.is_some() || f.sky.is_some()) && !sim.heat.in_equilibrium(&sim.particles) {
         let key = if f.sun.is_some() { "sun" } else { "sky" };
         return Some((key.into(), "radiation".into()));
     }
+    // Conduction and exchange keep every temperature between the scene's coldest and
+    // warmest.
+    let tm = sim.scene.materials.melting_point;
     if f.simulation.freezing {
-        // Conduction and exchange keep every temperature between the scene's coldest and
-        // warmest: water above the melting point everywhere never reaches it.
-        let tm = sim.scene.materials.melting_point;
+        // Water above the melting point everywhere never reaches it.
         let coldest = f
             .objects
             .iter()
@@ -255,9 +264,6 @@ pub fn unsupported(sim: &Simulation) -> Option<(String, String)> {
                 ),
             ));
         }
-    }
-    if sim.particles.phase.iter().any(|&p| p != Phase::Water) {
-        return Some(("object".into(), "particles other than water".into()));
     }
     None
 }
