@@ -22,7 +22,33 @@ struct Melt {
     at: f64,
     /// Largest ratio of the water's kinetic energy to the potential energy released.
     ke_ratio: f64,
+    /// Share of the water at the end within twice the radius of a puddle [`PUDDLE_DEPTH`]
+    /// deep of its volume around the solids' footprint (1 with no water).
+    within: f64,
     sim: Simulation,
+}
+
+/// Depth of the puddle the meltwater would form, m (issue 26: 3.5 mm).
+const PUDDLE_DEPTH: f64 = 0.0035;
+
+/// The solids' footprint at the start: its centre (x, z) and the radius of a disc of the
+/// area of their lattice columns, m.
+fn footprint(p: &thaw::particles::Particles, d: f64) -> ((f64, f64), f64) {
+    let solids: Vec<usize> = (0..p.len())
+        .filter(|&i| p.phase[i] != Phase::Water)
+        .collect();
+    let columns: std::collections::HashSet<(i64, i64)> = solids
+        .iter()
+        .map(|&i| {
+            let x = p.position[i];
+            ((x.x / d).round() as i64, (x.z / d).round() as i64)
+        })
+        .collect();
+    let n = solids.len().max(1) as f64;
+    let cx = solids.iter().map(|&i| p.position[i].x).sum::<f64>() / n;
+    let cz = solids.iter().map(|&i| p.position[i].z).sum::<f64>() / n;
+    let radius = (columns.len() as f64 * d * d / std::f64::consts::PI).sqrt();
+    ((cx, cz), radius)
 }
 
 /// Run `sim` to `end` s, checking at every frame the water's fastest particle and its
@@ -38,6 +64,8 @@ fn run_checked(mut sim: Simulation, end: f64) -> Melt {
         y0[p.id[i] as usize] = p.position[i].y;
     }
     let bound = (2.0 * G * height).sqrt();
+    let d = sim.scene.file.simulation.particle_spacing;
+    let ((cx, cz), r_foot) = footprint(p, d);
     // Until a millionth of the scene's potential energy `M g H` has been released, the
     // kinetic energy is held to that.
     let floor = 1e-6 * p.mass.iter().sum::<f64>() * G * height;
@@ -68,11 +96,34 @@ fn run_checked(mut sim: Simulation, end: f64) -> Melt {
             ke_ratio = ke_ratio.max(ke / released.max(floor));
         }
     }
+    // Where the water ended: within twice the radius of a puddle of its volume?
+    let p = &sim.particles;
+    let water: Vec<usize> = (0..p.len())
+        .filter(|&i| p.phase[i] == Phase::Water)
+        .collect();
+    let rho_w = sim.scene.materials.water.density;
+    let volume = water.iter().map(|&i| p.mass[i]).sum::<f64>() / rho_w;
+    let r_puddle = (r_foot * r_foot + volume / (std::f64::consts::PI * PUDDLE_DEPTH)).sqrt();
+    let near = water
+        .iter()
+        .filter(|&&i| {
+            let x = p.position[i];
+            (x.x - cx).hypot(x.z - cz) <= 2.0 * r_puddle
+        })
+        .count();
+    // Particles that left the domain are water far away.
+    let all = water.len() + sim.retired.count() as usize;
+    let within = if all == 0 {
+        1.0
+    } else {
+        near as f64 / all as f64
+    };
     Melt {
         bound,
         max_speed,
         at,
         ke_ratio,
+        within,
         sim,
     }
 }
@@ -93,8 +144,14 @@ fn ice_cube_meltwater_never_outruns_free_fall() {
         p.phase.iter().filter(|&&ph| ph == Phase::Water).count() + m.sim.retired.count() as usize;
     eprintln!(
         "ice-cube: fastest water {:.3} m/s at t = {:.2} s (bound {:.3}); kinetic energy at \
-         most {:.3} of the potential energy released; {melted} particles melted",
-        m.max_speed, m.at, m.bound, m.ke_ratio
+         most {:.3} of the potential energy released; {melted} particles melted; {:.3} of \
+         the water within twice the puddle's radius",
+        m.max_speed, m.at, m.bound, m.ke_ratio, m.within
+    );
+    assert!(
+        m.within >= 0.9,
+        "only {:.3} of the water within twice the puddle's radius",
+        m.within
     );
     assert!(melted > 1000, "only {melted} particles melted");
     assert!(
