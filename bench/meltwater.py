@@ -8,7 +8,8 @@
   sum m g (y_0 - y) over every particle still in the scene (by id), or a millionth of the
   scene's potential energy M g H until that much has been released.
 
-At the end: the share of the water within twice the radius a puddle 3.5 mm deep of that
+At the end (checked with the scene's own pinning; without it the beads glide on): the
+share of the water within twice the radius a puddle 3.5 mm deep of that
 volume would cover around the objects' footprint (footprint radius: that of a disc of the
 area the solids covered at the start).
 
@@ -142,7 +143,10 @@ def main():
             scene.write_text(scene_text(name, pinning))
             run_scene(exe, scene, run / "out", args.threads)
             r = check(run / "out")
-            bad = r["frames_over"] > 0 or r["ke_over_released"] > 1.0 or r["within"] < 0.9
+            # The speed and energy bounds hold with and without pinning; the puddle, which
+            # the contact line's pinning holds, with the scene's own.
+            spread = pinning is None and r["within"] < 0.9
+            bad = r["frames_over"] > 0 or r["ke_over_released"] > 1.0 or spread
             failed |= bad
             print(
                 f"{name:14} {label:>8} {r['height']:6.3f} {r['bound']:6.3f} "
