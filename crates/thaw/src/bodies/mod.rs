@@ -278,6 +278,19 @@ pub struct BodiesState {
     pub local: Vec<DVec3>,
 }
 
+/// The water's load on the bodies for [`Bodies::step_with`].
+#[derive(Clone, Copy, Debug)]
+pub enum WaterLoad<'a> {
+    /// The force on each particle, N (the CPU's [`crate::fluid::Fluid::solid_force`]).
+    PerParticle(&'a [DVec3]),
+    /// Each body's force, N, and torque about its centre of mass, N m, as
+    /// [`Bodies::water_sums`] forms them.
+    PerBody {
+        force: &'a [DVec3],
+        torque: &'a [DVec3],
+    },
+}
+
 /// What membership updates did in a step.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct Membership {
@@ -1139,6 +1152,42 @@ impl Bodies {
         dt: f64,
         external_forces: Option<&[DVec3]>,
     ) -> Result<BodyReport, String> {
+        self.step_with(p, nl, dt, external_forces.map(WaterLoad::PerParticle))
+    }
+
+    /// Each body's sum of the per-particle `forces` (N) and of their torques about its
+    /// centre of mass (N m), as [`Bodies::step`] forms them: particle by particle in index
+    /// order, from the particles' current positions; forces on particles of no body are
+    /// ignored. Call it after the step's membership changes (the body indices and centres
+    /// of mass are those the sums are for).
+    pub fn water_sums(&self, p: &Particles, forces: &[DVec3]) -> (Vec<DVec3>, Vec<DVec3>) {
+        let nb = self.state.bodies.len();
+        let mut force = vec![DVec3::ZERO; nb];
+        let mut torque = vec![DVec3::ZERO; nb];
+        for (i, fi) in forces.iter().enumerate().take(p.len()) {
+            let b = p.body[i];
+            if b >= 0 {
+                let b = b as usize;
+                force[b] += *fi;
+                torque[b] += (p.position[i] - self.state.bodies[b].com).cross(*fi);
+            }
+        }
+        (force, torque)
+    }
+
+    /// [`Bodies::step`] with the water's load given either per particle or as each body's
+    /// force and torque sums ([`WaterLoad::PerBody`], e.g. summed on the GPU); the two give
+    /// the same motion for the same sums. Per-body sums are for the bodies after the
+    /// step's membership changes: with a membership change in the step, they must be given
+    /// per particle. Fails on a non-finite body state, or on per-body sums of another
+    /// count than the bodies.
+    pub fn step_with(
+        &mut self,
+        p: &mut Particles,
+        nl: &NeighborList,
+        dt: f64,
+        load: Option<WaterLoad<'_>>,
+    ) -> Result<BodyReport, String> {
         let membership = self.update_membership(p, nl);
         let mut report = BodyReport {
             membership,
@@ -1153,23 +1202,27 @@ impl Bodies {
         let d = self.params.spacing;
 
         // Forces and torques about the centres of mass.
-        let mut force = vec![DVec3::ZERO; nb];
-        let mut torque = vec![DVec3::ZERO; nb];
-        if let Some(f) = external_forces {
-            for (i, fi) in f.iter().enumerate().take(p.len()) {
-                let b = p.body[i];
-                if b >= 0 {
-                    let b = b as usize;
-                    force[b] += *fi;
-                    torque[b] += (p.position[i] - self.state.bodies[b].com).cross(*fi);
+        let (mut force, mut torque) = match load {
+            Some(WaterLoad::PerParticle(f)) => self.water_sums(p, f),
+            Some(WaterLoad::PerBody { force, torque }) => {
+                if force.len() != nb || torque.len() != nb {
+                    return Err(format!(
+                        "the water's load was given for {} and {} bodies, not the {nb} bodies \
+                         after this step's membership changes",
+                        force.len(),
+                        torque.len()
+                    ));
                 }
+                (force.to_vec(), torque.to_vec())
             }
-        }
+            None => (vec![DVec3::ZERO; nb], vec![DVec3::ZERO; nb]),
+        };
+        let external_forces = load.is_some();
         // Under-relaxation of the water's force (Kuettler & Wall 2008): the water's
         // pressure answers the body's velocity of the previous step, which for a body
         // lighter than the water it moves would flip the body's velocity every step.
         for (b, body) in self.state.bodies.iter_mut().enumerate() {
-            if external_forces.is_some() && !body.fixed {
+            if external_forces && !body.fixed {
                 force[b] =
                     WATER_RELAXATION * force[b] + (1.0 - WATER_RELAXATION) * body.water_force;
                 torque[b] =

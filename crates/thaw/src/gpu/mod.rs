@@ -9,6 +9,7 @@
 //! and the step-size rules come from the CPU's code ([`crate::fluid::Fluid`],
 //! [`crate::thermal::HeatModel`]).
 
+pub mod bodies;
 pub mod fluid;
 
 use crate::materials::Phase;

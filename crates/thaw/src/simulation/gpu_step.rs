@@ -21,13 +21,10 @@ fn device_error(e: GpuError) -> SimError {
 }
 
 impl Simulation {
-    /// Run the water's step of this simulation on `device` from now on. Refused
-    /// ([`GpuError::Unsupported`], naming the scene key) for a scene the GPU backend does
-    /// not run yet ([`crate::gpu::unsupported`]).
-    pub fn attach_gpu(&mut self, device: GpuDevice) -> Result<(), GpuError> {
-        if let Some((key, what)) = unsupported(self) {
-            return Err(GpuError::Unsupported { key, what });
-        }
+    /// The centre the device's positions are relative to, m: the centre of the particles
+    /// as the scene sets them up and of the container, rounded to a multiple of the
+    /// particle spacing (a resumed run has the same).
+    pub fn gpu_centre(&self) -> DVec3 {
         let d = self.scene.file.simulation.particle_spacing;
         // The particles' extent at the set-up, not now: a resumed run has the same centre.
         let mut ext = self.setup_extent;
@@ -41,9 +38,18 @@ impl Simulation {
             DVec3::ZERO
         };
         // A multiple of the spacing: the walls' lattice `(k + 1/2) d` stays one.
-        let centre = (mid / d).round() * d;
+        (mid / d).round() * d
+    }
+
+    /// Run the water's step of this simulation on `device` from now on. Refused
+    /// ([`GpuError::Unsupported`], naming the scene key) for a scene the GPU backend does
+    /// not run yet ([`crate::gpu::unsupported`]).
+    pub fn attach_gpu(&mut self, device: GpuDevice) -> Result<(), GpuError> {
+        if let Some((key, what)) = unsupported(self) {
+            return Err(GpuError::Unsupported { key, what });
+        }
         let consts = SceneConstants {
-            centre,
+            centre: self.gpu_centre(),
             domain: self.domain,
             speed_bound: self.speed_bound,
         };

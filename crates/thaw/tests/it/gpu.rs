@@ -3,7 +3,10 @@
 //! runs bit for bit, and the refusal of scenes the device does not run yet. Without any
 //! adapter these tests fail, saying which driver is missing.
 
+use glam::DVec3;
 use std::path::Path;
+use thaw::bodies::WaterLoad;
+use thaw::gpu::bodies::GpuBodies;
 use thaw::gpu::{DeviceRequest, GpuDevice, GpuError, select, unsupported};
 use thaw::output::checkpoint::{self, WriterState};
 use thaw::scene::{Scene, parse_scene_str};
@@ -1245,4 +1248,162 @@ fn water_motion(sim: &Simulation) -> (f64, [f64; 3]) {
         .fold(glam::DVec3::ZERO, |a, b| a + b)
         / m;
     (ke, c.to_array())
+}
+
+/// A rigid cube of density 500 kg/m^3 (4 x 4 x 4 particles, d = 8 mm) floating in a tank
+/// of water (20 x 8 x 10), set spinning and drifting, after `steps` CPU steps.
+fn floating_cube_on_the_cpu(steps: usize) -> Simulation {
+    let src = r#"format = 1
+[simulation]
+particle_spacing = 0.008
+duration = 1.0
+[air]
+temperature = 293.15
+[materials.rigid]
+density = 500.0
+[container]
+min = [0.0, 0.0, 0.0]
+max = [0.16, 0.12, 0.08]
+[[object]]
+name = "pool"
+shape = "box"
+min = [0.0, 0.0, 0.0]
+max = [0.16, 0.064, 0.08]
+material = "water"
+temperature = 293.15
+[[object]]
+name = "cube"
+shape = "box"
+min = [0.064, 0.048, 0.024]
+max = [0.096, 0.08, 0.056]
+material = "rigid"
+temperature = 293.15
+"#;
+    let scene =
+        parse_scene_str(src, "gpu-cube.toml", Path::new(".")).unwrap_or_else(|e| panic!("{e}"));
+    let mut sim = new_sim(&scene);
+    let cube = (0..sim.bodies.list().len())
+        .find(|&b| !sim.bodies.list()[b].fixed)
+        .unwrap_or_else(|| panic!("the cube is no moving body"));
+    sim.bodies.set_motion(
+        &mut sim.particles,
+        cube,
+        DVec3::new(0.02, -0.01, 0.005),
+        DVec3::new(0.6, 1.1, -0.4),
+    );
+    for _ in 0..steps {
+        sim.step(1e-3).unwrap_or_else(|e| panic!("{e}"));
+    }
+    sim
+}
+
+fn largest(v: &[DVec3]) -> f64 {
+    v.iter().map(|x| x.length()).fold(0.0, f64::max)
+}
+
+/// The device's body kernels on the CPU's particles: the body particles placed from their
+/// bodies' transforms (`body_place` against `Bodies::place`), and the per-body sums of the
+/// water's force and torque (`body_sums` of the CPU's `Fluid::solid_force`, against
+/// `Bodies::water_sums`); and the CPU's bodies stage given per-body sums moves the bodies
+/// exactly as given the per-particle forces.
+#[test]
+fn gpu_body_kernels_match_the_cpu_on_a_floating_cube() {
+    let sim = floating_cube_on_the_cpu(6);
+    let dev = device();
+    let mut gb = GpuBodies::new(&dev, sim.gpu_centre()).unwrap_or_else(|e| panic!("{e}"));
+    gb.upload(&dev, &sim.particles, &sim.bodies);
+    // Move the bodies on by one more CPU bodies step, then place their particles on the
+    // device from the new transforms alone.
+    let forces = sim.fluid.solid_force.clone();
+    assert!(
+        largest(&forces) > 0.0,
+        "the water pushes on the cube in this test"
+    );
+    let (mut pa, mut ba) = (sim.particles.clone(), sim.bodies.clone());
+    ba.step(&mut pa, &sim.neighbors, 1e-3, Some(&forces))
+        .unwrap_or_else(|e| panic!("{e}"));
+    gb.place(&dev, &ba).unwrap_or_else(|e| panic!("{e}"));
+    let (x, v) = gb.read_particles(&dev).unwrap_or_else(|e| panic!("{e}"));
+    let moving: Vec<usize> = (0..pa.len())
+        .filter(|&i| pa.body[i] >= 0 && !ba.list()[pa.body[i] as usize].fixed)
+        .collect();
+    assert_eq!(moving.len(), 64);
+    let vmax = moving
+        .iter()
+        .map(|&i| pa.velocity[i].length())
+        .fold(0.0, f64::max);
+    let (mut dx, mut dv) = (0.0f64, 0.0f64);
+    for &i in &moving {
+        dx = dx.max((x[i] - pa.position[i]).length());
+        dv = dv.max((v[i] - pa.velocity[i]).length());
+    }
+    let moved = moving
+        .iter()
+        .map(|&i| (pa.position[i] - sim.particles.position[i]).length())
+        .fold(0.0, f64::max);
+    eprintln!(
+        "placed: positions within {dx:.2e} m (moved {moved:.2e} m), velocities {:.2e} of the \
+         fastest ({vmax:.3e} m/s)",
+        dv / vmax
+    );
+    assert!(moved > 1e-5, "the cube moved in the step");
+    assert!(dx < 1e-7, "positions {dx:e} m from the CPU's");
+    assert!(dv < 1e-6 * vmax, "velocities {dv:e} m/s from the CPU's");
+    // Water and the other particles are untouched.
+    for (i, (xi, x0)) in x.iter().zip(&sim.particles.position).enumerate() {
+        if !moving.contains(&i) {
+            assert!((*xi - *x0).length() < 1e-7 * x0.length().max(0.1));
+        }
+    }
+
+    // The per-body sums, from the positions before the step (where the forces acted).
+    gb.upload(&dev, &sim.particles, &sim.bodies);
+    gb.set_forces(&dev, &forces)
+        .unwrap_or_else(|e| panic!("{e}"));
+    let (gf, gt) = gb.sums(&dev).unwrap_or_else(|e| panic!("{e}"));
+    let (cf, ct) = sim.bodies.water_sums(&sim.particles, &forces);
+    assert_eq!(gf.len(), cf.len());
+    let (fmax, tmax) = (largest(&cf), largest(&ct));
+    let ef = (0..cf.len())
+        .map(|b| (gf[b] - cf[b]).length())
+        .fold(0.0, f64::max);
+    let et = (0..ct.len())
+        .map(|b| (gt[b] - ct[b]).length())
+        .fold(0.0, f64::max);
+    eprintln!(
+        "sums: forces {:.2e} of the largest ({fmax:.3e} N), torques {:.2e} of the largest \
+         ({tmax:.3e} N m)",
+        ef / fmax,
+        et / tmax
+    );
+    assert!(fmax > 0.0 && tmax > 0.0);
+    assert!(ef <= 1e-5 * fmax, "forces {ef:e} N from the CPU's");
+    assert!(et <= 1e-5 * tmax, "torques {et:e} N m from the CPU's");
+
+    // The CPU's bodies stage from per-body sums: the CPU's own sums give the per-particle
+    // path's motion bit for bit, the device's within single precision.
+    let step_by = |force: &[DVec3], torque: &[DVec3]| {
+        let (mut p, mut b) = (sim.particles.clone(), sim.bodies.clone());
+        b.step_with(
+            &mut p,
+            &sim.neighbors,
+            1e-3,
+            Some(WaterLoad::PerBody { force, torque }),
+        )
+        .unwrap_or_else(|e| panic!("{e}"));
+        (p, b)
+    };
+    let (pc, bc) = step_by(&cf, &ct);
+    assert!(
+        pc == pa,
+        "per-body sums move the particles as per-particle forces"
+    );
+    assert_eq!(bc.state(), ba.state());
+    let (pg, _) = step_by(&gf, &gt);
+    let dg = moving
+        .iter()
+        .map(|&i| (pg.position[i] - pa.position[i]).length())
+        .fold(0.0, f64::max);
+    eprintln!("a bodies step from the device's sums: positions within {dg:.2e} m");
+    assert!(dg < 1e-9, "a step from the device's sums {dg:e} m off");
 }

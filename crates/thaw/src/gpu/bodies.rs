@@ -1,0 +1,429 @@
+//! Moving bodies on the device (`bodies.wgsl`): each body particle follows its body's
+//! transform, and the water's force on the body particles is summed per body in a fixed
+//! order, so that only per-body data crosses the bus in a step. The CPU keeps integrating
+//! the bodies and solving their contacts ([`crate::bodies::Bodies::step_with`] takes the
+//! per-body sums as [`crate::bodies::WaterLoad::PerBody`]).
+//!
+//! | kernel | CPU counterpart |
+//! | --- | --- |
+//! | `body_place`: `x = c + R (l - c_f)`, `v = v_c + w x (x - c)` | `Bodies::place` |
+//! | `body_sums`: force and torque about the centre of mass per body | [`crate::bodies::Bodies::water_sums`] |
+//!
+//! This stage holds its own particle buffers (positions relative to the scene's centre,
+//! velocities, the water's force on each particle); the water's step does not bind them
+//! yet (docs/gpu.md, "What is refused").
+
+use super::{GpuDevice, GpuError};
+use crate::bodies::Bodies;
+use crate::particles::Particles;
+use glam::DVec3;
+use wgpu::util::DeviceExt;
+
+const SHADER: &str = include_str!("bodies.wgsl");
+/// Invocations of a `body_place` workgroup (`@workgroup_size` in `bodies.wgsl`).
+const PLACE_WG: u64 = 256;
+/// Bindings of `bodies.wgsl`: the uniform and nine storage buffers.
+const BINDINGS: u32 = 10;
+/// Vectors per body in the transform buffer (`xf` in `bodies.wgsl`).
+const XF: usize = 6;
+
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, bytemuck::Pod, bytemuck::Zeroable)]
+struct BodyParams {
+    n: u32,
+    nb: u32,
+    pad: [u32; 2],
+}
+
+struct BodyBuffers {
+    n: usize,
+    nb: usize,
+    xf: wgpu::Buffer,
+    pos: wgpu::Buffer,
+    vel: wgpu::Buffer,
+    force: wgpu::Buffer,
+    sums: wgpu::Buffer,
+    bind: wgpu::BindGroup,
+}
+
+/// The moving bodies' kernels and their buffers.
+pub struct GpuBodies {
+    layout: wgpu::BindGroupLayout,
+    place: wgpu::ComputePipeline,
+    sum: wgpu::ComputePipeline,
+    centre: DVec3,
+    bufs: Option<BodyBuffers>,
+}
+
+fn vec4(v: DVec3) -> [f32; 4] {
+    [v.x as f32, v.y as f32, v.z as f32, 0.0]
+}
+
+fn bytes_of_vec4(v: &[[f32; 4]]) -> Vec<u8> {
+    let mut out = bytemuck::cast_slice(v).to_vec();
+    if out.is_empty() {
+        out.resize(16, 0);
+    }
+    out
+}
+
+fn bytes_of_u32<T: bytemuck::Pod>(v: &[T]) -> Vec<u8> {
+    let mut out = bytemuck::cast_slice(v).to_vec();
+    if out.is_empty() {
+        out.resize(4, 0);
+    }
+    out
+}
+
+impl GpuBodies {
+    /// Compile the kernels. Positions on the device are relative to `centre`, m (the
+    /// scene's, as the water's step has them).
+    pub fn new(dev: &GpuDevice, centre: DVec3) -> Result<GpuBodies, GpuError> {
+        let device = &dev.device;
+        let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let entries: Vec<wgpu::BindGroupLayoutEntry> = (0..BINDINGS)
+            .map(|b| wgpu::BindGroupLayoutEntry {
+                binding: b,
+                visibility: wgpu::ShaderStages::COMPUTE,
+                ty: wgpu::BindingType::Buffer {
+                    ty: match b {
+                        0 => wgpu::BufferBindingType::Uniform,
+                        4 | 5 | 9 => wgpu::BufferBindingType::Storage { read_only: false },
+                        _ => wgpu::BufferBindingType::Storage { read_only: true },
+                    },
+                    has_dynamic_offset: false,
+                    min_binding_size: None,
+                },
+                count: None,
+            })
+            .collect();
+        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("thaw bodies"),
+            entries: &entries,
+        });
+        let pl = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("thaw bodies"),
+            bind_group_layouts: &[Some(&layout)],
+            immediate_size: 0,
+        });
+        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("bodies"),
+            source: wgpu::ShaderSource::Wgsl(SHADER.into()),
+        });
+        let pipe = |entry: &str| {
+            device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                label: Some(entry),
+                layout: Some(&pl),
+                module: &module,
+                entry_point: Some(entry),
+                compilation_options: Default::default(),
+                cache: None,
+            })
+        };
+        let place = pipe("body_place");
+        let sum = pipe("body_sums");
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(GpuError::Device(format!(
+                "the bodies' compute shaders do not build on {}: {e}",
+                dev.info.name
+            )));
+        }
+        Ok(GpuBodies {
+            layout,
+            place,
+            sum,
+            centre,
+            bufs: None,
+        })
+    }
+
+    /// Upload the particles and the bodies' membership (at the start, and again after a
+    /// membership event): every particle's position and velocity, each moving body
+    /// particle's place in its body's frame less the frame's centre of mass
+    /// (`Bodies::local - Body::frame_com`, taken in double precision), the bodies'
+    /// transforms, and the body particles grouped by body in increasing index. Particles of fixed bodies keep
+    /// their positions; their forces are summed too.
+    pub fn upload(&mut self, dev: &GpuDevice, p: &Particles, bodies: &Bodies) {
+        let list = bodies.list();
+        let n = p.len();
+        let nb = list.len();
+        let mut body_of = vec![-1i32; n];
+        let mut offset = vec![[0f32; 4]; n];
+        let mut count = vec![0u32; nb + 1];
+        for i in 0..n {
+            let b = p.body[i];
+            if b < 0 || b as usize >= nb {
+                continue;
+            }
+            let body = &list[b as usize];
+            count[b as usize + 1] += 1;
+            if !body.fixed {
+                body_of[i] = b;
+                offset[i] = vec4(bodies.local(p, i) - body.frame_com);
+            }
+        }
+        let mut start = count;
+        for b in 0..nb {
+            start[b + 1] += start[b];
+        }
+        let mut next: Vec<u32> = start[..nb].to_vec();
+        let mut members = vec![0u32; start[nb] as usize];
+        for i in 0..n {
+            let b = p.body[i];
+            if b < 0 || b as usize >= nb {
+                continue;
+            }
+            let slot = &mut next[b as usize];
+            members[*slot as usize] = i as u32;
+            *slot += 1;
+        }
+        let pos: Vec<[f32; 4]> = p.position.iter().map(|&x| vec4(x - self.centre)).collect();
+        let vel: Vec<[f32; 4]> = p.velocity.iter().map(|&v| vec4(v)).collect();
+        let device = &dev.device;
+        let usage = wgpu::BufferUsages::STORAGE
+            | wgpu::BufferUsages::COPY_DST
+            | wgpu::BufferUsages::COPY_SRC;
+        let init = |label: &str, contents: &[u8]| {
+            device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some(label),
+                contents,
+                usage,
+            })
+        };
+        let params = BodyParams {
+            n: n as u32,
+            nb: nb as u32,
+            pad: [0; 2],
+        };
+        let params_buf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("thaw body params"),
+            contents: bytemuck::bytes_of(&params),
+            usage: wgpu::BufferUsages::UNIFORM,
+        });
+        let body_of = init("thaw body of", &bytes_of_u32(&body_of));
+        let offset = init("thaw body offsets", &bytes_of_vec4(&offset));
+        let xf = init(
+            "thaw body transforms",
+            &bytes_of_vec4(&self.transforms(bodies)),
+        );
+        let pos = init("thaw body positions", &bytes_of_vec4(&pos));
+        let vel = init("thaw body velocities", &bytes_of_vec4(&vel));
+        let members = init("thaw body members", &bytes_of_u32(&members));
+        let start = init("thaw body starts", &bytes_of_u32(&start));
+        let force = init("thaw body forces", &bytes_of_vec4(&vec![[0.0; 4]; n]));
+        let sums = init("thaw body sums", &bytes_of_vec4(&vec![[0.0; 4]; 2 * nb]));
+        let bound = [
+            &params_buf,
+            &body_of,
+            &offset,
+            &xf,
+            &pos,
+            &vel,
+            &members,
+            &start,
+            &force,
+            &sums,
+        ];
+        let entries: Vec<wgpu::BindGroupEntry> = bound
+            .iter()
+            .enumerate()
+            .map(|(k, b)| wgpu::BindGroupEntry {
+                binding: k as u32,
+                resource: b.as_entire_binding(),
+            })
+            .collect();
+        let bind = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("thaw bodies"),
+            layout: &self.layout,
+            entries: &entries,
+        });
+        self.bufs = Some(BodyBuffers {
+            n,
+            nb,
+            xf,
+            pos,
+            vel,
+            force,
+            sums,
+            bind,
+        });
+    }
+
+    /// Each body's transform as `xf` of `bodies.wgsl` holds it.
+    fn transforms(&self, bodies: &Bodies) -> Vec<[f32; 4]> {
+        let mut xf = Vec::with_capacity(XF * bodies.list().len());
+        for body in bodies.list() {
+            let r = body.rotation();
+            xf.push(vec4(body.com - self.centre));
+            xf.push(vec4(r.x_axis));
+            xf.push(vec4(r.y_axis));
+            xf.push(vec4(r.z_axis));
+            xf.push(vec4(body.velocity));
+            xf.push(vec4(body.angular_velocity()));
+        }
+        xf
+    }
+
+    fn buffers(&self) -> Result<&BodyBuffers, GpuError> {
+        self.bufs
+            .as_ref()
+            .ok_or_else(|| GpuError::Device("the bodies' particles are not on the device".into()))
+    }
+
+    /// Upload each body's transform (the step's only per-body upload): centre of mass
+    /// relative to the scene's centre, rotation, velocity, angular velocity; then set the
+    /// moving bodies' particles from them (`body_place`).
+    pub fn place(&self, dev: &GpuDevice, bodies: &Bodies) -> Result<(), GpuError> {
+        let b = self.buffers()?;
+        let list = bodies.list();
+        if list.len() != b.nb {
+            return Err(GpuError::Device(format!(
+                "{} bodies on the device, {} on the host: upload the membership again",
+                b.nb,
+                list.len()
+            )));
+        }
+        dev.queue
+            .write_buffer(&b.xf, 0, &bytes_of_vec4(&self.transforms(bodies)));
+        let mut enc = dev
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("thaw body place"),
+            });
+        if b.n > 0 {
+            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some("thaw body place"),
+                timestamp_writes: None,
+            });
+            pass.set_pipeline(&self.place);
+            pass.set_bind_group(0, &b.bind, &[]);
+            pass.dispatch_workgroups((b.n as u64).div_ceil(PLACE_WG) as u32, 1, 1);
+        }
+        dev.queue.submit([enc.finish()]);
+        Ok(())
+    }
+
+    /// Set the water's force on each particle, N (one per particle; until the water's
+    /// step computes it on the device, the CPU's [`crate::fluid::Fluid::solid_force`]; an
+    /// empty list is no force).
+    pub fn set_forces(&self, dev: &GpuDevice, forces: &[DVec3]) -> Result<(), GpuError> {
+        let b = self.buffers()?;
+        let mut f: Vec<[f32; 4]> = forces.iter().take(b.n).map(|&x| vec4(x)).collect();
+        f.resize(b.n, [0.0; 4]);
+        if !f.is_empty() {
+            dev.queue
+                .write_buffer(&b.force, 0, bytemuck::cast_slice(&f));
+        }
+        Ok(())
+    }
+
+    /// Each body's force, N, and torque about its centre of mass, N m, summed on the
+    /// device in a fixed order (`body_sums`: a workgroup per body, 64 strided partial sums
+    /// and a tree), the torques from the device's current positions; only these sums are
+    /// read back.
+    pub fn sums(&self, dev: &GpuDevice) -> Result<(Vec<DVec3>, Vec<DVec3>), GpuError> {
+        let b = self.buffers()?;
+        if b.nb == 0 {
+            return Ok((Vec::new(), Vec::new()));
+        }
+        let max = dev.device.limits().max_compute_workgroups_per_dimension as usize;
+        if b.nb > max {
+            return Err(GpuError::Device(format!(
+                "{} bodies: the device sums at most {max} (one workgroup each)",
+                b.nb
+            )));
+        }
+        let size = 32 * b.nb as u64;
+        let staging = dev.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("thaw body sums staging"),
+            size,
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let mut enc = dev
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("thaw body sums"),
+            });
+        {
+            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some("thaw body sums"),
+                timestamp_writes: None,
+            });
+            pass.set_pipeline(&self.sum);
+            pass.set_bind_group(0, &b.bind, &[]);
+            pass.dispatch_workgroups(b.nb as u32, 1, 1);
+        }
+        enc.copy_buffer_to_buffer(&b.sums, 0, &staging, 0, size);
+        let v = read(dev, enc, &staging)?;
+        let force = (0..b.nb).map(|k| v[2 * k]).collect();
+        let torque = (0..b.nb).map(|k| v[2 * k + 1]).collect();
+        Ok((force, torque))
+    }
+
+    /// The particles' positions (m, in the world) and velocities (m/s) on the device, for
+    /// comparisons.
+    pub fn read_particles(&self, dev: &GpuDevice) -> Result<(Vec<DVec3>, Vec<DVec3>), GpuError> {
+        let b = self.buffers()?;
+        if b.n == 0 {
+            return Ok((Vec::new(), Vec::new()));
+        }
+        let size = 16 * b.n as u64;
+        let staging = dev.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("thaw body particles staging"),
+            size: 2 * size,
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let mut enc = dev
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("thaw body particles"),
+            });
+        enc.copy_buffer_to_buffer(&b.pos, 0, &staging, 0, size);
+        enc.copy_buffer_to_buffer(&b.vel, 0, &staging, size, size);
+        let v = read(dev, enc, &staging)?;
+        let pos = v[..b.n].iter().map(|&x| x + self.centre).collect();
+        Ok((pos, v[b.n..].to_vec()))
+    }
+}
+
+/// Submit `enc` and read `staging` back as vectors (the `xyz` of each `vec4<f32>`).
+fn read(
+    dev: &GpuDevice,
+    enc: wgpu::CommandEncoder,
+    staging: &wgpu::Buffer,
+) -> Result<Vec<DVec3>, GpuError> {
+    dev.queue.submit([enc.finish()]);
+    let (tx, rx) = std::sync::mpsc::channel();
+    staging.slice(..).map_async(wgpu::MapMode::Read, move |r| {
+        let _ = tx.send(r);
+    });
+    dev.device
+        .poll(wgpu::PollType::wait_indefinitely())
+        .map_err(|e| GpuError::Device(format!("waiting for the device: {e}")))?;
+    match rx.recv() {
+        Ok(Ok(())) => {}
+        Ok(Err(e)) => {
+            return Err(GpuError::Device(format!(
+                "reading back from the device: {e}"
+            )));
+        }
+        Err(_) => {
+            return Err(GpuError::Device(
+                "reading back from the device: no answer".into(),
+            ));
+        }
+    }
+    let out = {
+        let view = staging
+            .get_mapped_range(..)
+            .map_err(|e| GpuError::Device(format!("reading back from the device: {e}")))?;
+        let f: &[f32] = bytemuck::cast_slice(&view);
+        f.chunks_exact(4)
+            .map(|c| DVec3::new(f64::from(c[0]), f64::from(c[1]), f64::from(c[2])))
+            .collect()
+    };
+    staging.unmap();
+    Ok(out)
+}

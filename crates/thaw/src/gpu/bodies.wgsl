@@ -1,0 +1,84 @@
+// Moving bodies on the device: their particles follow the bodies' transforms, and the
+// water's force on their particles is summed per body in a fixed order (no atomics).
+// Positions are relative to the scene's centre, in single precision.
+
+struct BodyParams {
+    // Particles.
+    n: u32,
+    // Bodies.
+    nb: u32,
+    pad0: u32,
+    pad1: u32,
+}
+
+@group(0) @binding(0) var<uniform> BP: BodyParams;
+// Each particle's body, -1 for none (water, and particles of bodies that do not move).
+@group(0) @binding(1) var<storage, read> body_of: array<i32>;
+// Each body particle's place in its body's frame less the frame's centre of mass, m.
+@group(0) @binding(2) var<storage, read> offset: array<vec4<f32>>;
+// Per body, six vectors: centre of mass (relative to the scene's centre), the rotation's
+// three columns, velocity, angular velocity.
+@group(0) @binding(3) var<storage, read> xf: array<vec4<f32>>;
+@group(0) @binding(4) var<storage, read_write> bpos: array<vec4<f32>>;
+@group(0) @binding(5) var<storage, read_write> bvel: array<vec4<f32>>;
+// The body particles grouped by body, each body's in increasing index:
+// body b's are members[start[b]..start[b + 1]].
+@group(0) @binding(6) var<storage, read> members: array<u32>;
+@group(0) @binding(7) var<storage, read> start: array<u32>;
+// The water's force on each particle, N (`Fluid::solid_force`).
+@group(0) @binding(8) var<storage, read> bforce: array<vec4<f32>>;
+// Per body: the force, N, and the torque about its centre of mass, N m.
+@group(0) @binding(9) var<storage, read_write> sums: array<vec4<f32>>;
+
+// `Bodies::place` (bodies/mod.rs): x = c + R (l - c_f), v = v_c + w x (x - c).
+@compute @workgroup_size(256)
+fn body_place(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let i = gid.x;
+    if (i >= BP.n) { return; }
+    let b = body_of[i];
+    if (b < 0) { return; }
+    let k = 6u * u32(b);
+    let l = offset[i].xyz;
+    let off = xf[k + 1u].xyz * l.x + xf[k + 2u].xyz * l.y + xf[k + 3u].xyz * l.z;
+    bpos[i] = vec4<f32>(xf[k].xyz + off, 0.0);
+    bvel[i] = vec4<f32>(xf[k + 4u].xyz + cross(xf[k + 5u].xyz, off), 0.0);
+}
+
+const BODY_WG: u32 = 64u;
+var<workgroup> f_tmp: array<vec3<f32>, 64>;
+var<workgroup> t_tmp: array<vec3<f32>, 64>;
+
+// `Bodies::water_sums` (bodies/mod.rs): one workgroup per body. Invocation t sums the
+// body's members t, t + 64, ... in order; a tree in workgroup memory then adds the 64.
+// Torques are about the body's centre of mass, from the particles' current positions.
+@compute @workgroup_size(64)
+fn body_sums(@builtin(local_invocation_id) lid: vec3<u32>,
+             @builtin(workgroup_id) wid: vec3<u32>) {
+    let b = wid.x;
+    let t = lid.x;
+    var f = vec3<f32>(0.0);
+    var tq = vec3<f32>(0.0);
+    if (b < BP.nb) {
+        let c = xf[6u * b].xyz;
+        for (var m = start[b] + t; m < start[b + 1u]; m = m + BODY_WG) {
+            let i = members[m];
+            let fi = bforce[i].xyz;
+            f = f + fi;
+            tq = tq + cross(bpos[i].xyz - c, fi);
+        }
+    }
+    f_tmp[t] = f;
+    t_tmp[t] = tq;
+    workgroupBarrier();
+    for (var s = BODY_WG / 2u; s > 0u; s = s / 2u) {
+        if (t < s) {
+            f_tmp[t] = f_tmp[t] + f_tmp[t + s];
+            t_tmp[t] = t_tmp[t] + t_tmp[t + s];
+        }
+        workgroupBarrier();
+    }
+    if (t == 0u && b < BP.nb) {
+        sums[2u * b] = vec4<f32>(f_tmp[0], 0.0);
+        sums[2u * b + 1u] = vec4<f32>(t_tmp[0], 0.0);
+    }
+}
