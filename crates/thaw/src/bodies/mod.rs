@@ -62,6 +62,10 @@ pub const WAKE_FRACTION: f64 = 0.1;
 /// force applied in the previous step).
 pub const WATER_RELAXATION: f64 = 0.5;
 
+/// Distance between a body particle and a water particle, in spacings, below which the
+/// water acts as an obstacle for the body ([`Bodies::step`]'s contacts).
+pub const WATER_CONTACT: f64 = 0.6;
+
 /// Reach, in spacings, below a melted particle within which the ground or the container's
 /// floor makes it part of a film under its body that must drain ([`Bodies::drain`]): two
 /// layers melted in one step leave their upper one this far above the plane.
@@ -1175,6 +1179,12 @@ impl Bodies {
         (force, torque)
     }
 
+    /// Distance within which a water particle takes part in a body particle's contacts,
+    /// m: [`WATER_CONTACT`] spacings plus the contact margin.
+    pub fn water_reach(&self) -> f64 {
+        (WATER_CONTACT + contacts::CONTACT_MARGIN) * self.params.spacing
+    }
+
     /// [`Bodies::step`] with the water's load given either per particle or as each body's
     /// force and torque sums ([`WaterLoad::PerBody`], e.g. summed on the GPU); the two give
     /// the same motion for the same sums. Per-body sums are for the bodies after the
@@ -1458,9 +1468,6 @@ impl Bodies {
     /// Contacts of the particles of dynamic bodies with the planes and with particles of
     /// other bodies, within [`contacts::CONTACT_MARGIN`] spacings, sorted by group.
     fn detect(&self, p: &Particles, nl: &NeighborList) -> Vec<Contact> {
-        /// Distance between a body particle and a water particle, in spacings, below which
-        /// the water acts as an obstacle for the body.
-        const WATER_CONTACT: f64 = 0.6;
         let d = self.params.spacing;
         let margin = contacts::CONTACT_MARGIN * d;
         let bodies = &self.state.bodies;

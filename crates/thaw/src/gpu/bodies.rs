@@ -15,6 +15,7 @@
 
 use super::{GpuDevice, GpuError};
 use crate::bodies::Bodies;
+use crate::materials::Phase;
 use crate::particles::Particles;
 use glam::DVec3;
 use wgpu::util::DeviceExt;
@@ -22,8 +23,10 @@ use wgpu::util::DeviceExt;
 const SHADER: &str = include_str!("bodies.wgsl");
 /// Invocations of a `body_place` workgroup (`@workgroup_size` in `bodies.wgsl`).
 const PLACE_WG: u64 = 256;
-/// Bindings of `bodies.wgsl`: the uniform and nine storage buffers.
-const BINDINGS: u32 = 10;
+/// Bindings of `bodies.wgsl`: the uniform and eleven storage buffers.
+const BINDINGS: u32 = 12;
+/// Words of a water-contact pair (`pairs` in `bodies.wgsl`).
+const PAIR_WORDS: usize = 8;
 /// Vectors per body in the transform buffer (`xf` in `bodies.wgsl`).
 const XF: usize = 6;
 
@@ -32,7 +35,8 @@ const XF: usize = 6;
 struct BodyParams {
     n: u32,
     nb: u32,
-    pad: [u32; 2],
+    cap: u32,
+    reach2: f32,
 }
 
 struct BodyBuffers {
@@ -43,7 +47,24 @@ struct BodyBuffers {
     vel: wgpu::Buffer,
     force: wgpu::Buffer,
     sums: wgpu::Buffer,
+    pairs: wgpu::Buffer,
+    pair_count: wgpu::Buffer,
+    cap: usize,
     bind: wgpu::BindGroup,
+}
+
+/// The water particles near the moving bodies' particles, for their contacts
+/// ([`GpuBodies::water_pairs`]).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct WaterPairs {
+    /// (body particle, water particle, the water particle's position in m), sorted by
+    /// the two indices.
+    pub pairs: Vec<(usize, usize, DVec3)>,
+    /// More pairs than the list holds: `pairs` is incomplete, and the water's positions
+    /// must be read back in full.
+    pub overflow: bool,
+    /// The pairs found (more than `pairs` holds on an overflow).
+    pub found: usize,
 }
 
 /// The moving bodies' kernels and their buffers.
@@ -51,6 +72,7 @@ pub struct GpuBodies {
     layout: wgpu::BindGroupLayout,
     place: wgpu::ComputePipeline,
     sum: wgpu::ComputePipeline,
+    pair: wgpu::ComputePipeline,
     centre: DVec3,
     bufs: Option<BodyBuffers>,
 }
@@ -88,7 +110,9 @@ impl GpuBodies {
                 ty: wgpu::BindingType::Buffer {
                     ty: match b {
                         0 => wgpu::BufferBindingType::Uniform,
-                        4 | 5 | 9 => wgpu::BufferBindingType::Storage { read_only: false },
+                        4 | 5 | 9 | 10 | 11 => {
+                            wgpu::BufferBindingType::Storage { read_only: false }
+                        }
                         _ => wgpu::BufferBindingType::Storage { read_only: true },
                     },
                     has_dynamic_offset: false,
@@ -122,6 +146,7 @@ impl GpuBodies {
         };
         let place = pipe("body_place");
         let sum = pipe("body_sums");
+        let pair = pipe("body_water_pairs");
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(GpuError::Device(format!(
                 "the bodies' compute shaders do not build on {}: {e}",
@@ -132,6 +157,7 @@ impl GpuBodies {
             layout,
             place,
             sum,
+            pair,
             centre,
             bufs: None,
         })
@@ -141,13 +167,25 @@ impl GpuBodies {
     /// membership event): every particle's position and velocity, each moving body
     /// particle's place in its body's frame less the frame's centre of mass
     /// (`Bodies::local - Body::frame_com`, taken in double precision), the bodies'
-    /// transforms, and the body particles grouped by body in increasing index. Particles of fixed bodies keep
-    /// their positions; their forces are summed too.
-    pub fn upload(&mut self, dev: &GpuDevice, p: &Particles, bodies: &Bodies) {
+    /// transforms, and the body particles grouped by body in increasing index. Particles
+    /// of fixed bodies keep their positions; their forces are summed too. The water-contact list holds `cap`
+    /// pairs within `reach`, m ([`Bodies::water_reach`]).
+    pub fn upload(
+        &mut self,
+        dev: &GpuDevice,
+        p: &Particles,
+        bodies: &Bodies,
+        reach: f64,
+        cap: usize,
+    ) {
         let list = bodies.list();
         let n = p.len();
         let nb = list.len();
-        let mut body_of = vec![-1i32; n];
+        let mut body_of: Vec<i32> = p
+            .phase
+            .iter()
+            .map(|&ph| if ph == Phase::Water { -1 } else { -2 })
+            .collect();
         let mut offset = vec![[0f32; 4]; n];
         let mut count = vec![0u32; nb + 1];
         for i in 0..n {
@@ -193,7 +231,8 @@ impl GpuBodies {
         let params = BodyParams {
             n: n as u32,
             nb: nb as u32,
-            pad: [0; 2],
+            cap: cap as u32,
+            reach2: (reach * reach) as f32,
         };
         let params_buf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("thaw body params"),
@@ -212,6 +251,11 @@ impl GpuBodies {
         let start = init("thaw body starts", &bytes_of_u32(&start));
         let force = init("thaw body forces", &bytes_of_vec4(&vec![[0.0; 4]; n]));
         let sums = init("thaw body sums", &bytes_of_vec4(&vec![[0.0; 4]; 2 * nb]));
+        let pairs = init(
+            "thaw body water pairs",
+            &bytes_of_u32(&vec![0u32; PAIR_WORDS * cap]),
+        );
+        let pair_count = init("thaw body water pair count", &bytes_of_u32(&[0u32]));
         let bound = [
             &params_buf,
             &body_of,
@@ -223,6 +267,8 @@ impl GpuBodies {
             &start,
             &force,
             &sums,
+            &pairs,
+            &pair_count,
         ];
         let entries: Vec<wgpu::BindGroupEntry> = bound
             .iter()
@@ -245,6 +291,9 @@ impl GpuBodies {
             vel,
             force,
             sums,
+            pairs,
+            pair_count,
+            cap,
             bind,
         });
     }
@@ -388,13 +437,97 @@ impl GpuBodies {
     }
 }
 
-/// Submit `enc` and read `staging` back as vectors (the `xyz` of each `vec4<f32>`).
-fn read(
+impl GpuBodies {
+    /// The water particles within the water-contact reach of a moving body's particle
+    /// (`body_water_pairs`), from the device's positions: the only per-particle data a
+    /// step with moving bodies reads back, usually none. Only the count and the pairs
+    /// found are read.
+    pub fn water_pairs(&self, dev: &GpuDevice) -> Result<WaterPairs, GpuError> {
+        let b = self.buffers()?;
+        if b.n == 0 {
+            return Ok(WaterPairs::default());
+        }
+        dev.queue.write_buffer(&b.pair_count, 0, &[0u8; 4]);
+        let mut enc = dev
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("thaw body water pairs"),
+            });
+        {
+            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some("thaw body water pairs"),
+                timestamp_writes: None,
+            });
+            pass.set_pipeline(&self.pair);
+            pass.set_bind_group(0, &b.bind, &[]);
+            pass.dispatch_workgroups((b.n as u64).div_ceil(PLACE_WG) as u32, 1, 1);
+        }
+        let count = read_words(dev, enc, &b.pair_count, 1)?;
+        let found = count.first().copied().unwrap_or(0) as usize;
+        let overflow = found > b.cap;
+        let kept = found.min(b.cap);
+        if kept == 0 {
+            return Ok(WaterPairs {
+                pairs: Vec::new(),
+                overflow,
+                found,
+            });
+        }
+        let enc = dev
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("thaw body water pairs read"),
+            });
+        let w = read_words(dev, enc, &b.pairs, PAIR_WORDS * kept)?;
+        let mut pairs: Vec<(usize, usize, DVec3)> = w
+            .chunks_exact(PAIR_WORDS)
+            .map(|c| {
+                let f = |k: usize| f64::from(f32::from_bits(c[k]));
+                (
+                    c[0] as usize,
+                    c[1] as usize,
+                    DVec3::new(f(2), f(3), f(4)) + self.centre,
+                )
+            })
+            .collect();
+        pairs.sort_by_key(|&(i, j, _)| (i, j));
+        Ok(WaterPairs {
+            pairs,
+            overflow,
+            found,
+        })
+    }
+}
+
+/// Submit `enc` and read the first `words` words of `buf` back.
+fn read_words(
     dev: &GpuDevice,
-    enc: wgpu::CommandEncoder,
-    staging: &wgpu::Buffer,
-) -> Result<Vec<DVec3>, GpuError> {
+    mut enc: wgpu::CommandEncoder,
+    buf: &wgpu::Buffer,
+    words: usize,
+) -> Result<Vec<u32>, GpuError> {
+    let size = 4 * words as u64;
+    let staging = dev.device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some("thaw body words staging"),
+        size,
+        usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+        mapped_at_creation: false,
+    });
+    enc.copy_buffer_to_buffer(buf, 0, &staging, 0, size);
     dev.queue.submit([enc.finish()]);
+    wait(dev, &staging)?;
+    let out = {
+        let view = staging
+            .get_mapped_range(..)
+            .map_err(|e| GpuError::Device(format!("reading back from the device: {e}")))?;
+        bytemuck::cast_slice::<u8, u32>(&view).to_vec()
+    };
+    staging.unmap();
+    Ok(out)
+}
+
+/// Map `staging` for reading and wait for it.
+fn wait(dev: &GpuDevice, staging: &wgpu::Buffer) -> Result<(), GpuError> {
     let (tx, rx) = std::sync::mpsc::channel();
     staging.slice(..).map_async(wgpu::MapMode::Read, move |r| {
         let _ = tx.send(r);
@@ -403,18 +536,24 @@ fn read(
         .poll(wgpu::PollType::wait_indefinitely())
         .map_err(|e| GpuError::Device(format!("waiting for the device: {e}")))?;
     match rx.recv() {
-        Ok(Ok(())) => {}
-        Ok(Err(e)) => {
-            return Err(GpuError::Device(format!(
-                "reading back from the device: {e}"
-            )));
-        }
-        Err(_) => {
-            return Err(GpuError::Device(
-                "reading back from the device: no answer".into(),
-            ));
-        }
+        Ok(Ok(())) => Ok(()),
+        Ok(Err(e)) => Err(GpuError::Device(format!(
+            "reading back from the device: {e}"
+        ))),
+        Err(_) => Err(GpuError::Device(
+            "reading back from the device: no answer".into(),
+        )),
     }
+}
+
+/// Submit `enc` and read `staging` back as vectors (the `xyz` of each `vec4<f32>`).
+fn read(
+    dev: &GpuDevice,
+    enc: wgpu::CommandEncoder,
+    staging: &wgpu::Buffer,
+) -> Result<Vec<DVec3>, GpuError> {
+    dev.queue.submit([enc.finish()]);
+    wait(dev, staging)?;
     let out = {
         let view = staging
             .get_mapped_range(..)

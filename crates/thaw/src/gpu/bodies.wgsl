@@ -7,12 +7,15 @@ struct BodyParams {
     n: u32,
     // Bodies.
     nb: u32,
-    pad0: u32,
-    pad1: u32,
+    // Capacity of the water-contact pair list.
+    cap: u32,
+    // Squared distance of a water contact (`Bodies::water_reach`), m^2.
+    reach2: f32,
 }
 
 @group(0) @binding(0) var<uniform> BP: BodyParams;
-// Each particle's body, -1 for none (water, and particles of bodies that do not move).
+// Each particle's body; -1 for water, -2 for the other particles (fixed bodies' and
+// solids of no body).
 @group(0) @binding(1) var<storage, read> body_of: array<i32>;
 // Each body particle's place in its body's frame less the frame's centre of mass, m.
 @group(0) @binding(2) var<storage, read> offset: array<vec4<f32>>;
@@ -29,6 +32,13 @@ struct BodyParams {
 @group(0) @binding(8) var<storage, read> bforce: array<vec4<f32>>;
 // Per body: the force, N, and the torque about its centre of mass, N m.
 @group(0) @binding(9) var<storage, read_write> sums: array<vec4<f32>>;
+// The water-contact pairs, eight words each: body particle, water particle, the water
+// particle's position (three f32 bits, relative to the scene's centre), unused.
+@group(0) @binding(10) var<storage, read_write> pairs: array<u32>;
+// The pairs found (more than `cap` is an overflow; an integer atomic).
+@group(0) @binding(11) var<storage, read_write> pair_count: array<atomic<u32>>;
+
+const BODY_WATER: i32 = -1;
 
 // `Bodies::place` (bodies/mod.rs): x = c + R (l - c_f), v = v_c + w x (x - c).
 @compute @workgroup_size(256)
@@ -80,5 +90,30 @@ fn body_sums(@builtin(local_invocation_id) lid: vec3<u32>,
     if (t == 0u && b < BP.nb) {
         sums[2u * b] = vec4<f32>(f_tmp[0], 0.0);
         sums[2u * b + 1u] = vec4<f32>(t_tmp[0], 0.0);
+    }
+}
+
+// `Bodies::detect` (bodies/mod.rs): the water particles within `Bodies::water_reach` of a
+// moving body's particle, for its water contacts. Each body particle looks at every water
+// particle in index order; slots come from an integer atomic counter, so the host sorts
+// the list by (body particle, water particle), which fixes its order.
+@compute @workgroup_size(256)
+fn body_water_pairs(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let i = gid.x;
+    if (i >= BP.n) { return; }
+    if (body_of[i] < 0) { return; }
+    let xi = bpos[i].xyz;
+    for (var j = 0u; j < BP.n; j = j + 1u) {
+        if (body_of[j] != BODY_WATER) { continue; }
+        let r = xi - bpos[j].xyz;
+        if (dot(r, r) >= BP.reach2) { continue; }
+        let slot = atomicAdd(&pair_count[0], 1u);
+        if (slot >= BP.cap) { continue; }
+        let xj = bpos[j].xyz;
+        pairs[8u * slot] = i;
+        pairs[8u * slot + 1u] = j;
+        pairs[8u * slot + 2u] = bitcast<u32>(xj.x);
+        pairs[8u * slot + 3u] = bitcast<u32>(xj.y);
+        pairs[8u * slot + 4u] = bitcast<u32>(xj.z);
     }
 }

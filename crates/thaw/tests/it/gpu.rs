@@ -1311,7 +1311,8 @@ fn gpu_body_kernels_match_the_cpu_on_a_floating_cube() {
     let sim = floating_cube_on_the_cpu(6);
     let dev = device();
     let mut gb = GpuBodies::new(&dev, sim.gpu_centre()).unwrap_or_else(|e| panic!("{e}"));
-    gb.upload(&dev, &sim.particles, &sim.bodies);
+    let reach = sim.bodies.water_reach();
+    gb.upload(&dev, &sim.particles, &sim.bodies, reach, 1024);
     // Move the bodies on by one more CPU bodies step, then place their particles on the
     // device from the new transforms alone.
     let forces = sim.fluid.solid_force.clone();
@@ -1357,7 +1358,7 @@ fn gpu_body_kernels_match_the_cpu_on_a_floating_cube() {
     }
 
     // The per-body sums, from the positions before the step (where the forces acted).
-    gb.upload(&dev, &sim.particles, &sim.bodies);
+    gb.upload(&dev, &sim.particles, &sim.bodies, reach, 1024);
     gb.set_forces(&dev, &forces)
         .unwrap_or_else(|e| panic!("{e}"));
     let (gf, gt) = gb.sums(&dev).unwrap_or_else(|e| panic!("{e}"));
@@ -1406,4 +1407,66 @@ fn gpu_body_kernels_match_the_cpu_on_a_floating_cube() {
         .fold(0.0, f64::max);
     eprintln!("a bodies step from the device's sums: positions within {dg:.2e} m");
     assert!(dg < 1e-9, "a step from the device's sums {dg:e} m off");
+}
+
+/// The device's list of water particles near the moving bodies' particles (for their
+/// water contacts, `Bodies::detect`) against the CPU's, at the contacts' reach and at a
+/// larger one that finds many, and its overflow.
+#[test]
+fn gpu_water_contact_pairs_match_the_cpu_on_a_floating_cube() {
+    let sim = floating_cube_on_the_cpu(6);
+    let dev = device();
+    let mut gb = GpuBodies::new(&dev, sim.gpu_centre()).unwrap_or_else(|e| panic!("{e}"));
+    let p = &sim.particles;
+    let d = sim.scene.file.simulation.particle_spacing;
+    let cpu_pairs = |reach: f64| {
+        let mut out = Vec::new();
+        let mut borderline = 0;
+        for i in 0..p.len() {
+            let b = p.body[i];
+            if b < 0 || sim.bodies.list()[b as usize].fixed {
+                continue;
+            }
+            for j in 0..p.len() {
+                if p.phase[j] != thaw::materials::Phase::Water {
+                    continue;
+                }
+                let r = (p.position[i] - p.position[j]).length();
+                if (r - reach).abs() < 1e-6 * d {
+                    borderline += 1;
+                } else if r < reach {
+                    out.push((i, j));
+                }
+            }
+        }
+        (out, borderline)
+    };
+    for (reach, cap) in [(sim.bodies.water_reach(), 1024), (1.5 * d, 4096)] {
+        gb.upload(&dev, p, &sim.bodies, reach, cap);
+        let got = gb.water_pairs(&dev).unwrap_or_else(|e| panic!("{e}"));
+        let (want, borderline) = cpu_pairs(reach);
+        eprintln!(
+            "reach {:.2} d: {} pairs on the device, {} on the CPU ({borderline} within 1e-6 d \
+             of the reach)",
+            reach / d,
+            got.pairs.len(),
+            want.len()
+        );
+        assert_eq!(borderline, 0);
+        assert!(!got.overflow);
+        let ij: Vec<(usize, usize)> = got.pairs.iter().map(|&(i, j, _)| (i, j)).collect();
+        assert_eq!(ij, want);
+        for &(_, j, x) in &got.pairs {
+            assert!(
+                (x - p.position[j]).length() < 1e-7,
+                "water position read back"
+            );
+        }
+        if reach > sim.bodies.water_reach() {
+            assert!(want.len() > 10, "the larger reach finds pairs");
+            gb.upload(&dev, p, &sim.bodies, reach, 8);
+            let small = gb.water_pairs(&dev).unwrap_or_else(|e| panic!("{e}"));
+            assert!(small.overflow && small.found == want.len() && small.pairs.len() == 8);
+        }
+    }
 }
