@@ -980,7 +980,7 @@ impl HeatModel {
 ///   particles' centres, a one-phase Stefan front on a plate held at -10 °C trailed
 ///   Neumann's by 0.6 d: 8 % at 8 d);
 /// - `-k_solid` for a particle with both phases in it: ice or snow that has begun to melt
-///   (`0 <= beta < 1`; its solid is its own material), and, with `freezing = true`, water
+///   (`0 < beta < 1`; its solid is its own material), and, with `freezing = true`, water
 ///   that has begun to freeze (`beta < 1`; its solid is ice). Its melt lies on the side
 ///   its heat comes from and its solid on the side its heat leaves by, so toward a warmer
 ///   neighbour it conducts as water and toward a colder one as its solid. Over the time
