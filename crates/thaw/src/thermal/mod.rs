@@ -149,19 +149,9 @@ pub struct WaterHeatConstants {
     pub laplacian: f64,
     /// Lattice normalisation of the Laplacian.
     pub gamma: f64,
-    /// W/(m K).
-    pub conductivity: f64,
-    /// J/(kg K).
-    pub specific_heat: f64,
-    /// m^2/s (the `seed` formulation's).
-    pub diffusivity: f64,
-    /// Heat transfer coefficients with the air, the ground and the container, W/(m^2 K)
-    /// (the container's zero for adiabatic walls).
-    pub h_air: f64,
-    pub h_ground: f64,
-    pub h_container: f64,
-    /// [`HeatModel::freezing_rate_bound`] of water.
-    pub rate_bound: f64,
+    /// Water's own constants, as a water particle's ([`HeatModel::particle_constants`]):
+    /// a solid that melts on the device takes them.
+    pub material: ParticleHeatConstants,
     /// K.
     pub air_temperature: f64,
     pub ground_temperature: f64,
@@ -880,27 +870,15 @@ impl HeatModel {
     pub fn water_constants(&self) -> WaterHeatConstants {
         let pr = self.materials.properties(Phase::Water, 0.0);
         let curve = self.curve(Phase::Water, 0.0);
+        // Water with all its latent heat (beta = 1) conducts with its own conductivity
+        // ([`conduction_entry`]): the device freezes nothing.
         WaterHeatConstants {
             formulation: self.params.formulation,
             thermal_time_scale: self.params.thermal_time_scale,
             support: self.lap.support(),
             laplacian: 45.0 / (std::f64::consts::PI * self.lap.support().powi(6)),
             gamma: self.gamma,
-            // Water with all its latent heat (the device runs no phase change).
-            conductivity: conduction_entry(
-                false,
-                self.params.freezing,
-                Phase::Water,
-                1.0,
-                pr.conductivity,
-                self.materials.ice.conductivity,
-            ),
-            specific_heat: pr.specific_heat,
-            diffusivity: pr.diffusivity(),
-            h_air: pr.heat_transfer_coefficient,
-            h_ground: self.ground_htc(&pr),
-            h_container: self.container_htc(&pr),
-            rate_bound: self.freezing_rate_bound(Phase::Water, &pr),
+            material: self.material_constants(Phase::Water, &pr, curve.melts),
             air_temperature: self.params.air_temperature,
             ground_temperature: self.params.ground.map_or(0.0, |g| g.1),
             container_temperature: self
@@ -921,15 +899,25 @@ impl HeatModel {
     pub fn particle_constants(&self, p: &Particles, i: usize) -> ParticleHeatConstants {
         let pr = self.properties(p, i);
         let curve = self.curve(p.phase[i], f64::from(p.snow_content[i]));
+        self.material_constants(p.phase[i], &pr, curve.melts)
+    }
+
+    /// The heat constants of a particle of `phase` with properties `pr`.
+    fn material_constants(
+        &self,
+        phase: Phase,
+        pr: &crate::materials::MaterialProperties,
+        melts: bool,
+    ) -> ParticleHeatConstants {
         ParticleHeatConstants {
             conductivity: pr.conductivity,
             specific_heat: pr.specific_heat,
             diffusivity: pr.diffusivity(),
             h_air: pr.heat_transfer_coefficient,
-            h_ground: self.ground_htc(&pr),
-            h_container: self.container_htc(&pr),
-            rate_bound: self.freezing_rate_bound(p.phase[i], &pr),
-            melts: curve.melts,
+            h_ground: self.ground_htc(pr),
+            h_container: self.container_htc(pr),
+            rate_bound: self.freezing_rate_bound(phase, pr),
+            melts,
         }
     }
 
