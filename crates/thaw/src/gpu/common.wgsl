@@ -266,3 +266,23 @@ fn bucket(c: vec3<i32>) -> u32 {
     let u = bitcast<vec3<u32>>(c);
     return ((u.x * 73856093u) ^ (u.y * 19349663u) ^ (u.z * 83492791u)) & P.table_mask;
 }
+
+// How many cells lie within `reach` cells of one (itself included): `(2 reach + 1)^3`.
+fn cells_around(reach: i32) -> i32 {
+    let side = 2 * reach + 1;
+    return side * side * side;
+}
+
+// The `q`-th of the cells within `reach` cells of `c` (`q < cells_around(reach)`), x
+// fastest, then y, then z: the order every neighbour sum takes.
+fn cell_around(c: vec3<i32>, reach: i32, q: i32) -> vec3<i32> {
+    let side = 2 * reach + 1;
+    return c + vec3<i32>(q % side, (q / side) % side, q / (side * side)) - vec3<i32>(reach);
+}
+
+// The run `[start, end)` of the sorted particles (`ints[sorted_at() + t]`) in cell `cc`'s
+// bucket; it may hold other cells' particles that share the bucket.
+fn cell_run(cc: vec3<i32>) -> vec2<u32> {
+    let key = bucket(cc);
+    return vec2<u32>(ints[starts_at() + key], ints[starts_at() + key + 1u]);
+}

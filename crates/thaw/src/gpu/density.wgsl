@@ -47,62 +47,56 @@ fn densities(@builtin(global_invocation_id) gid: vec3<u32>) {
     let c_prev = P.c_prev_scale * (sf[sfi(F_WDEN, i)] + sf[sfi(F_WDIV, i)]);
     let c = cell_of(xi);
     let sorted = sorted_at();
-    for (var dz = -1; dz <= 1; dz++) {
-        for (var dy = -1; dy <= 1; dy++) {
-            for (var dx = -1; dx <= 1; dx++) {
-                let cc = c + vec3<i32>(dx, dy, dz);
-                let key = bucket(cc);
-                let start = ints[starts_at() + key];
-                let end = ints[starts_at() + key + 1u];
-                for (var t = start; t < end; t++) {
-                    let j = ints[sorted + t];
-                    if (j == i) { continue; }
-                    let pj = pos[j];
-                    let r = xi - pj.xyz;
-                    let r2 = dot(r, r);
-                    if (r2 >= h2) { continue; }
-                    // The bucket may hold other cells' particles too.
-                    if (any(cell_of(pj.xyz) != cc)) { continue; }
-                    let rl = sqrt(r2);
-                    let wk = kernel_w(rl);
-                    dens += pj.w * wk;
-                    if (!water) { continue; }
-                    if (!is_water(j)) {
-                        // A solid particle b: boundary of volume V_b = d^3.
-                        let s = kernel_s(rl);
-                        let gr = r * s;
-                        let gv = gr * P.vb;
-                        sw += P.vb * wk;
-                        sg += gv;
-                        sg2 += P.vb * dot(gr, gr);
-                        sdiv += dot(vel[j].xyz, gv);
-                        scount += 1u;
-                        let f = P.vb * s / (r2 + 0.01 * h2);
-                        smd += r * r * f;
-                        smo += vec3<f32>(r.x * r.y, r.x * r.z, r.y * r.z) * f;
-                        if (P.beta_solid != 0.0 && r2 > 0.0) {
-                            sadh += r * (-P.beta_solid * P.rest_density * P.vb * adhesion_a(rl) / rl);
-                        }
-                        if (P.kice != 0.0 && hf[hfi(H_KIND, j)] == KIND_MELTS) {
-                            sadh -= r * (P.kice * interfacial_w(r2) / mi);
-                        }
-                        let delta = max(P.dt * dot(P.gravity.xyz, pj.xyz - xi), -c_prev);
-                        shyd += gr * (P.vb * delta);
-                        continue;
-                    }
-                    let vj = pj.w / P.rest_density;
-                    rho += vj * wk;
-                    let f = vj * kernel_s(rl);
-                    let gv = r * f;
-                    g += gv;
-                    s2 += dot(gv, gv) / vj;
-                    if (cnt < MAXN) {
-                        nbj[nb_at(i, cnt)] = j;
-                        nbf[nb_at(i, cnt)] = f;
-                    }
-                    cnt += 1u;
+    for (var q = 0; q < cells_around(1); q++) {
+        let cc = cell_around(c, 1, q);
+        let run = cell_run(cc);
+        for (var t = run.x; t < run.y; t++) {
+            let j = ints[sorted + t];
+            if (j == i) { continue; }
+            let pj = pos[j];
+            let r = xi - pj.xyz;
+            let r2 = dot(r, r);
+            if (r2 >= h2) { continue; }
+            // The bucket may hold other cells' particles too.
+            if (any(cell_of(pj.xyz) != cc)) { continue; }
+            let rl = sqrt(r2);
+            let wk = kernel_w(rl);
+            dens += pj.w * wk;
+            if (!water) { continue; }
+            if (!is_water(j)) {
+                // A solid particle b: boundary of volume V_b = d^3.
+                let s = kernel_s(rl);
+                let gr = r * s;
+                let gv = gr * P.vb;
+                sw += P.vb * wk;
+                sg += gv;
+                sg2 += P.vb * dot(gr, gr);
+                sdiv += dot(vel[j].xyz, gv);
+                scount += 1u;
+                let f = P.vb * s / (r2 + 0.01 * h2);
+                smd += r * r * f;
+                smo += vec3<f32>(r.x * r.y, r.x * r.z, r.y * r.z) * f;
+                if (P.beta_solid != 0.0 && r2 > 0.0) {
+                    sadh += r * (-P.beta_solid * P.rest_density * P.vb * adhesion_a(rl) / rl);
                 }
+                if (P.kice != 0.0 && hf[hfi(H_KIND, j)] == KIND_MELTS) {
+                    sadh -= r * (P.kice * interfacial_w(r2) / mi);
+                }
+                let delta = max(P.dt * dot(P.gravity.xyz, pj.xyz - xi), -c_prev);
+                shyd += gr * (P.vb * delta);
+                continue;
             }
+            let vj = pj.w / P.rest_density;
+            rho += vj * wk;
+            let f = vj * kernel_s(rl);
+            let gv = r * f;
+            g += gv;
+            s2 += dot(gv, gv) / vj;
+            if (cnt < MAXN) {
+                nbj[nb_at(i, cnt)] = j;
+                nbf[nb_at(i, cnt)] = f;
+            }
+            cnt += 1u;
         }
     }
     sf[sfi(F_DOUT, i)] = dens;

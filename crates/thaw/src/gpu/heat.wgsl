@@ -82,48 +82,42 @@ fn heat_geometry(@builtin(global_invocation_id) gid: vec3<u32>) {
     let c = cell_of(xi);
     let reach = i32(P.heat_reach);
     let sorted = sorted_at();
-    for (var dz = -reach; dz <= reach; dz++) {
-        for (var dy = -reach; dy <= reach; dy++) {
-            for (var dx = -reach; dx <= reach; dx++) {
-                let cc = c + vec3<i32>(dx, dy, dz);
-                let key = bucket(cc);
-                let start = ints[starts_at() + key];
-                let end = ints[starts_at() + key + 1u];
-                for (var t = start; t < end; t++) {
-                    let j = ints[sorted + t];
-                    if (j == i) { continue; }
-                    let pj = pos[j].xyz;
-                    if (any(cell_of(pj) != cc)) { continue; }
-                    var r = pj - xi;
-                    let r2 = dot(r, r);
-                    // The contact radius may exceed a short heat support (1.5 spacings).
-                    if (r2 >= max(hh2, P.rc2) || r2 == 0.0) { continue; }
-                    let len = sqrt(r2);
-                    // Faces covered (exchange.rs `face_cover`).
-                    if (r2 < P.rc2) {
-                        for (var k = 0u; k < 3u; k++) {
-                            let comp = r[k];
-                            var face = 2u * k;
-                            if (comp < 0.0) { face += 1u; }
-                            let cos_theta = abs(comp) / len;
-                            if (cos_theta > P.cone_cos) {
-                                full[face] = true;
-                            } else if (r2 < P.rp2) {
-                                part[face] = max(part[face], cos_theta / P.cone_cos);
-                            }
-                        }
+    for (var q = 0; q < cells_around(reach); q++) {
+        let cc = cell_around(c, reach, q);
+        let run = cell_run(cc);
+        for (var t = run.x; t < run.y; t++) {
+            let j = ints[sorted + t];
+            if (j == i) { continue; }
+            let pj = pos[j].xyz;
+            if (any(cell_of(pj) != cc)) { continue; }
+            var r = pj - xi;
+            let r2 = dot(r, r);
+            // The contact radius may exceed a short heat support (1.5 spacings).
+            if (r2 >= max(hh2, P.rc2) || r2 == 0.0) { continue; }
+            let len = sqrt(r2);
+            // Faces covered (exchange.rs `face_cover`).
+            if (r2 < P.rc2) {
+                for (var k = 0u; k < 3u; k++) {
+                    let comp = r[k];
+                    var face = 2u * k;
+                    if (comp < 0.0) { face += 1u; }
+                    let cos_theta = abs(comp) / len;
+                    if (cos_theta > P.cone_cos) {
+                        full[face] = true;
+                    } else if (r2 < P.rp2) {
+                        part[face] = max(part[face], cos_theta / P.cone_cos);
                     }
-                    if (r2 >= hh2) { continue; }
-                    // Second and fourth moments (diffusion.rs, the module notes).
-                    let w = 0.5 * P.lap_gamma * hf[hfi(H_VOL, j)] * (P.lap_c * max(P.hh - len, 0.0)) * r2;
-                    let u = r / len;
-                    var phi = array<f32, 6>(u.x * u.x, u.y * u.y, u.z * u.z, u.x * u.y, u.x * u.z, u.y * u.z);
-                    for (var k = 0u; k < 6u; k++) {
-                        m[k] += w * phi[k];
-                        for (var l = 0u; l < 6u; l++) {
-                            g[k][l] += w * phi[k] * phi[l] * multiplicity(l);
-                        }
-                    }
+                }
+            }
+            if (r2 >= hh2) { continue; }
+            // Second and fourth moments (diffusion.rs, the module notes).
+            let w = 0.5 * P.lap_gamma * hf[hfi(H_VOL, j)] * (P.lap_c * max(P.hh - len, 0.0)) * r2;
+            let u = r / len;
+            var phi = array<f32, 6>(u.x * u.x, u.y * u.y, u.z * u.z, u.x * u.y, u.x * u.z, u.y * u.z);
+            for (var k = 0u; k < 6u; k++) {
+                m[k] += w * phi[k];
+                for (var l = 0u; l < 6u; l++) {
+                    g[k][l] += w * phi[k] * phi[l] * multiplicity(l);
                 }
             }
         }
@@ -299,55 +293,49 @@ fn heat_powers(@builtin(global_invocation_id) gid: vec3<u32>) {
     let c = cell_of(xi);
     let reach = i32(P.heat_reach);
     let sorted = sorted_at();
-    for (var dz = -reach; dz <= reach; dz++) {
-        for (var dy = -reach; dy <= reach; dy++) {
-            for (var dx = -reach; dx <= reach; dx++) {
-                let cc = c + vec3<i32>(dx, dy, dz);
-                let key = bucket(cc);
-                let start = ints[starts_at() + key];
-                let end = ints[starts_at() + key + 1u];
-                for (var t = start; t < end; t++) {
-                    let j = ints[sorted + t];
-                    if (j == i) { continue; }
-                    let pj = pos[j].xyz;
-                    if (any(cell_of(pj) != cc)) { continue; }
-                    let r = pj - xi;
-                    let r2 = dot(r, r);
-                    if (r2 >= hh2) { continue; }
-                    let w = heat_lap(sqrt(r2));
-                    var qj = q_of(j);
-                    var cij = 1.0;
-                    if (!(qi_id && q_is_identity(qj))) {
-                        var s: array<f32, 6>;
-                        for (var k = 0u; k < 6u; k++) { s[k] = qi[k] + qj[k]; }
-                        cij = pair_correction(s, r, r2);
-                    }
-                    let tj = hf[hfi(H_T, j)];
-                    let vj = hf[hfi(H_VOL, j)];
-                    if (P.heat_formulation == 0u) {
-                        // Cleary & Monaghan (1999, eq. 22): V_i V_j kbar (T_j - T_i) gamma
-                        // lapW, kbar the harmonic mean of the conductivities each particle
-                        // presents to the other.
-                        let vw = (vi * vj) * (w * cij);
-                        let kj = conduction_entry(j);
-                        let hj = held(j);
-                        var k: f32;
-                        var k_max: f32;
-                        if (ki >= 0.0 && kj >= 0.0) {
-                            k = pair_k(ki, hi, kj, hj);
-                            k_max = k;
-                        } else {
-                            k = pair_k(facing(ki, tj > ti), hi, facing(kj, ti > tj), hj);
-                            k_max = pair_k(ki_max, hi, largest_facing(kj), hj);
-                        }
-                        power += (vw * k) * (tj - ti);
-                        diag += vw * k_max;
-                    } else {
-                        let wv = (w * cij) * vj;
-                        power += wv * (tj - ti);
-                        diag += wv;
-                    }
+    for (var q = 0; q < cells_around(reach); q++) {
+        let cc = cell_around(c, reach, q);
+        let run = cell_run(cc);
+        for (var t = run.x; t < run.y; t++) {
+            let j = ints[sorted + t];
+            if (j == i) { continue; }
+            let pj = pos[j].xyz;
+            if (any(cell_of(pj) != cc)) { continue; }
+            let r = pj - xi;
+            let r2 = dot(r, r);
+            if (r2 >= hh2) { continue; }
+            let w = heat_lap(sqrt(r2));
+            var qj = q_of(j);
+            var cij = 1.0;
+            if (!(qi_id && q_is_identity(qj))) {
+                var s: array<f32, 6>;
+                for (var k = 0u; k < 6u; k++) { s[k] = qi[k] + qj[k]; }
+                cij = pair_correction(s, r, r2);
+            }
+            let tj = hf[hfi(H_T, j)];
+            let vj = hf[hfi(H_VOL, j)];
+            if (P.heat_formulation == 0u) {
+                // Cleary & Monaghan (1999, eq. 22): V_i V_j kbar (T_j - T_i) gamma
+                // lapW, kbar the harmonic mean of the conductivities each particle
+                // presents to the other.
+                let vw = (vi * vj) * (w * cij);
+                let kj = conduction_entry(j);
+                let hj = held(j);
+                var k: f32;
+                var k_max: f32;
+                if (ki >= 0.0 && kj >= 0.0) {
+                    k = pair_k(ki, hi, kj, hj);
+                    k_max = k;
+                } else {
+                    k = pair_k(facing(ki, tj > ti), hi, facing(kj, ti > tj), hj);
+                    k_max = pair_k(ki_max, hi, largest_facing(kj), hj);
                 }
+                power += (vw * k) * (tj - ti);
+                diag += vw * k_max;
+            } else {
+                let wv = (w * cij) * vj;
+                power += wv * (tj - ti);
+                diag += wv;
             }
         }
     }
