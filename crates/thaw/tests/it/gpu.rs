@@ -93,6 +93,42 @@ fn by_id(sim: &Simulation) -> Vec<usize> {
     at
 }
 
+/// Two GPU runs of one scene on one adapter are the same run, bit for bit: steps,
+/// sub-steps, every particle's state and the heat ledger.
+fn assert_same_run(again: &Simulation, gpu: &Simulation) {
+    assert_eq!(again.steps, gpu.steps);
+    assert_eq!(again.thermal_substeps, gpu.thermal_substeps);
+    let (a, g) = (&again.particles, &gpu.particles);
+    assert_eq!(a.id, g.id);
+    assert_eq!(a.phase, g.phase);
+    assert_eq!(a.position, g.position);
+    assert_eq!(a.velocity, g.velocity);
+    assert_eq!(a.density, g.density);
+    assert_eq!(a.temperature, g.temperature);
+    assert_eq!(a.enthalpy, g.enthalpy);
+    assert_eq!(again.heat.totals, gpu.heat.totals);
+}
+
+/// Centres of mass `cg` (GPU) and `cc` (CPU) within a tenth of the spacing `d` on each axis.
+fn assert_centres_close(cg: [f64; 3], cc: [f64; 3], d: f64) {
+    for a in 0..3 {
+        assert!(
+            (cg[a] - cc[a]).abs() < 0.1 * d,
+            "centre of mass {cg:?} vs {cc:?}"
+        );
+    }
+}
+
+/// The energy ledger closes on both backends (the device's in single precision) from the
+/// energy `e0` at the start.
+fn assert_ledgers_close(cpu: &Simulation, gpu: &Simulation, e0: f64) {
+    let (ic, bc) = imbalance(cpu, e0);
+    let (ig, bg) = imbalance(gpu, e0);
+    eprintln!("ledger: cpu {ic:.3e} of {bc:.4e} J, gpu {ig:.3e} of {bg:.4e} J");
+    assert!(ic.abs() <= 1e-9 * bc.abs(), "cpu ledger {ic} J of {bc} J");
+    assert!(ig.abs() <= 1e-4 * bg.abs(), "gpu ledger {ig} J of {bg} J");
+}
+
 #[test]
 fn gpu_stages_match_the_cpu_on_the_same_particles() {
     one_step_on_both(&dam_scene(""), 1e-3);
@@ -280,21 +316,13 @@ fn a_short_gpu_dam_break_follows_the_cpu_run_and_repeats_bit_for_bit() {
     assert_eq!(gpu.particles.len(), cpu.particles.len());
     // Measured on lavapipe: 0.25 % apart after 0.2 s.
     assert!((kg - kc).abs() < 0.02 * kc, "kinetic energy {kg} vs {kc} J");
-    for a in 0..3 {
-        assert!(
-            (cg[a] - cc[a]).abs() < 0.1 * d,
-            "centre of mass {cg:?} vs {cc:?}"
-        );
-    }
+    assert_centres_close(cg, cc, d);
     assert!((fg - fc).abs() < 1.0 * d, "front {fg} vs {fc} m");
     let st = gpu.stats(frames);
     assert!(st.density_error < 5.0 * scene.file.fluid.max_density_error);
 
     // Determinism: a second GPU run, bit for bit.
-    assert_eq!(again.steps, gpu.steps);
-    assert_eq!(again.particles.position, gpu.particles.position);
-    assert_eq!(again.particles.velocity, gpu.particles.velocity);
-    assert_eq!(again.particles.density, gpu.particles.density);
+    assert_same_run(&again, &gpu);
 }
 
 #[test]
@@ -792,19 +820,10 @@ fn heat_scenes_on_the_gpu_follow_the_cpu_close_their_ledger_and_repeat_bit_for_b
             );
         }
         // The ledger closes on both backends.
-        let (ic, bc) = imbalance(&cpu, e0);
-        let (ig, bg) = imbalance(&gpu, e0);
-        eprintln!("ledger: cpu {ic:.3e} of {bc:.4e} J, gpu {ig:.3e} of {bg:.4e} J");
-        assert!(ic.abs() <= 1e-9 * bc.abs(), "cpu ledger {ic} J of {bc} J");
-        assert!(ig.abs() <= 1e-4 * bg.abs(), "gpu ledger {ig} J of {bg} J");
+        assert_ledgers_close(&cpu, &gpu, e0);
 
         // Determinism: a second GPU run, bit for bit.
-        assert_eq!(again.steps, gpu.steps);
-        assert_eq!(again.thermal_substeps, gpu.thermal_substeps);
-        assert_eq!(again.particles.temperature, gpu.particles.temperature);
-        assert_eq!(again.particles.enthalpy, gpu.particles.enthalpy);
-        assert_eq!(again.particles.position, gpu.particles.position);
-        assert_eq!(again.heat.totals, gpu.heat.totals);
+        assert_same_run(&again, &gpu);
     }
 }
 
@@ -997,12 +1016,7 @@ fn solid_scenes_on_the_gpu_follow_the_cpu_close_their_ledger_and_repeat_bit_for_
         // The collapse against the solids is chaotic: a CPU run with its water moved by
         // 1e-7 m ends with a kinetic energy 25 % from the unperturbed one's (measured).
         assert!((kg - kc).abs() < 0.3 * kc, "kinetic energy {kg} vs {kc} J");
-        for a in 0..3 {
-            assert!(
-                (cg[a] - cc[a]).abs() < 0.1 * d,
-                "centre of mass {cg:?} vs {cc:?}"
-            );
-        }
+        assert_centres_close(cg, cc, d);
         assert!(
             (sg.mean_temperature - sc.mean_temperature).abs() < 0.01 * change,
             "mean temperatures {} vs {} K",
@@ -1020,11 +1034,7 @@ fn solid_scenes_on_the_gpu_follow_the_cpu_close_their_ledger_and_repeat_bit_for_
                 "{what}: gpu {g} J, cpu {c} J"
             );
         }
-        let (ic, bc) = imbalance(&cpu, e0);
-        let (ig, bg) = imbalance(&gpu, e0);
-        eprintln!("ledger: cpu {ic:.3e} of {bc:.4e} J, gpu {ig:.3e} of {bg:.4e} J");
-        assert!(ic.abs() <= 1e-9 * bc.abs(), "cpu ledger {ic} J of {bc} J");
-        assert!(ig.abs() <= 1e-4 * bg.abs(), "gpu ledger {ig} J of {bg} J");
+        assert_ledgers_close(&cpu, &gpu, e0);
         // The solids stayed where they were, to the bit.
         let (ci, gi) = (by_id(&cpu), by_id(&gpu));
         for id in 0..ci.len() {
@@ -1034,13 +1044,7 @@ fn solid_scenes_on_the_gpu_follow_the_cpu_close_their_ledger_and_repeat_bit_for_
             }
         }
 
-        assert_eq!(again.steps, gpu.steps);
-        assert_eq!(again.thermal_substeps, gpu.thermal_substeps);
-        assert_eq!(again.particles.temperature, gpu.particles.temperature);
-        assert_eq!(again.particles.enthalpy, gpu.particles.enthalpy);
-        assert_eq!(again.particles.position, gpu.particles.position);
-        assert_eq!(again.particles.velocity, gpu.particles.velocity);
-        assert_eq!(again.heat.totals, gpu.heat.totals);
+        assert_same_run(&again, &gpu);
     }
 }
 
@@ -1141,11 +1145,7 @@ fn a_fixed_ice_block_melting_on_the_gpu_follows_the_cpu_closes_its_ledger_and_re
     );
     let ice0 = new_sim(&scene).stats(0).ice;
     assert!(sc.ice < ice0, "nothing melted on the CPU");
-    let (ic, bc) = imbalance(&cpu, e0);
-    let (ig, bg) = imbalance(&gpu, e0);
-    eprintln!("ledger: cpu {ic:.3e} of {bc:.4e} J, gpu {ig:.3e} of {bg:.4e} J");
-    assert!(ic.abs() <= 1e-9 * bc.abs(), "cpu ledger {ic} J of {bc} J");
-    assert!(ig.abs() <= 1e-4 * bg.abs(), "gpu ledger {ig} J of {bg} J");
+    assert_ledgers_close(&cpu, &gpu, e0);
     // The same particles melt (the melt front is set by the plate's conduction, which the
     // water's motion barely touches); the melted mass (the ice's melted fractions too).
     let melted = |s: &thaw::stats::FrameStats| ice0 - s.ice;
@@ -1202,18 +1202,8 @@ fn a_fixed_ice_block_melting_on_the_gpu_follows_the_cpu_closes_its_ledger_and_re
     let d = scene.file.simulation.particle_spacing;
     eprintln!("water: KE {kc:.4e} / {kg:.4e} J, centre {cc:?} / {cg:?}");
     assert!((kg - kc).abs() < 0.1 * kc, "kinetic energy {kg} vs {kc} J");
-    for a in 0..3 {
-        assert!(
-            (cg[a] - cc[a]).abs() < 0.1 * d,
-            "centre of mass {cg:?} vs {cc:?}"
-        );
-    }
-    assert_eq!(again.steps, gpu.steps);
-    assert_eq!(again.particles.id, gpu.particles.id);
-    assert_eq!(again.particles.phase, gpu.particles.phase);
-    assert_eq!(again.particles.enthalpy, gpu.particles.enthalpy);
-    assert_eq!(again.particles.position, gpu.particles.position);
-    assert_eq!(again.heat.totals, gpu.heat.totals);
+    assert_centres_close(cg, cc, d);
+    assert_same_run(&again, &gpu);
 }
 
 #[test]
