@@ -81,18 +81,11 @@ fn vec4(v: DVec3) -> [f32; 4] {
     [v.x as f32, v.y as f32, v.z as f32, 0.0]
 }
 
-fn bytes_of_vec4(v: &[[f32; 4]]) -> Vec<u8> {
+/// The bytes of `v`, at least one element's worth (a buffer may not be empty).
+fn bytes_of<T: bytemuck::Pod>(v: &[T]) -> Vec<u8> {
     let mut out = bytemuck::cast_slice(v).to_vec();
     if out.is_empty() {
-        out.resize(16, 0);
-    }
-    out
-}
-
-fn bytes_of_u32<T: bytemuck::Pod>(v: &[T]) -> Vec<u8> {
-    let mut out = bytemuck::cast_slice(v).to_vec();
-    if out.is_empty() {
-        out.resize(4, 0);
+        out.resize(std::mem::size_of::<T>().max(4), 0);
     }
     out
 }
@@ -239,23 +232,20 @@ impl GpuBodies {
             contents: bytemuck::bytes_of(&params),
             usage: wgpu::BufferUsages::UNIFORM,
         });
-        let body_of = init("thaw body of", &bytes_of_u32(&body_of));
-        let offset = init("thaw body offsets", &bytes_of_vec4(&offset));
-        let xf = init(
-            "thaw body transforms",
-            &bytes_of_vec4(&self.transforms(bodies)),
-        );
-        let pos = init("thaw body positions", &bytes_of_vec4(&pos));
-        let vel = init("thaw body velocities", &bytes_of_vec4(&vel));
-        let members = init("thaw body members", &bytes_of_u32(&members));
-        let start = init("thaw body starts", &bytes_of_u32(&start));
-        let force = init("thaw body forces", &bytes_of_vec4(&vec![[0.0; 4]; n]));
-        let sums = init("thaw body sums", &bytes_of_vec4(&vec![[0.0; 4]; 2 * nb]));
+        let body_of = init("thaw body of", &bytes_of(&body_of));
+        let offset = init("thaw body offsets", &bytes_of(&offset));
+        let xf = init("thaw body transforms", &bytes_of(&self.transforms(bodies)));
+        let pos = init("thaw body positions", &bytes_of(&pos));
+        let vel = init("thaw body velocities", &bytes_of(&vel));
+        let members = init("thaw body members", &bytes_of(&members));
+        let start = init("thaw body starts", &bytes_of(&start));
+        let force = init("thaw body forces", &bytes_of(&vec![[0.0; 4]; n]));
+        let sums = init("thaw body sums", &bytes_of(&vec![[0.0; 4]; 2 * nb]));
         let pairs = init(
             "thaw body water pairs",
-            &bytes_of_u32(&vec![0u32; PAIR_WORDS * cap]),
+            &bytes_of(&vec![0u32; PAIR_WORDS * cap]),
         );
-        let pair_count = init("thaw body water pair count", &bytes_of_u32(&[0u32]));
+        let pair_count = init("thaw body water pair count", &bytes_of(&[0u32]));
         let bound = [
             &params_buf,
             &body_of,
@@ -333,7 +323,7 @@ impl GpuBodies {
             )));
         }
         dev.queue
-            .write_buffer(&b.xf, 0, &bytes_of_vec4(&self.transforms(bodies)));
+            .write_buffer(&b.xf, 0, &bytes_of(&self.transforms(bodies)));
         let mut enc = dev
             .device
             .create_command_encoder(&wgpu::CommandEncoderDescriptor {
@@ -515,7 +505,7 @@ fn read_words(
     });
     enc.copy_buffer_to_buffer(buf, 0, &staging, 0, size);
     dev.queue.submit([enc.finish()]);
-    wait(dev, &staging)?;
+    super::wait_map(dev, &staging)?;
     let out = {
         let view = staging
             .get_mapped_range(..)
@@ -526,26 +516,6 @@ fn read_words(
     Ok(out)
 }
 
-/// Map `staging` for reading and wait for it.
-fn wait(dev: &GpuDevice, staging: &wgpu::Buffer) -> Result<(), GpuError> {
-    let (tx, rx) = std::sync::mpsc::channel();
-    staging.slice(..).map_async(wgpu::MapMode::Read, move |r| {
-        let _ = tx.send(r);
-    });
-    dev.device
-        .poll(wgpu::PollType::wait_indefinitely())
-        .map_err(|e| GpuError::Device(format!("waiting for the device: {e}")))?;
-    match rx.recv() {
-        Ok(Ok(())) => Ok(()),
-        Ok(Err(e)) => Err(GpuError::Device(format!(
-            "reading back from the device: {e}"
-        ))),
-        Err(_) => Err(GpuError::Device(
-            "reading back from the device: no answer".into(),
-        )),
-    }
-}
-
 /// Submit `enc` and read `staging` back as vectors (the `xyz` of each `vec4<f32>`).
 fn read(
     dev: &GpuDevice,
@@ -553,7 +523,7 @@ fn read(
     staging: &wgpu::Buffer,
 ) -> Result<Vec<DVec3>, GpuError> {
     dev.queue.submit([enc.finish()]);
-    wait(dev, staging)?;
+    super::wait_map(dev, staging)?;
     let out = {
         let view = staging
             .get_mapped_range(..)

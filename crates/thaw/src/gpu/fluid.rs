@@ -1091,26 +1091,6 @@ impl GpuFluid {
         run("vmax_finish", 1);
     }
 
-    fn wait_map(&self, buf: &wgpu::Buffer) -> Result<(), GpuError> {
-        let (tx, rx) = std::sync::mpsc::channel();
-        buf.slice(..).map_async(wgpu::MapMode::Read, move |r| {
-            let _ = tx.send(r);
-        });
-        self.dev
-            .device
-            .poll(wgpu::PollType::wait_indefinitely())
-            .map_err(|e| GpuError::Device(format!("waiting for the device: {e}")))?;
-        match rx.recv() {
-            Ok(Ok(())) => Ok(()),
-            Ok(Err(e)) => Err(GpuError::Device(format!(
-                "reading back from the device: {e}"
-            ))),
-            Err(_) => Err(GpuError::Device(
-                "reading back from the device: no answer".into(),
-            )),
-        }
-    }
-
     fn submit_and_read_control(
         &self,
         enc: wgpu::CommandEncoder,
@@ -1139,7 +1119,7 @@ impl GpuFluid {
             );
         }
         self.dev.queue.submit([enc.finish()]);
-        self.wait_map(&b.ctl_staging)?;
+        super::wait_map(&self.dev, &b.ctl_staging)?;
         let mut out = [0u32; CONTROL_WORDS];
         let mut list = Vec::with_capacity(sums);
         {
@@ -1190,7 +1170,7 @@ impl GpuFluid {
             enc.copy_buffer_to_buffer(&b.hf, 4 * H_KIND * n, &b.staging, 44 * n + sfb, 4 * n);
         }
         self.dev.queue.submit([enc.finish()]);
-        self.wait_map(&b.staging)?;
+        super::wait_map(&self.dev, &b.staging)?;
         let nu = n as usize;
         let state = {
             let view = b

@@ -281,3 +281,23 @@ pub fn heat_setup(sim: &Simulation) -> HeatSetup {
         temperature_bounds: sim.temperature_bounds(),
     }
 }
+
+/// Map `staging` for reading and wait for the device to have filled it.
+pub(crate) fn wait_map(dev: &GpuDevice, staging: &wgpu::Buffer) -> Result<(), GpuError> {
+    let (tx, rx) = std::sync::mpsc::channel();
+    staging.slice(..).map_async(wgpu::MapMode::Read, move |r| {
+        let _ = tx.send(r);
+    });
+    dev.device
+        .poll(wgpu::PollType::wait_indefinitely())
+        .map_err(|e| GpuError::Device(format!("waiting for the device: {e}")))?;
+    match rx.recv() {
+        Ok(Ok(())) => Ok(()),
+        Ok(Err(e)) => Err(GpuError::Device(format!(
+            "reading back from the device: {e}"
+        ))),
+        Err(_) => Err(GpuError::Device(
+            "reading back from the device: no answer".into(),
+        )),
+    }
+}
