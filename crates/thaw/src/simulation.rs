@@ -215,6 +215,8 @@ pub struct Simulation {
     /// Pressure-solver work since this `Simulation` was made (not checkpointed: a resumed
     /// run counts from its resumption).
     pub solver_totals: SolverTotals,
+    /// The bodies as this step's water solves see them (kept from step to step).
+    coupled: Vec<crate::fluid::CoupledBody>,
     pub stage_times: StageTimes,
     /// Warnings from setting up (overlapping objects, ...).
     pub warnings: Vec<String>,
@@ -637,6 +639,7 @@ impl Simulation {
             steps: 0,
             thermal_substeps: 0,
             solver_totals: SolverTotals::default(),
+            coupled: Vec::new(),
             stage_times: StageTimes::default(),
             warnings,
             positions_changed: true,
@@ -1144,7 +1147,15 @@ impl Simulation {
 
         let fluid = if self.has_water() {
             let before = self.fluid.times;
-            let r = self.fluid.step(&mut self.particles, &self.neighbors, dt);
+            // The moving bodies' velocities are unknowns of the water's pressure solves
+            // (strong coupling, `fluid::coupling`).
+            self.bodies.coupled(dt, &mut self.coupled);
+            let r = self.fluid.step_coupled(
+                &mut self.particles,
+                &self.neighbors,
+                dt,
+                &mut self.coupled,
+            );
             self.add_fluid_times(before);
             self.positions_changed = true;
             self.check_mechanics(&r, dt)?;
@@ -1161,9 +1172,16 @@ impl Simulation {
         let t0 = Instant::now();
         let water_forces = fluid.particles > 0;
         let forces = water_forces.then_some(self.fluid.solid_force.as_slice());
+        let coupled: &[crate::fluid::CoupledBody] = if water_forces { &self.coupled } else { &[] };
         let bodies = self
             .bodies
-            .step(&mut self.particles, &self.neighbors, dt, forces)
+            .step_with(
+                &mut self.particles,
+                &self.neighbors,
+                dt,
+                forces.map(crate::bodies::WaterLoad::PerParticle),
+                coupled,
+            )
             .map_err(|m| {
                 SimError::Unstable(format!(
                     "at t = {:.6} s: {m}; likely cause: a time step too large for the forces \

@@ -32,6 +32,7 @@ pub mod connectivity;
 pub mod contacts;
 pub mod mass;
 
+use crate::fluid::CoupledBody;
 use crate::materials::Phase;
 use crate::neighbors::NeighborList;
 use crate::particles::{Particles, flags};
@@ -1156,7 +1157,35 @@ impl Bodies {
         dt: f64,
         external_forces: Option<&[DVec3]>,
     ) -> Result<BodyReport, String> {
-        self.step_with(p, nl, dt, external_forces.map(WaterLoad::PerParticle))
+        self.step_with(p, nl, dt, external_forces.map(WaterLoad::PerParticle), &[])
+    }
+
+    /// The bodies as the water's pressure solves see them ([`crate::fluid::Fluid::step_coupled`]),
+    /// indexed as [`Particles::body`], into `out`: an awake body that can move, with the
+    /// motion it would have at the end of a step of `dt` from gravity and the water's
+    /// other forces of the previous step; a fixed or sleeping one does not move in the
+    /// solves. Call it after the step's membership changes.
+    pub fn coupled(&self, dt: f64, out: &mut Vec<CoupledBody>) {
+        out.clear();
+        let g = self.params.gravity;
+        out.extend(self.state.bodies.iter().map(|body| {
+            if body.fixed || body.sleeping {
+                return CoupledBody::default();
+            }
+            let inv_i = body.world_inverse_inertia();
+            let w = body.angular_velocity();
+            CoupledBody {
+                inv_mass: 1.0 / body.mass,
+                inv_inertia: inv_i,
+                com: body.com,
+                placed: (body.velocity, w),
+                predicted: (
+                    body.velocity + (g + body.water_force / body.mass) * dt,
+                    inv_i * (body.angular_momentum + body.water_torque * dt),
+                ),
+                impulse: (DVec3::ZERO, DVec3::ZERO),
+            }
+        }));
     }
 
     /// Each body's sum of the per-particle `forces` (N) and of their torques about its
@@ -1197,6 +1226,7 @@ impl Bodies {
         nl: &NeighborList,
         dt: f64,
         load: Option<WaterLoad<'_>>,
+        coupled: &[CoupledBody],
     ) -> Result<BodyReport, String> {
         let membership = self.update_membership(p, nl);
         let mut report = BodyReport {
@@ -1251,8 +1281,13 @@ impl Bodies {
                 continue;
             }
             let inv_i = body.world_inverse_inertia();
-            let dv = (g + force[b] / body.mass) * dt;
-            let dl = torque[b] * dt;
+            let mut dv = (g + force[b] / body.mass) * dt;
+            let mut dl = torque[b] * dt;
+            // The water's pressure impulse of the coupled solves (`Fluid::step_coupled`).
+            if let Some(c) = coupled.get(b).filter(|c| c.moves()) {
+                dv += c.impulse.0 / body.mass;
+                dl += c.impulse.1;
+            }
             let (v0, l0) = if body.sleeping {
                 (DVec3::ZERO, DVec3::ZERO)
             } else {
@@ -1318,6 +1353,11 @@ impl Bodies {
                 }
                 body.sleeping = false;
                 body.slow_time = 0.0;
+                // Awake, the body is coupled to the water's pressure solves, whose share
+                // of the water's force it then takes as an impulse: the relaxed force it
+                // carries over must not count that share a second time.
+                body.water_force = DVec3::ZERO;
+                body.water_torque = DVec3::ZERO;
             }
             body.velocity = s.v;
             body.angular_momentum = l;

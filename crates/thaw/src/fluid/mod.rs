@@ -46,8 +46,11 @@
 //! of the meltwater.
 
 pub mod boundary;
+mod coupling;
 pub mod forces;
 mod pairs;
+
+pub use coupling::CoupledBody;
 
 use crate::geometry::Aabb;
 use crate::kernels::{CubicSpline, KERNEL_BATCH};
@@ -59,6 +62,7 @@ use crate::scene::{FluidSpec, Scene};
 use crate::simd;
 use crate::sum::{deterministic_sums, fill_and_sum};
 use boundary::{Walls, boundary_volume};
+use coupling::Coupling;
 use forces::{AdhesionKernel, CohesionKernel, InterfacialWeight};
 use glam::{DVec3, Vec3};
 use pairs::{Rows3, SolidPair, WaterPair};
@@ -296,6 +300,8 @@ pub struct Fluid {
     liquid: Vec<f64>,
     /// Scratch of the solves.
     work: SolveScratch,
+    /// The moving bodies' part in the solves ([`Fluid::step_coupled`]).
+    coupling: Coupling,
     /// Scratch of the solids' reactions: solids with water within the support.
     touched: Vec<bool>,
     /// Buffers of one step, kept so that a step allocates nothing once they have grown.
@@ -362,6 +368,7 @@ impl Fluid {
             excess: Vec::new(),
             liquid: Vec::new(),
             work: SolveScratch::default(),
+            coupling: Coupling::default(),
             buf: StepBuffers::default(),
             touched: Vec::new(),
             bdiv: Vec::new(),
@@ -749,7 +756,7 @@ impl Fluid {
 
     /// `D rho^_k / Dt = sum_j V_j (v_k - v_j) . grad W_kj + sum_b V_b (v_k - v_b) . grad W_kb`.
     #[inline(always)]
-    fn divergence(&self, k: usize, v: &[DVec3]) -> f64 {
+    fn divergence(&self, k: usize, v: &[DVec3], bdiv: &[f64]) -> f64 {
         // Slices of one length, so that one bounds check per pair covers both.
         let n = self.x.len();
         let (v, x) = (&v[..n], &self.x[..n]);
@@ -760,7 +767,7 @@ impl Fluid {
             let j = q.j as usize;
             (vk - v[j]).dot(xk - x[j]) * q.factor()
         });
-        vk.dot(self.bgrad[k]) - self.bdiv[k] + s
+        vk.dot(self.bgrad[k]) - bdiv[k] + s
     }
 
     /// Apply coefficients `c`, in place (the change of `v_k` depends on `c` alone):
@@ -797,6 +804,7 @@ impl Fluid {
     /// coefficient increment and error. `total` holds the warm start on entry and the
     /// accumulated coefficients on return; `work` is scratch. Returns the iterations and
     /// the final mean error.
+    #[allow(clippy::too_many_arguments)]
     fn solve(
         &self,
         work: &mut SolveScratch,
@@ -805,10 +813,13 @@ impl Fluid {
         coef: impl Fn(usize, f64, f64) -> (f64, f64) + Sync,
         tolerance: f64,
         min_iterations: u32,
+        bodies: (&mut Coupling, &[CoupledBody], &mut [f64]),
     ) -> (u32, f64) {
+        let (coupling, coupled, bdiv) = bodies;
         let n = v.len();
         if total.iter().any(|&c| c != 0.0) {
             self.apply(v, total);
+            coupling.answer(total, &self.mass, SOLID_BOUNDARY_PRESSURE, coupled, bdiv);
         }
         let c = &mut work.c;
         c.clear();
@@ -820,11 +831,12 @@ impl Fluid {
             } else {
                 RELAX
             };
-            let mean = self.coefficients(v, c, &coef, relax);
+            let mean = self.coefficients(v, c, &coef, relax, bdiv);
             if (mean <= tolerance && iters >= min_iterations) || iters >= self.spec.max_iterations {
                 return (iters, mean);
             }
             self.apply(v, c);
+            coupling.answer(c, &self.mass, SOLID_BOUNDARY_PRESSURE, coupled, bdiv);
             total
                 .par_iter_mut()
                 .zip(c.par_iter())
@@ -841,12 +853,13 @@ impl Fluid {
         c: &mut [f64],
         coef: &(impl Fn(usize, f64, f64) -> (f64, f64) + Sync),
         relax: f64,
+        bdiv: &[f64],
     ) -> f64 {
         let n = c.len();
         fill_and_sum(c, |k| {
             simd::dispatch(
                 #[inline(always)]
-                || coef(k, self.divergence(k, v), relax),
+                || coef(k, self.divergence(k, v, bdiv), relax),
             )
         }) / n.max(1) as f64
     }
@@ -873,7 +886,7 @@ impl Fluid {
         let c = scratch;
         c.resize(n, 0.0);
         let coef = |k: usize, div: f64, relax: f64| self.density_coefficient(k, div, relax, dt);
-        let mean = self.coefficients(v, c, &coef, RELAX);
+        let mean = self.coefficients(v, c, &coef, RELAX, &self.bdiv);
         self.apply(v, c);
         mean
     }
@@ -1147,6 +1160,23 @@ impl Fluid {
     /// solve, integration. Moves the water particles, leaves the solids where they are and
     /// fills [`Fluid::solid_force`] with the water's force on each solid particle.
     pub fn step(&mut self, p: &mut Particles, nl: &NeighborList, dt: f64) -> FluidReport {
+        self.step_coupled(p, nl, dt, &mut [])
+    }
+
+    /// [`Fluid::step`] with the moving rigid bodies `bodies` (indexed as
+    /// [`Particles::body`]) strongly coupled to both pressure solves ([`coupling`]): their
+    /// velocities are unknowns of the solves, starting from their `predicted` motion, and
+    /// each body's pressure impulse over the step is written to its `impulse`. The solids
+    /// of a moving body keep the other forces of the water in [`Fluid::solid_force`] (its
+    /// pressure solves' share is in the impulse). An empty slice, or bodies that do not
+    /// move, is [`Fluid::step`].
+    pub fn step_coupled(
+        &mut self,
+        p: &mut Particles,
+        nl: &NeighborList,
+        dt: f64,
+        bodies: &mut [CoupledBody],
+    ) -> FluidReport {
         let t0 = Instant::now();
         self.gather(p, nl);
         self.times.neighbors += t0.elapsed().as_secs_f64();
@@ -1245,6 +1275,18 @@ impl Fluid {
         };
         warm(div_c, &p.warm_divergence);
         let mut work = std::mem::take(&mut self.work);
+        let mut bdiv = std::mem::take(&mut self.bdiv);
+        let mut coupling = std::mem::take(&mut self.coupling);
+        coupling.build(
+            &self.rows.b,
+            p,
+            bodies,
+            &self.alpha,
+            &self.mass,
+            boundary_volume(self.spacing),
+            SOLID_BOUNDARY_PRESSURE,
+            &mut bdiv,
+        );
         let ok = &*ok;
         let (div_iters, _) = self.solve(
             &mut work,
@@ -1259,6 +1301,7 @@ impl Fluid {
             },
             self.spec.max_divergence_error,
             0,
+            (&mut coupling, bodies, &mut bdiv),
         );
         self.times.pressure += t0.elapsed().as_secs_f64();
 
@@ -1296,13 +1339,17 @@ impl Fluid {
             |k, div, relax| self.density_coefficient(k, div, relax, dt),
             self.spec.max_density_error,
             MIN_DENSITY_ITERATIONS,
+            (&mut coupling, bodies, &mut bdiv),
         );
         self.work = work;
+        self.bdiv = bdiv;
+        coupling.finish(bodies);
         self.times.pressure += t0.elapsed().as_secs_f64();
 
         // Reactions on the solids, integration, confinement.
         let t0 = Instant::now();
-        self.solid_reactions(p, nl, div_c, den_c, shear, dt);
+        self.solid_reactions(p, nl, (div_c, den_c), shear, dt, bodies);
+        self.coupling = coupling;
         let vb = boundary_volume(self.spacing);
         let wall = |k: usize| {
             let g: DVec3 = self
@@ -1348,10 +1395,10 @@ impl Fluid {
         &mut self,
         p: &Particles,
         nl: &NeighborList,
-        div_c: &[f64],
-        den_c: &[f64],
+        (div_c, den_c): (&[f64], &[f64]),
         shear: &[(DVec3, f64)],
         dt: f64,
+        bodies: &[CoupledBody],
     ) {
         if !self.solid_pairs {
             // No solid has water within the support: no forces (an empty list).
@@ -1386,6 +1433,16 @@ impl Fluid {
                     return DVec3::ZERO;
                 }
                 let xb = p.position[b];
+                // A moving coupled body took its solves' share as an impulse.
+                let took_impulse = usize::try_from(p.body[b])
+                    .ok()
+                    .and_then(|body| bodies.get(body))
+                    .is_some_and(CoupledBody::moves);
+                let w_solve = if took_impulse {
+                    0.0
+                } else {
+                    SOLID_BOUNDARY_PRESSURE
+                };
                 let mut f = DVec3::ZERO;
                 for &i in nl.within(b) {
                     let k = local[i as usize];
@@ -1402,8 +1459,7 @@ impl Fluid {
                     let g = w.grad(r);
                     // Pressure: the water lost (w_b c_k + delta_kb) m_k V_b grad W_kb / dt
                     // of momentum to b.
-                    let c =
-                        SOLID_BOUNDARY_PRESSURE * (div_c[k] + den_c[k]) + me.hydrostatic(p, k, b);
+                    let c = w_solve * (div_c[k] + den_c[k]) + me.hydrostatic(p, k, b);
                     f += g * (c * mk * vb / dt);
                     // Friction (the viscous term's boundary share, Akinci et al. 2012, eq. 14).
                     let vkb = me.v[k] - p.velocity[b];

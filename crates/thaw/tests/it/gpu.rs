@@ -1380,6 +1380,7 @@ fn gpu_body_kernels_match_the_cpu_on_a_floating_cube() {
             &sim.neighbors,
             1e-3,
             Some(WaterLoad::PerBody { force, torque }),
+            &[],
         )
         .unwrap_or_else(|e| panic!("{e}"));
         (p, b)
