@@ -1540,13 +1540,14 @@ impl Bodies {
                         ));
                     }
                 }
-            } // Water held between a body and something else must not be crushed: the
-            // explicit coupling (the water's forces act on the body one step late) cannot
-            // stop a heavy body from squeezing a water particle it lands on, so a water
+            }
+            // Water held between a body and something else must not be crushed: a water
             // particle closer than `WATER_CONTACT` d to a body particle is, for that body,
-            // a frictionless obstacle (the pressure solve moves it away meanwhile). At the
-            // water's normal distance from a solid (one spacing) this never acts, so
-            // buoyancy and drag come from the water's forces alone.
+            // a frictionless obstacle (the pressure solve moves it away meanwhile). A
+            // sleeping body is not coupled to the pressure solves, and the contacts solved
+            // after the water can push a body onto water. At the water's normal distance
+            // from a solid (one spacing) this never acts, so buoyancy and drag come from
+            // the water alone.
             let key = (b, nb + self.planes.len());
             for &i in self.of(b) {
                 let x = p.position[i];
