@@ -625,3 +625,70 @@ fn ice_in_glass_runs_ten_seconds_stably() {
     });
     println!("ice-in-glass: fastest water {vmax:.3} m/s over 10 s");
 }
+
+/// Strong coupling (`fluid/coupling.rs`): with no gravity, ground or container, a rigid
+/// cube shot into a ball of water at rest hands the water exactly the momentum it loses,
+/// apart from the explicit forces' one-step lag (friction, adhesion, interfacial
+/// tension), and the water slows it.
+#[test]
+fn a_body_shot_into_water_hands_it_the_momentum_it_loses() {
+    let mut s = sim(r#"
+format = 1
+[simulation]
+particle_spacing = 0.005
+duration = 1.0
+gravity = [0.0, 0.0, 0.0]
+[air]
+temperature = 293.15
+[[object]]
+name = "pool"
+shape = "box"
+min = [0.0, 0.0, 0.0]
+max = [0.06, 0.06, 0.06]
+material = "water"
+temperature = 293.15
+[[object]]
+name = "cube"
+shape = "box"
+min = [-0.025, 0.02, 0.02]
+max = [-0.005, 0.04, 0.04]
+material = "rigid"
+temperature = 293.15
+velocity = [0.5, 0.0, 0.0]
+[materials.rigid]
+density = 800.0
+"#);
+    let momentum = |s: &Simulation| {
+        let p = &s.particles;
+        let water: DVec3 = (0..p.len())
+            .filter(|&i| p.phase[i] == Phase::Water)
+            .map(|i| p.velocity[i] * p.mass[i])
+            .sum();
+        let bodies: DVec3 = s.bodies.list().iter().map(|b| b.velocity * b.mass).sum();
+        (water, bodies)
+    };
+    let (w0, b0) = momentum(&s);
+    let p0 = (w0 + b0).length();
+    let mut worst: f64 = 0.0;
+    advance(&mut s, 0.15, |s| {
+        let (w, b) = momentum(s);
+        worst = worst.max((w + b - w0 - b0).length() / p0);
+    });
+    let (w, b) = momentum(&s);
+    let v_body = s.bodies.list()[0].velocity;
+    println!(
+        "momentum: start {p0:.4e} kg m/s, largest drift {worst:.2e} of it; water {:.4e}, \
+         body {:.4e}; body velocity {:.4} m/s",
+        w.x, b.x, v_body.x
+    );
+    assert!(
+        worst < 0.02,
+        "the water and the body do not conserve momentum: {worst} of it drifts"
+    );
+    assert!(
+        v_body.x < 0.4 && w.x > 0.2 * p0,
+        "the water barely slowed the body ({} m/s) or took little momentum ({} kg m/s)",
+        v_body.x,
+        w.x
+    );
+}
