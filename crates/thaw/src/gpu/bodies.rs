@@ -10,10 +10,11 @@
 //! | `body_sums`: force and torque about the centre of mass per body | [`crate::bodies::Bodies::water_sums`] |
 //!
 //! This stage holds its own particle buffers (positions relative to the scene's centre,
-//! velocities, the water's force on each particle); the water's step does not bind them
-//! yet (docs/gpu.md, "What is refused").
+//! velocities, the water's force on each particle, which [`GpuBodies::sums_from`] copies
+//! from the water's step on the device); the water's step does not bind them yet
+//! (docs/gpu.md, "What is refused").
 
-use super::{GpuDevice, GpuError};
+use super::{GpuDevice, GpuError, GpuFluid};
 use crate::bodies::Bodies;
 use crate::materials::Phase;
 use crate::particles::Particles;
@@ -361,6 +362,48 @@ impl GpuBodies {
     /// and a tree), the torques from the device's current positions; only these sums are
     /// read back.
     pub fn sums(&self, dev: &GpuDevice) -> Result<(Vec<DVec3>, Vec<DVec3>), GpuError> {
+        let enc = dev
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("thaw body sums"),
+            });
+        self.sums_after(dev, enc)
+    }
+
+    /// [`GpuBodies::sums`] of the water's force on each particle as the water's last step
+    /// on the device left it (`solid_reactions`, the CPU's `Fluid::solid_reactions`),
+    /// copied on the device: no per-particle data crosses the bus. `fluid` must run on
+    /// `dev` and hold the same particles.
+    pub fn sums_from(
+        &self,
+        dev: &GpuDevice,
+        fluid: &GpuFluid,
+    ) -> Result<(Vec<DVec3>, Vec<DVec3>), GpuError> {
+        let b = self.buffers()?;
+        let (buf, offset, n) = fluid.solid_force_buffer()?;
+        if n != b.n as u64 {
+            return Err(GpuError::Device(format!(
+                "the water's step holds {n} particles, the bodies {}",
+                b.n
+            )));
+        }
+        let mut enc = dev
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("thaw body sums"),
+            });
+        if n > 0 {
+            enc.copy_buffer_to_buffer(buf, offset, &b.force, 0, 16 * n);
+        }
+        self.sums_after(dev, enc)
+    }
+
+    /// The per-body sums, encoded after `enc`.
+    fn sums_after(
+        &self,
+        dev: &GpuDevice,
+        mut enc: wgpu::CommandEncoder,
+    ) -> Result<(Vec<DVec3>, Vec<DVec3>), GpuError> {
         let b = self.buffers()?;
         if b.nb == 0 {
             return Ok((Vec::new(), Vec::new()));
@@ -379,11 +422,6 @@ impl GpuBodies {
             usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
-        let mut enc = dev
-            .device
-            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
-                label: Some("thaw body sums"),
-            });
         {
             let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
                 label: Some("thaw body sums"),

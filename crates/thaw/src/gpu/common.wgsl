@@ -123,6 +123,30 @@ struct Params {
 // The heat stage's fields, field * n + particle (the H_* constants), then the sums of
 // its sub-steps (`heat_sums_at`).
 @group(0) @binding(14) var<storage, read_write> hf: array<f32>;
+// The bodies the pressure solves couple strongly, a record of CB vectors each (couple.wgsl).
+@group(0) @binding(15) var<storage, read_write> cb: array<vec4<f32>>;
+
+// The coupled bodies' records (couple.wgsl).
+const MAXB: u32 = 4u;
+// Each body's record in `cb`: CB_* vectors.
+const CB: u32 = 17u;
+const CB_COM: u32 = 0u;     // centre of mass, relative (w: 1 / M)
+const CB_IINV: u32 = 1u;    // inverse inertia in world axes, columns 1 .. 3
+const CB_PLACED_V: u32 = 4u; // the velocity and angular velocity the particles carry
+const CB_PLACED_W: u32 = 5u;
+const CB_PRED_V: u32 = 6u;  // the motion without the water's pressure
+const CB_PRED_W: u32 = 7u;
+const CB_V: u32 = 8u;       // the motion in the solves now
+const CB_W: u32 = 9u;
+const CB_P: u32 = 10u;      // impulse so far, N s
+const CB_L: u32 = 11u;      // angular impulse so far, N m s
+const CB_DV: u32 = 12u;     // the last answer's change of velocity
+const CB_DW: u32 = 13u;
+const CB_LAMBDA: u32 = 14u; // x: lambda_B, y: s_B
+const CB_INC_P: u32 = 15u;  // scratch: this answer's impulse (w: any coefficient non-zero)
+const CB_INC_L: u32 = 16u;
+
+fn cbi(b: u32, f: u32) -> u32 { return CB * b + f; }
 
 const MAXN: u32 = 64u;
 const WG: u32 = 64u;
@@ -153,7 +177,22 @@ const V_WALL_ADH: u32 = 4u; // WallSums.adh (with the solids' adhesion and inter
 const V_BGP: u32 = 5u;    // sum_b w_b V_b grad W_kb, pressure weights w_b (w: sum_b V_b v_b . grad W_kb)
 const V_WALLG: u32 = 6u;  // the walls' sum_b V_b grad W_kb (their load)
 const V_HYD: u32 = 7u;    // sum_b V_b delta_kb grad W_kb, the solids' hydrostatic part
-const N_VECTOR_FIELDS: u32 = 8u;
+// The solids' velocities v_b (zero for fixed solids): their friction term
+// sum_b V_b s(r) x_kb (x_kb . v_b) / (|x_kb|^2 + 0.01 h^2), and sum_b V_b W_kb v_b.
+const V_SVR: u32 = 8u;
+const V_SWV: u32 = 9u;
+const V_VFORCE: u32 = 10u; // the velocity the water's forces saw (after the divergence solve)
+const V_SHEAR: u32 = 11u;  // skin-friction force, N (w: sum_b V_b W_kb, walls and solids)
+// A solid's reaction: the water's force on it, N (Fluid::solid_force); w: the weight w_b
+// of the pressure solves' share in it (the mirroring weight), or -(1 + B) for a particle
+// of body B, which the solves couple strongly (couple.wgsl) and which takes that share as
+// its impulse. Set by the host; the densities pass keeps it.
+const V_SOLIDF: u32 = 12u;
+// The strong coupling (couple.wgsl): water particle k's sums toward each coupled body it
+// touches, MAXB slots of two vectors: (G_kB, B; B = -1 for an empty slot) and (T_kB, its
+// Jacobi gain).
+const V_CG: u32 = 13u;
+const N_VECTOR_FIELDS: u32 = 21u;
 
 const C_PHASE: u32 = 0u;
 const C_DIV_IT: u32 = 1u;
@@ -184,6 +223,7 @@ const FLAG_OVERFLOW: u32 = 4u;  // more than MAXN water neighbours
 const FLAG_HEAT: u32 = 8u;      // a temperature non-finite or outside [t_lo, t_hi]
 const FLAG_FREEZE: u32 = 16u;   // water reached its melting point with freezing on
 const FLAG_MELT: u32 = 32u;     // ice or snow melted in the heat stage (C_MELTED of them)
+const FLAG_BODIES: u32 = 64u;   // a water particle touches more than MAXB coupled bodies
 
 // Heat fields.
 const H_S: u32 = 0u;      // sensible enthalpy e - L of the water, J/kg (e - L: finer in f32)

@@ -11,7 +11,8 @@
 //   kg/m^3, for solids too.
 // The solids' sums of the forces are kept with the walls' (a fixed solid is a wall
 // particle off the lattice: friction, adhesion with `adhesion` rather than
-// `wall_adhesion`, the Iwasaki et al. 2010 pull of ice and snow), and the hydrostatic part
+// `wall_adhesion`, the Iwasaki et al. 2010 pull of ice and snow; friction and skin
+// friction relative to the solid's velocity v_b), and the hydrostatic part
 // of their mirrored pressure, sum_b V_b delta_kb grad W_kb with
 // delta_kb = max(dt g . (x_b - x_k), -c_prev_k) (Adami et al. 2012, eq. 27).
 // A melted particle's rest excess (crate::fluid's melting hand-over) is set from its first
@@ -44,6 +45,13 @@ fn densities(@builtin(global_invocation_id) gid: vec3<u32>) {
     var smo = vec3<f32>(0.0);
     var sadh = vec3<f32>(0.0);
     var shyd = vec3<f32>(0.0);
+    var svr = vec3<f32>(0.0);
+    var swv = vec3<f32>(0.0);
+    // Toward the coupled bodies (couple.wgsl): their indices and G, T sums.
+    var nsl = 0u;
+    var slb: array<u32, 4>;
+    var slg: array<vec3<f32>, 4>;
+    var slt: array<vec3<f32>, 4>;
     let c_prev = P.c_prev_scale * (sf[sfi(F_WDEN, i)] + sf[sfi(F_WDIV, i)]);
     let c = cell_of(xi);
     let sorted = sorted_at();
@@ -71,11 +79,35 @@ fn densities(@builtin(global_invocation_id) gid: vec3<u32>) {
                 sw += P.vb * wk;
                 sg += gv;
                 sg2 += P.vb * dot(gr, gr);
-                sdiv += dot(vel[j].xyz, gv);
+                let vb = vel[j].xyz;
+                sdiv += dot(vb, gv);
                 scount += 1u;
                 let f = P.vb * s / (r2 + 0.01 * h2);
                 smd += r * r * f;
                 smo += vec3<f32>(r.x * r.y, r.x * r.z, r.y * r.z) * f;
+                svr += r * (dot(r, vb) * f);
+                swv += vb * (P.vb * wk);
+                let code = vf[vfi(V_SOLIDF, j)].w;
+                if (code < 0.0) {
+                    // A particle of coupled body B = -code - 1.
+                    let bj = u32(-code) - 1u;
+                    var s = 0u;
+                    while (s < nsl && slb[s] != bj) { s++; }
+                    if (s == nsl) {
+                        if (nsl < MAXB) {
+                            slb[s] = bj;
+                            slg[s] = vec3<f32>(0.0);
+                            slt[s] = vec3<f32>(0.0);
+                            nsl++;
+                        } else {
+                            atomicOr(&ctl[C_FLAGS], FLAG_BODIES);
+                        }
+                    }
+                    if (s < nsl) {
+                        slg[s] += gv;
+                        slt[s] += cross(pj.xyz - cb[cbi(bj, CB_COM)].xyz, gv);
+                    }
+                }
                 if (P.beta_solid != 0.0 && r2 > 0.0) {
                     sadh += r * (-P.beta_solid * P.rest_density * P.vb * adhesion_a(rl) / rl);
                 }
@@ -104,7 +136,10 @@ fn densities(@builtin(global_invocation_id) gid: vec3<u32>) {
         // A solid takes no part in the water's step.
         sf[sfi(F_RHO, i)] = 0.0;
         sf[sfi(F_ALPHA, i)] = 0.0;
-        for (var v = 0u; v < N_VECTOR_FIELDS; v++) { vf[vfi(v, i)] = vec4<f32>(0.0); }
+        // (V_SOLIDF, its reaction, is the reactions pass's; its weight the host's.)
+        for (var v = 0u; v < N_VECTOR_FIELDS; v++) {
+            if (v != V_SOLIDF) { vf[vfi(v, i)] = vec4<f32>(0.0); }
+        }
         ints[nbcount_at() + i] = 0u;
         return;
     }
@@ -142,8 +177,35 @@ fn densities(@builtin(global_invocation_id) gid: vec3<u32>) {
     vf[vfi(V_WALL_MD, i)] = vec4<f32>(wl.m_diag + smd, wl.w + sw);
     vf[vfi(V_WALL_MO, i)] = vec4<f32>(wl.m_off + smo, 0.0);
     vf[vfi(V_WALL_ADH, i)] = vec4<f32>(wl.adh + sadh, 0.0);
+    // The coupled bodies' slots: the divergence term from the placed to the predicted
+    // motion, and each one's share of the body's Jacobi gain
+    // alpha_k w_b m_k (|G|^2 / M + T . I^-1 T) (crate::fluid's `Coupling::build`).
+    // (Without solids there is nothing to couple, and no reader.)
+    for (var s = 0u; s < MAXB * P.has_solids; s++) {
+        var g = vec4<f32>(0.0, 0.0, 0.0, -1.0);
+        var tq = vec4<f32>(0.0);
+        if (s < nsl) {
+            let b = slb[s];
+            let gs = slg[s];
+            let ts = slt[s];
+            sdiv += dot(gs, cb[cbi(b, CB_PRED_V)].xyz - cb[cbi(b, CB_PLACED_V)].xyz)
+                + dot(ts, cb[cbi(b, CB_PRED_W)].xyz - cb[cbi(b, CB_PLACED_W)].xyz);
+            let iinv = mat3x3<f32>(cb[cbi(b, CB_IINV)].xyz, cb[cbi(b, CB_IINV + 1u)].xyz,
+                cb[cbi(b, CB_IINV + 2u)].xyz);
+            let gain = alpha * P.solid_bp * mi
+                * (dot(gs, gs) * cb[cbi(b, CB_COM)].w + dot(ts, iinv * ts));
+            g = vec4<f32>(gs, f32(b));
+            tq = vec4<f32>(ts, gain);
+        }
+        vf[vfi(V_CG + 2u * s, i)] = g;
+        vf[vfi(V_CG + 2u * s + 1u, i)] = tq;
+    }
     vf[vfi(V_BGP, i)] = vec4<f32>(bgp, sdiv);
     vf[vfi(V_WALLG, i)] = vec4<f32>(wl.g, 0.0);
     vf[vfi(V_HYD, i)] = vec4<f32>(shyd, 0.0);
+    if (P.has_solids != 0u) {
+        vf[vfi(V_SVR, i)] = vec4<f32>(svr, 0.0);
+        vf[vfi(V_SWV, i)] = vec4<f32>(swv, 0.0);
+    }
     ints[nbcount_at() + i] = cnt;
 }

@@ -11,6 +11,8 @@
 //! | densities, DFSPH factors, neighbour rows | `density.wgsl` | `Fluid::gather`, `Fluid::densities` |
 //! | divergence and density solves | `dfsph.wgsl` | `Fluid::solve` |
 //! | non-pressure forces, XSPH | `forces.wgsl` | `Fluid::accelerate`, `Fluid::smooth_velocities` |
+//! | the water's force on each solid particle | `forces.wgsl` (`solid_reactions`) | `Fluid::solid_reactions` |
+//! | moving bodies coupled to both solves | `couple.wgsl` | `fluid::coupling` (`Fluid::step_coupled`) |
 //! | integration, confinement | `integrate.wgsl` | `Fluid::step`, `Fluid::confine` |
 //! | fixed-order reductions | `reduce.wgsl` | [`crate::sum`] |
 //! | heat: exposed faces, surface corrections, conduction, exchange, enthalpy | `heat.wgsl` | [`crate::thermal`] |
@@ -18,7 +20,7 @@
 //! The ground and container walls (`boundary.wgsl`) are the CPU's [`crate::fluid::boundary`].
 
 use super::{GpuDevice, GpuError};
-use crate::fluid;
+use crate::fluid::{self, CoupledBody};
 use crate::materials::Phase;
 use crate::particles::{Particles, flags};
 use crate::thermal::{ParticleHeatConstants, WaterHeatConstants, exchange};
@@ -33,7 +35,9 @@ const BOUNDARY: &str = include_str!("boundary.wgsl");
 pub const MAX_NEIGHBORS: u64 = 64;
 /// Scalar and vector fields of `common.wgsl` (`N_SCALAR_FIELDS`, `N_VECTOR_FIELDS`).
 const SCALAR_FIELDS: u64 = 15;
-const VECTOR_FIELDS: u64 = 8;
+const VECTOR_FIELDS: u64 = 21;
+/// The solids' reactions (`V_SOLIDF` of `common.wgsl`).
+const V_SOLIDF: u64 = 12;
 const F_RHO: u64 = 0;
 const F_ALPHA: u64 = 1;
 const F_WDIV: u64 = 6;
@@ -84,6 +88,12 @@ pub const FLAG_HEAT: u32 = 8;
 pub const FLAG_FREEZE: u32 = 16;
 /// Ice or snow melted in a heat stage (`GpuHeatReport::melted` of them).
 pub const FLAG_MELT: u32 = 32;
+/// A water particle touched more coupled bodies than the device holds per particle (4).
+pub const FLAG_BODIES: u32 = 64;
+/// Vectors of a coupled body's record (`CB` of `common.wgsl`), and the impulse's
+/// (`CB_P`, `CB_L` after it).
+const CB: u64 = 17;
+const CB_P: u64 = 10;
 /// Iterations of an unfinished solve encoded per further submission. The first
 /// submission of a step encodes one more iteration of each solve than the previous step
 /// took (their counts change slowly): passes past a solve's end do nothing, and a solve
@@ -249,12 +259,17 @@ struct Buffers {
     pos: wgpu::Buffer,
     vel: wgpu::Buffer,
     sf: wgpu::Buffer,
+    vf: wgpu::Buffer,
     ints: wgpu::Buffer,
     cells: wgpu::Buffer,
     ctl: wgpu::Buffer,
     ctl_staging: wgpu::Buffer,
     staging: wgpu::Buffer,
     hf: wgpu::Buffer,
+    /// The coupled bodies' records (`cb`), at least one.
+    cb: wgpu::Buffer,
+    /// Every bound storage buffer in binding order (from 1), to bind a new `cb`.
+    bound: Vec<wgpu::Buffer>,
     bind: wgpu::BindGroup,
 }
 
@@ -273,7 +288,7 @@ impl Pipelines {
 }
 
 /// Each stage's shader and its entry points.
-const STAGES: [(&str, &str, &[&str]); 7] = [
+const STAGES: [(&str, &str, &[&str]); 8] = [
     (
         "neighbors",
         include_str!("neighbors.wgsl"),
@@ -306,9 +321,34 @@ const STAGES: [(&str, &str, &[&str]); 7] = [
     (
         "forces",
         include_str!("forces.wgsl"),
-        &["copy_vs_vt", "copy_vt_vs", "forces", "xsph", "forces_done"],
+        &[
+            "copy_vs_vt",
+            "copy_vt_vs",
+            "forces",
+            "xsph",
+            "forces_done",
+            "solid_reactions",
+        ],
     ),
     ("integrate", include_str!("integrate.wgsl"), &["integrate"]),
+    (
+        "couple",
+        include_str!("couple.wgsl"),
+        &[
+            "body_gain",
+            "body_sum_divc",
+            "body_sum_denc",
+            "body_sum_c",
+            "body_update_div_warm",
+            "body_update_div",
+            "body_update_den_warm",
+            "body_update_den",
+            "body_follow_div_warm",
+            "body_follow_div",
+            "body_follow_den_warm",
+            "body_follow_den",
+        ],
+    ),
     (
         "reduce",
         include_str!("reduce.wgsl"),
@@ -343,7 +383,7 @@ const STAGES: [(&str, &str, &[&str]); 7] = [
 ];
 
 /// Bindings of `common.wgsl` (the storage buffers, one fewer, `need` of `gpu::open`).
-pub(crate) const BINDINGS: u32 = 15;
+pub(crate) const BINDINGS: u32 = 16;
 
 /// The water's solver on the device.
 pub struct GpuFluid {
@@ -372,6 +412,8 @@ pub struct GpuFluid {
     /// True when the grid was built from the current positions by a heat stage, so the
     /// step that follows it reuses it.
     grid_fresh: bool,
+    /// Records of bodies coupled to the solves ([`GpuFluid::set_coupled`]); 0: none.
+    coupled: u32,
 }
 
 /// A particle's kind on the device (`H_KIND`).
@@ -470,6 +512,7 @@ impl GpuFluid {
             thermal_time_scale: heat.water.thermal_time_scale,
             melt_relaxation_time: fluid.gpu_constants().melt_relaxation_time,
             grid_fresh: false,
+            coupled: 0,
         })
     }
 
@@ -691,6 +734,10 @@ impl GpuFluid {
         q.write_buffer(&b.pos, 0, bytemuck::cast_slice(&pos));
         q.write_buffer(&b.vel, 0, bytemuck::cast_slice(&vel));
         q.write_buffer(&b.sf, 0, bytemuck::cast_slice(&sf));
+        // Every solid's reactions take the mirroring weight of the solves' share until
+        // `set_coupled` says otherwise.
+        let reactions = vec![[0.0, 0.0, 0.0, self.params.solid_bp]; nu];
+        q.write_buffer(&b.vf, 16 * V_SOLIDF * n, bytemuck::cast_slice(&reactions));
         let mut hf = vec![0f32; (HEAT_FIELDS * n) as usize];
         for (i, c) in heat.iter().enumerate() {
             let at = |f: u64| f as usize * nu + i;
@@ -718,6 +765,7 @@ impl GpuFluid {
         q.write_buffer(&b.hf, 0, bytemuck::cast_slice(&hf));
         self.heat_on = heat_on;
         self.grid_fresh = false;
+        self.coupled = 0;
         self.params.n = n as u32;
         self.params.n_water = n_water as u32;
         self.params.has_solids = u32::from(n_water < nu);
@@ -766,53 +814,51 @@ impl GpuFluid {
             usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
-        let all = [
-            &self.params_buf,
-            &pos,
-            &vel,
-            &vs,
-            &vt,
-            &sf,
-            &vf,
-            &cells,
-            &ints,
-            &nbj,
-            &nbf,
-            &ctl,
-            &partials,
-            &blocks,
-            &hf,
-        ];
-        let entries: Vec<wgpu::BindGroupEntry> = all
-            .iter()
-            .enumerate()
-            .map(|(i, b)| wgpu::BindGroupEntry {
-                binding: i as u32,
-                resource: b.as_entire_binding(),
-            })
-            .collect();
-        let bind = self
-            .dev
-            .device
-            .create_bind_group(&wgpu::BindGroupDescriptor {
-                label: Some("thaw water"),
-                layout: &self.layout,
-                entries: &entries,
-            });
+        let cb = self.storage("coupled bodies", 16 * CB, read);
+        let bound: Vec<wgpu::Buffer> = [
+            &pos, &vel, &vs, &vt, &sf, &vf, &cells, &ints, &nbj, &nbf, &ctl, &partials, &blocks,
+            &hf, &cb,
+        ]
+        .into_iter()
+        .cloned()
+        .collect();
+        let bind = self.bind_group(&bound);
         Buffers {
             n,
             table,
             pos,
             vel,
             sf,
+            vf,
             ints,
             cells,
             ctl,
             ctl_staging,
             staging,
             hf,
+            cb,
+            bound,
             bind,
         }
+    }
+
+    /// The bind group of the parameters and `bound` (bindings 1, 2, ...).
+    fn bind_group(&self, bound: &[wgpu::Buffer]) -> wgpu::BindGroup {
+        let entries: Vec<wgpu::BindGroupEntry> = std::iter::once(&self.params_buf)
+            .chain(bound)
+            .enumerate()
+            .map(|(i, b)| wgpu::BindGroupEntry {
+                binding: i as u32,
+                resource: b.as_entire_binding(),
+            })
+            .collect();
+        self.dev
+            .device
+            .create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("thaw water"),
+                layout: &self.layout,
+                entries: &entries,
+            })
     }
 
     /// One step of `dt` seconds; `warm_ratio` is the share of the previous coefficients
@@ -874,6 +920,13 @@ impl GpuFluid {
             run("densities", pg);
             run("div_warm", pg);
             run("div_apply_total", pg);
+            let nb = self.coupled;
+            if nb > 0 {
+                run("body_gain", nb);
+                run("body_sum_divc", nb);
+                run("body_update_div_warm", nb.div_ceil(64));
+                run("body_follow_div_warm", pg);
+            }
         }
         let (div, den) = self.last_iterations;
         let min_den = self.params.min_den_iters + 1;
@@ -1055,11 +1108,18 @@ impl GpuFluid {
             pass.set_pipeline(self.pipelines.get(name));
             pass.dispatch_workgroups(groups, 1, 1);
         };
+        let nb = self.coupled;
+        let bg = nb.div_ceil(64);
         for _ in 0..div {
             run("div_coef", pg);
             run("reduce_err", rg);
             run("div_finish", 1);
             run("div_apply_iter", pg);
+            if nb > 0 {
+                run("body_sum_c", nb);
+                run("body_update_div", bg);
+                run("body_follow_div", pg);
+            }
         }
         run("copy_vs_vt", pg);
         run("forces", pg);
@@ -1071,12 +1131,25 @@ impl GpuFluid {
         run("amax_finish", 1);
         run("den_warm", pg);
         run("den_apply_total", pg);
+        if nb > 0 {
+            run("body_sum_denc", nb);
+            run("body_update_den_warm", bg);
+            run("body_follow_den_warm", pg);
+        }
         run("forces_done", 1);
         for _ in 0..den {
             run("den_coef", pg);
             run("reduce_err", rg);
             run("den_finish", 1);
             run("den_apply_iter", pg);
+            if nb > 0 {
+                run("body_sum_c", nb);
+                run("body_update_den", bg);
+                run("body_follow_den", pg);
+            }
+        }
+        if self.params.has_solids != 0 {
+            run("solid_reactions", pg);
         }
         run("integrate", pg);
         for (reduce, finish) in [
@@ -1258,6 +1331,200 @@ impl GpuFluid {
             p.enthalpy.copy_from_slice(&s.enthalpy);
         }
         Ok(())
+    }
+}
+
+impl GpuFluid {
+    /// Couple the moving bodies `bodies` (indexed as [`Particles::body`], those that
+    /// [`CoupledBody::moves`]) strongly to the next steps' pressure solves
+    /// (`couple.wgsl`, the CPU's [`fluid::Fluid::step_coupled`]): their velocities are
+    /// unknowns of both solves, from their `predicted` motion, and their particles'
+    /// reactions leave out the solves' share, which such a body takes as its impulse
+    /// ([`GpuFluid::coupled_impulses`]). Every other solid's reaction has it, with the
+    /// mirroring weight. No body that moves (or an empty slice) is the plain step. Holds
+    /// until the next call or upload; call it before each step, with that step's motion.
+    pub fn set_coupled(&mut self, p: &Particles, bodies: &[CoupledBody]) -> Result<(), GpuError> {
+        let solid_bp = self.params.solid_bp;
+        let centre = self.consts.centre;
+        let Some(b) = self.bufs.as_mut().filter(|_| self.uploaded) else {
+            return Err(GpuError::Device(
+                "the particles are not on the device".into(),
+            ));
+        };
+        if p.len() as u64 != b.n {
+            return Err(GpuError::Device(format!(
+                "the device holds {} particles, the simulation {}",
+                b.n,
+                p.len()
+            )));
+        }
+        let active = bodies.iter().any(CoupledBody::moves);
+        let code: Vec<[f32; 4]> = p
+            .body
+            .iter()
+            .map(|&body| {
+                let coupled = usize::try_from(body)
+                    .ok()
+                    .filter(|&k| active && bodies.get(k).is_some_and(CoupledBody::moves));
+                // -(1 + B): the particle of coupled body B (exact in f32 below 2^24).
+                let w = match coupled {
+                    Some(k) => -(1.0 + k as f32),
+                    None => solid_bp,
+                };
+                [0.0, 0.0, 0.0, w]
+            })
+            .collect();
+        let q = &self.dev.queue;
+        if !code.is_empty() {
+            q.write_buffer(&b.vf, 16 * V_SOLIDF * b.n, bytemuck::cast_slice(&code));
+        }
+        self.coupled = 0;
+        if !active {
+            return Ok(());
+        }
+        if bodies.len() >= 1 << 24 {
+            return Err(GpuError::Device(format!(
+                "{} bodies are more than the device couples",
+                bodies.len()
+            )));
+        }
+        let v4 = |v: DVec3, w: f64| [v.x as f32, v.y as f32, v.z as f32, w as f32];
+        let mut rec: Vec<[f32; 4]> = Vec::with_capacity(CB as usize * bodies.len());
+        for c in bodies {
+            let i = c.inv_inertia;
+            rec.extend([
+                v4(c.com - centre, c.inv_mass),
+                v4(i.x_axis, 0.0),
+                v4(i.y_axis, 0.0),
+                v4(i.z_axis, 0.0),
+                v4(c.placed.0, 0.0),
+                v4(c.placed.1, 0.0),
+                v4(c.predicted.0, 0.0),
+                v4(c.predicted.1, 0.0),
+            ]);
+            rec.resize(rec.len() + (CB as usize - 8), [0.0; 4]);
+        }
+        let size = 16 * rec.len() as u64;
+        if b.cb.size() != size {
+            let cb = self.dev.device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("coupled bodies"),
+                size,
+                usage: wgpu::BufferUsages::STORAGE
+                    | wgpu::BufferUsages::COPY_DST
+                    | wgpu::BufferUsages::COPY_SRC,
+                mapped_at_creation: false,
+            });
+            b.cb = cb.clone();
+            if let Some(last) = b.bound.last_mut() {
+                *last = cb;
+            }
+        }
+        let bound = b.bound.clone();
+        q.write_buffer(&b.cb, 0, bytemuck::cast_slice(&rec));
+        let bind = self.bind_group(&bound);
+        if let Some(b) = self.bufs.as_mut() {
+            b.bind = bind;
+        }
+        self.coupled = bodies.len() as u32;
+        Ok(())
+    }
+
+    /// The impulse (N s) and angular impulse about the centre of mass (N m s) of the last
+    /// step's pressure solves on each coupled body, read back into `bodies` (those
+    /// [`GpuFluid::set_coupled`] was given; per-body data only). Zero without coupling.
+    pub fn coupled_impulses(&self, bodies: &mut [CoupledBody]) -> Result<(), GpuError> {
+        let b = self.buffers()?;
+        let nb = self.coupled as usize;
+        if nb == 0 {
+            for c in bodies.iter_mut() {
+                c.impulse = (DVec3::ZERO, DVec3::ZERO);
+            }
+            return Ok(());
+        }
+        if bodies.len() != nb {
+            return Err(GpuError::Device(format!(
+                "{nb} coupled bodies on the device, {} given",
+                bodies.len()
+            )));
+        }
+        let size = 16 * CB * nb as u64;
+        let staging = self.dev.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("coupled bodies staging"),
+            size,
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let mut enc = self
+            .dev
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("coupled impulses"),
+            });
+        enc.copy_buffer_to_buffer(&b.cb, 0, &staging, 0, size);
+        self.dev.queue.submit([enc.finish()]);
+        super::wait_map(&self.dev, &staging)?;
+        {
+            let view = staging
+                .get_mapped_range(..)
+                .map_err(|e| GpuError::Device(format!("reading back from the device: {e}")))?;
+            let f: &[f32] = bytemuck::cast_slice(&view);
+            let v3 = |k: usize| DVec3::new(f[k].into(), f[k + 1].into(), f[k + 2].into());
+            for (k, c) in bodies.iter_mut().enumerate() {
+                let at = 4 * (CB as usize * k + CB_P as usize);
+                c.impulse = if c.moves() {
+                    (v3(at), v3(at + 4))
+                } else {
+                    (DVec3::ZERO, DVec3::ZERO)
+                };
+            }
+        }
+        staging.unmap();
+        Ok(())
+    }
+
+    /// The buffer and byte offset of the last step's water force on each particle, one
+    /// `vec4<f32>` a particle (xyz in N, zero for water), for the bodies' sums on the device
+    /// ([`super::bodies::GpuBodies::sums_from`]).
+    pub(crate) fn solid_force_buffer(&self) -> Result<(&wgpu::Buffer, u64, u64), GpuError> {
+        let b = self.buffers()?;
+        Ok((&b.vf, 16 * V_SOLIDF * b.n, b.n))
+    }
+
+    /// The last step's water force on each particle, N ([`fluid::Fluid::solid_force`] of
+    /// the CPU; zero for water and for solids without water within the support), read
+    /// back for comparisons.
+    pub fn solid_forces(&self) -> Result<Vec<DVec3>, GpuError> {
+        let b = self.buffers()?;
+        let n = b.n;
+        if n == 0 {
+            return Ok(Vec::new());
+        }
+        let staging = self.dev.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("solid forces staging"),
+            size: 16 * n,
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let mut enc = self
+            .dev
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("solid forces"),
+            });
+        enc.copy_buffer_to_buffer(&b.vf, 16 * V_SOLIDF * n, &staging, 0, 16 * n);
+        self.dev.queue.submit([enc.finish()]);
+        super::wait_map(&self.dev, &staging)?;
+        let out = {
+            let view = staging
+                .get_mapped_range(..)
+                .map_err(|e| GpuError::Device(format!("reading back from the device: {e}")))?;
+            let f: &[f32] = bytemuck::cast_slice(&view);
+            f.chunks_exact(4)
+                .map(|c| DVec3::new(c[0].into(), c[1].into(), c[2].into()))
+                .collect()
+        };
+        staging.unmap();
+        Ok(out)
     }
 }
 

@@ -58,6 +58,26 @@ impl Simulation {
         Ok(())
     }
 
+    /// The water's solver on `device` with this simulation's particles on it, whatever
+    /// the scene: for comparing the device's stages with the CPU's on the same particles
+    /// (scenes the backend refuses included). A run goes on the device through
+    /// [`Simulation::attach_gpu`] alone.
+    pub fn device_fluid(&self, device: GpuDevice) -> Result<GpuFluid, GpuError> {
+        let consts = SceneConstants {
+            centre: self.gpu_centre(),
+            domain: self.domain,
+            speed_bound: self.speed_bound,
+        };
+        let mut g = GpuFluid::new(device, &self.fluid, &heat_setup(self), consts)?;
+        let heat_on = !self.heat.in_equilibrium(&self.particles);
+        let p = &self.particles;
+        let heat: Vec<_> = (0..p.len())
+            .map(|i| self.heat.particle_constants(p, i))
+            .collect();
+        g.upload(p, heat_on, &heat)?;
+        Ok(g)
+    }
+
     /// True when the water's step runs on a GPU.
     pub fn on_gpu(&self) -> bool {
         self.gpu.is_some()

@@ -1461,3 +1461,217 @@ fn gpu_water_contact_pairs_match_the_cpu_on_a_floating_cube() {
         }
     }
 }
+
+/// The water's force on each solid particle on the device (`solid_reactions` of
+/// `forces.wgsl`) and its per-body sums on the device (`body_sums` of the device's forces,
+/// `GpuBodies::sums_from`) against the CPU's `Fluid::solid_reactions` and
+/// `Bodies::water_sums`, one step from the same particles of a spinning cube floating in
+/// a tank: once with the cube a solid of the water (its reactions carry the solves'
+/// share), once with it coupled to the solves (they leave that share out, the body's
+/// impulse), so heavy that the coupled solves move the water as the plain ones do.
+#[test]
+fn gpu_solid_reactions_match_the_cpu_on_a_floating_cube() {
+    let dt = 1e-3;
+    let mut cube_force = Vec::new();
+    for coupled in [false, true] {
+        let mut sim = floating_cube_on_the_cpu(6);
+        sim.update_neighbors();
+        let (ratio, scale) = (
+            sim.fluid.warm_ratio(dt),
+            sim.fluid.previous_pressure_scale(dt),
+        );
+        let mut bodies = Vec::new();
+        if coupled {
+            sim.bodies.coupled(dt, &mut bodies);
+            for b in bodies.iter_mut().filter(|b| b.moves()) {
+                b.inv_mass = 1e-300;
+                b.inv_inertia = glam::DMat3::ZERO;
+                b.predicted = b.placed;
+            }
+            assert!(bodies.iter().any(|b| b.moves()));
+        }
+        let mut g = sim.device_fluid(device()).unwrap_or_else(|e| panic!("{e}"));
+        // The reactions' rule alone: the water as the plain step moves it.
+        g.set_coupled(&sim.particles, &bodies)
+            .unwrap_or_else(|e| panic!("{e}"));
+        let mut gb = GpuBodies::new(g.device(), sim.gpu_centre()).unwrap_or_else(|e| panic!("{e}"));
+        gb.upload(
+            g.device(),
+            &sim.particles,
+            &sim.bodies,
+            sim.bodies.water_reach(),
+            1024,
+        );
+        let rg = g.step(dt, ratio, scale).unwrap_or_else(|e| panic!("{e}"));
+        let rc = sim
+            .fluid
+            .step_coupled(&mut sim.particles, &sim.neighbors, dt, &mut bodies);
+        let state = g.read_state().unwrap_or_else(|e| panic!("{e}"));
+        let p = &sim.particles;
+        let water: Vec<usize> = (0..p.len())
+            .filter(|&i| p.phase[i] == thaw::materials::Phase::Water)
+            .collect();
+        let vmax = water
+            .iter()
+            .map(|&i| p.velocity[i].length())
+            .fold(0.0, f64::max);
+        let dv = water
+            .iter()
+            .map(|&i| (state.velocity[i] - p.velocity[i]).length())
+            .fold(0.0, f64::max);
+        let cf = &sim.fluid.solid_force;
+        let gf = g.solid_forces().unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(gf.len(), cf.len());
+        let fmax = largest(cf);
+        let dp = (0..cf.len())
+            .map(|i| (gf[i] - cf[i]).length())
+            .fold(0.0, f64::max);
+        let (gfb, gtb) = gb
+            .sums_from(g.device(), &g)
+            .unwrap_or_else(|e| panic!("{e}"));
+        let (cfb, ctb) = sim.bodies.water_sums(&sim.particles, cf);
+        let (bf, bt) = (largest(&cfb), largest(&ctb));
+        // The torque is the small remainder of opposing terms: its scale is
+        // sum_i |x_i - c| |f_i| over the body's particles.
+        let arm = (0..p.len())
+            .filter(|&i| p.body[i] >= 0)
+            .map(|i| {
+                let c = sim.bodies.list()[p.body[i] as usize].com;
+                (p.position[i] - c).length() * cf[i].length()
+            })
+            .sum::<f64>();
+        let ef = (0..cfb.len())
+            .map(|b| (gfb[b] - cfb[b]).length())
+            .fold(0.0, f64::max);
+        let et = (0..ctb.len())
+            .map(|b| (gtb[b] - ctb[b]).length())
+            .fold(0.0, f64::max);
+        let gdt = DVec3::from_array(sim.scene.file.simulation.gravity).length() * dt;
+        eprintln!(
+            "coupled {coupled}: iterations {}/{} and {}/{} (gpu/cpu); water velocities \
+             {:.2e} of g dt ({vmax:.3} m/s the fastest); per-particle reactions {:.2e} of the \
+             largest ({fmax:.3e} N); body forces {:.2e} of the largest ({bf:.4e} N), torques \
+             {:.2e} of the largest ({bt:.3e} N m), {:.2e} of sum |x - c| |f| ({arm:.3e} N m)",
+            rg.divergence_iterations,
+            rc.divergence_iterations,
+            rg.density_iterations,
+            rc.density_iterations,
+            dv / gdt,
+            dp / fmax,
+            ef / bf,
+            et / bt,
+            et / arm
+        );
+        assert_eq!(
+            (rg.divergence_iterations, rg.density_iterations),
+            (rc.divergence_iterations, rc.density_iterations)
+        );
+        // A tank nearly at rest: each step's pressure undoes g dt, which single precision
+        // resolves to a few 1e-4 (measured on lavapipe: 7e-4 of g dt, the largest away
+        // from the cube).
+        assert!(dv < 2e-3 * gdt, "water velocities {dv:e} m/s apart");
+        assert!(fmax > 0.0 && bf > 0.0 && arm > 0.0);
+        if coupled {
+            // Without the solves' share: the hydrostatic part, friction, adhesion and
+            // skin friction, from the step's start and the divergence solve.
+            assert!(dp <= 1e-4 * fmax, "reactions {dp:e} N from the CPU's");
+            assert!(ef <= 1e-5 * bf, "body forces {ef:e} N from the CPU's");
+            assert!(et <= 1e-5 * arm, "body torques {et:e} N m from the CPU's");
+        } else {
+            // The solves' share carries their single-precision coefficients (measured
+            // on lavapipe: 2.3e-4 of the body force).
+            assert!(dp <= 1e-3 * fmax, "reactions {dp:e} N from the CPU's");
+            assert!(ef <= 1e-3 * bf, "body forces {ef:e} N from the CPU's");
+            assert!(et <= 1e-3 * arm, "body torques {et:e} N m from the CPU's");
+        }
+        cube_force.push(cfb);
+    }
+    // Coupled, the cube's reactions leave out the solves' share (its buoyancy, mostly).
+    let (a, b) = (cube_force[0].clone(), cube_force[1].clone());
+    let moved = (0..a.len())
+        .map(|k| (a[k] - b[k]).length())
+        .fold(0.0, f64::max);
+    eprintln!("the solves' share of the body forces: {moved:.3e} N");
+    assert!(
+        moved > 0.1 * largest(&a),
+        "the coupled rule changes the reactions"
+    );
+}
+
+/// One step strongly coupled to the floating, spinning cube (the CPU's
+/// `Fluid::step_coupled`, the device's `couple.wgsl`) from the same particles and the same
+/// bodies' motion: the cube's pressure impulse, the iterations and the water's
+/// velocities.
+#[test]
+fn a_coupled_gpu_step_matches_the_cpu_on_a_floating_cube() {
+    let dt = 1e-3;
+    let mut sim = floating_cube_on_the_cpu(6);
+    sim.update_neighbors();
+    let (ratio, scale) = (
+        sim.fluid.warm_ratio(dt),
+        sim.fluid.previous_pressure_scale(dt),
+    );
+    let mut cpu_bodies = Vec::new();
+    sim.bodies.coupled(dt, &mut cpu_bodies);
+    assert!(cpu_bodies.iter().any(|b| b.moves()));
+    let mut gpu_bodies = cpu_bodies.clone();
+    let mut g = sim.device_fluid(device()).unwrap_or_else(|e| panic!("{e}"));
+    g.set_coupled(&sim.particles, &gpu_bodies)
+        .unwrap_or_else(|e| panic!("{e}"));
+    let rg = g.step(dt, ratio, scale).unwrap_or_else(|e| panic!("{e}"));
+    g.coupled_impulses(&mut gpu_bodies)
+        .unwrap_or_else(|e| panic!("{e}"));
+    // The same step uncoupled, for the size of the coupling's effect.
+    let mut plain = copy(&sim);
+    plain.update_neighbors();
+    let rc = sim
+        .fluid
+        .step_coupled(&mut sim.particles, &sim.neighbors, dt, &mut cpu_bodies);
+    let state = g.read_state().unwrap_or_else(|e| panic!("{e}"));
+    let p = &sim.particles;
+    let water: Vec<usize> = (0..p.len())
+        .filter(|&i| p.phase[i] == thaw::materials::Phase::Water)
+        .collect();
+    let gdt = DVec3::from_array(sim.scene.file.simulation.gravity).length() * dt;
+    let vmax = water
+        .iter()
+        .map(|&i| p.velocity[i].length())
+        .fold(0.0, f64::max);
+    let dv = water
+        .iter()
+        .map(|&i| (state.velocity[i] - p.velocity[i]).length())
+        .fold(0.0, f64::max);
+    let _ = plain.fluid.step(&mut plain.particles, &plain.neighbors, dt);
+    let coupling = water
+        .iter()
+        .map(|&i| (plain.particles.velocity[i] - p.velocity[i]).length())
+        .fold(0.0, f64::max);
+    let (mut ep, mut el, mut pmax, mut lmax) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
+    for (c, d) in cpu_bodies.iter().zip(&gpu_bodies) {
+        pmax = pmax.max(c.impulse.0.length());
+        lmax = lmax.max(c.impulse.1.length());
+        ep = ep.max((c.impulse.0 - d.impulse.0).length());
+        el = el.max((c.impulse.1 - d.impulse.1).length());
+    }
+    eprintln!(
+        "coupled step: iterations {}/{} and {}/{} (gpu/cpu); impulse {:.2e} of the CPU's \
+         ({pmax:.4e} N s), angular impulse {:.2e} of the CPU's ({lmax:.3e} N m s); water \
+         velocities {:.2e} of g dt ({vmax:.3} m/s the fastest; the coupling moves them by \
+         {coupling:.2e} m/s)",
+        rg.divergence_iterations,
+        rc.divergence_iterations,
+        rg.density_iterations,
+        rc.density_iterations,
+        ep / pmax,
+        el / lmax,
+        dv / gdt
+    );
+    assert!(pmax > 0.0 && lmax > 0.0);
+    assert_eq!(
+        (rg.divergence_iterations, rg.density_iterations),
+        (rc.divergence_iterations, rc.density_iterations)
+    );
+    assert!(ep <= 1e-3 * pmax, "impulses {ep:e} N s apart");
+    assert!(el <= 1e-2 * lmax, "angular impulses {el:e} N m s apart");
+    assert!(dv < 2e-3 * gdt, "water velocities {dv:e} m/s apart");
+}
