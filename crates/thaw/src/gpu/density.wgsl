@@ -15,6 +15,8 @@
 // friction relative to the solid's velocity v_b), and the hydrostatic part
 // of their mirrored pressure, sum_b V_b delta_kb grad W_kb with
 // delta_kb = max(dt g . (x_b - x_k), -c_prev_k) (Adami et al. 2012, eq. 27).
+// Toward each body coupled to the solves (couple.wgsl) a water particle keeps
+// G = sum_b V_b grad W_kb and T = sum_b (x_b - c_B) x V_b grad W_kb over its particles.
 // A melted particle's rest excess (crate::fluid's melting hand-over) is set from its first
 // density (max(rho^ - 1, 0)) and decays by exp(-dt / tau) a step.
 // Neighbours come from the 27 cells around the particle's, bucket by bucket in a fixed
@@ -177,9 +179,10 @@ fn densities(@builtin(global_invocation_id) gid: vec3<u32>) {
     vf[vfi(V_WALL_MD, i)] = vec4<f32>(wl.m_diag + smd, wl.w + sw);
     vf[vfi(V_WALL_MO, i)] = vec4<f32>(wl.m_off + smo, 0.0);
     vf[vfi(V_WALL_ADH, i)] = vec4<f32>(wl.adh + sadh, 0.0);
-    // The coupled bodies' slots: the divergence term from the placed to the predicted
-    // motion, and each one's share of the body's Jacobi gain
-    // alpha_k w_b m_k (|G|^2 / M + T . I^-1 T) (crate::fluid's `Coupling::build`).
+    // The coupled bodies' slots (Gissler et al. 2019, sec. 4; crate::fluid's
+    // `Coupling::build`): the divergence term from the placed to the predicted motion,
+    // G . (v_pred - v_placed) + T . (w_pred - w_placed), and each one's share of the
+    // body's Jacobi gain alpha_k w_b m_k (|G|^2 / M + T . I^-1 T).
     // (Without solids there is nothing to couple, and no reader.)
     for (var s = 0u; s < MAXB * P.has_solids; s++) {
         var g = vec4<f32>(0.0, 0.0, 0.0, -1.0);

@@ -8,8 +8,8 @@ use super::{DENSITY_ERROR_BLOWUP, HEAT_EVERY, Simulation, Stage, StepReport};
 use crate::error::SimError;
 use crate::fluid::FluidReport;
 use crate::gpu::fluid::{
-    FLAG_BAD, FLAG_FREEZE, FLAG_HEAT, FLAG_MELT, FLAG_OUTSIDE, FLAG_OVERFLOW, MAX_NEIGHBORS,
-    SceneConstants,
+    FLAG_BAD, FLAG_BODIES, FLAG_FREEZE, FLAG_HEAT, FLAG_MELT, FLAG_OUTSIDE, FLAG_OVERFLOW,
+    MAX_NEIGHBORS, SceneConstants,
 };
 use crate::gpu::{GpuDevice, GpuError, GpuFluid, heat_setup, unsupported};
 use crate::thermal::PhaseChanges;
@@ -321,6 +321,14 @@ impl Simulation {
                  neighbours within the kernel support, more than the GPU backend holds \
                  (about twice the rest density): the water is compressed far beyond what \
                  the pressure solve allows; lower max_time_step, or run with --device cpu",
+                self.time + dt,
+                self.steps + 1
+            )));
+        }
+        if r.flags & FLAG_BODIES != 0 {
+            return Err(SimError::Unstable(format!(
+                "at t = {:.6} s (step {}) a water particle touches more than 4 bodies coupled \
+                 to the pressure solves, more than the GPU backend holds; run with --device cpu",
                 self.time + dt,
                 self.steps + 1
             )));
