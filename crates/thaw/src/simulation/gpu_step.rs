@@ -8,8 +8,8 @@ use super::{DENSITY_ERROR_BLOWUP, HEAT_EVERY, Simulation, Stage, StepReport};
 use crate::error::SimError;
 use crate::fluid::FluidReport;
 use crate::gpu::fluid::{
-    FLAG_BAD, FLAG_FREEZE, FLAG_HEAT, FLAG_MELT, FLAG_OUTSIDE, FLAG_OVERFLOW, MAX_NEIGHBORS,
-    SceneConstants,
+    FLAG_BAD, FLAG_BODIES, FLAG_FREEZE, FLAG_HEAT, FLAG_MELT, FLAG_OUTSIDE, FLAG_OVERFLOW,
+    MAX_NEIGHBORS, SceneConstants,
 };
 use crate::gpu::{GpuDevice, GpuError, GpuFluid, heat_setup, unsupported};
 use crate::thermal::PhaseChanges;
@@ -56,6 +56,26 @@ impl Simulation {
         let g = GpuFluid::new(device, &self.fluid, &heat_setup(self), consts)?;
         self.gpu = Some(Box::new(g));
         Ok(())
+    }
+
+    /// The water's solver on `device` with this simulation's particles on it, whatever
+    /// the scene: for comparing the device's stages with the CPU's on the same particles
+    /// (scenes the backend refuses included). A run goes on the device through
+    /// [`Simulation::attach_gpu`] alone.
+    pub fn device_fluid(&self, device: GpuDevice) -> Result<GpuFluid, GpuError> {
+        let consts = SceneConstants {
+            centre: self.gpu_centre(),
+            domain: self.domain,
+            speed_bound: self.speed_bound,
+        };
+        let mut g = GpuFluid::new(device, &self.fluid, &heat_setup(self), consts)?;
+        let heat_on = !self.heat.in_equilibrium(&self.particles);
+        let p = &self.particles;
+        let heat: Vec<_> = (0..p.len())
+            .map(|i| self.heat.particle_constants(p, i))
+            .collect();
+        g.upload(p, heat_on, &heat)?;
+        Ok(g)
     }
 
     /// True when the water's step runs on a GPU.
@@ -301,6 +321,14 @@ impl Simulation {
                  neighbours within the kernel support, more than the GPU backend holds \
                  (about twice the rest density): the water is compressed far beyond what \
                  the pressure solve allows; lower max_time_step, or run with --device cpu",
+                self.time + dt,
+                self.steps + 1
+            )));
+        }
+        if r.flags & FLAG_BODIES != 0 {
+            return Err(SimError::Unstable(format!(
+                "at t = {:.6} s (step {}) a water particle touches more than 4 bodies coupled \
+                 to the pressure solves, more than the GPU backend holds; run with --device cpu",
                 self.time + dt,
                 self.steps + 1
             )));
