@@ -129,10 +129,10 @@ impl Coupling {
                 let Ok(body) = u32::try_from(p.body[i]) else {
                     continue;
                 };
-                let cb = &bodies[body as usize];
-                if !cb.moves() {
+                // A body past the slice's end is not coupled.
+                let Some(cb) = bodies.get(body as usize).filter(|b| b.moves()) else {
                     continue;
-                }
+                };
                 let g = q.g * vb;
                 let t = (p.position[i] - cb.com).cross(g);
                 match self.pairs[start..].iter_mut().find(|e| e.body == body) {
