@@ -415,13 +415,6 @@ impl GpuBodies {
                 b.nb
             )));
         }
-        let size = 32 * b.nb as u64;
-        let staging = dev.device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("thaw body sums staging"),
-            size,
-            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
         {
             let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
                 label: Some("thaw body sums"),
@@ -431,8 +424,7 @@ impl GpuBodies {
             pass.set_bind_group(0, &b.bind, &[]);
             pass.dispatch_workgroups(b.nb as u32, 1, 1);
         }
-        enc.copy_buffer_to_buffer(&b.sums, 0, &staging, 0, size);
-        let v = read(dev, enc, &staging)?;
+        let v = read_vec3s(dev, enc, &[(&b.sums, 0, 32 * b.nb as u64)])?;
         let force = (0..b.nb).map(|k| v[2 * k]).collect();
         let torque = (0..b.nb).map(|k| v[2 * k + 1]).collect();
         Ok((force, torque))
@@ -446,20 +438,12 @@ impl GpuBodies {
             return Ok((Vec::new(), Vec::new()));
         }
         let size = 16 * b.n as u64;
-        let staging = dev.device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("thaw body particles staging"),
-            size: 2 * size,
-            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
-        let mut enc = dev
+        let enc = dev
             .device
             .create_command_encoder(&wgpu::CommandEncoderDescriptor {
                 label: Some("thaw body particles"),
             });
-        enc.copy_buffer_to_buffer(&b.pos, 0, &staging, 0, size);
-        enc.copy_buffer_to_buffer(&b.vel, 0, &staging, size, size);
-        let v = read(dev, enc, &staging)?;
+        let v = read_vec3s(dev, enc, &[(&b.pos, 0, size), (&b.vel, 0, size)])?;
         let pos = v[..b.n].iter().map(|&x| x + self.centre).collect();
         Ok((pos, v[b.n..].to_vec()))
     }
@@ -490,7 +474,7 @@ impl GpuBodies {
             pass.set_bind_group(0, &b.bind, &[]);
             pass.dispatch_workgroups((b.n as u64).div_ceil(PLACE_WG) as u32, 1, 1);
         }
-        let count = read_words(dev, enc, &b.pair_count, 1)?;
+        let count: Vec<u32> = super::read_back(dev, enc, &[(&b.pair_count, 0, 4)])?;
         let found = count.first().copied().unwrap_or(0) as usize;
         let overflow = found > b.cap;
         let kept = found.min(b.cap);
@@ -506,7 +490,8 @@ impl GpuBodies {
             .create_command_encoder(&wgpu::CommandEncoderDescriptor {
                 label: Some("thaw body water pairs read"),
             });
-        let w = read_words(dev, enc, &b.pairs, PAIR_WORDS * kept)?;
+        let w: Vec<u32> =
+            super::read_back(dev, enc, &[(&b.pairs, 0, 4 * (PAIR_WORDS * kept) as u64)])?;
         let mut pairs: Vec<(usize, usize, DVec3)> = w
             .chunks_exact(PAIR_WORDS)
             .map(|c| {
@@ -527,50 +512,12 @@ impl GpuBodies {
     }
 }
 
-/// Submit `enc` and read the first `words` words of `buf` back.
-fn read_words(
-    dev: &GpuDevice,
-    mut enc: wgpu::CommandEncoder,
-    buf: &wgpu::Buffer,
-    words: usize,
-) -> Result<Vec<u32>, GpuError> {
-    let size = 4 * words as u64;
-    let staging = dev.device.create_buffer(&wgpu::BufferDescriptor {
-        label: Some("thaw body words staging"),
-        size,
-        usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-        mapped_at_creation: false,
-    });
-    enc.copy_buffer_to_buffer(buf, 0, &staging, 0, size);
-    dev.queue.submit([enc.finish()]);
-    super::wait_map(dev, &staging)?;
-    let out = {
-        let view = staging
-            .get_mapped_range(..)
-            .map_err(|e| GpuError::Device(format!("reading back from the device: {e}")))?;
-        bytemuck::cast_slice::<u8, u32>(&view).to_vec()
-    };
-    staging.unmap();
-    Ok(out)
-}
-
-/// Submit `enc` and read `staging` back as vectors (the `xyz` of each `vec4<f32>`).
-fn read(
+/// Submit `enc` with `copies` and read them back as vectors (the `xyz` of each
+/// `vec4<f32>`).
+fn read_vec3s(
     dev: &GpuDevice,
     enc: wgpu::CommandEncoder,
-    staging: &wgpu::Buffer,
+    copies: &[(&wgpu::Buffer, u64, u64)],
 ) -> Result<Vec<DVec3>, GpuError> {
-    dev.queue.submit([enc.finish()]);
-    super::wait_map(dev, staging)?;
-    let out = {
-        let view = staging
-            .get_mapped_range(..)
-            .map_err(|e| GpuError::Device(format!("reading back from the device: {e}")))?;
-        let f: &[f32] = bytemuck::cast_slice(&view);
-        f.chunks_exact(4)
-            .map(|c| DVec3::new(f64::from(c[0]), f64::from(c[1]), f64::from(c[2])))
-            .collect()
-    };
-    staging.unmap();
-    Ok(out)
+    Ok(super::vec3s(&super::read_back::<f32>(dev, enc, copies)?))
 }

@@ -1447,38 +1447,22 @@ impl GpuFluid {
                 bodies.len()
             )));
         }
-        let size = 16 * CB * nb as u64;
-        let staging = self.dev.device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("coupled bodies staging"),
-            size,
-            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
-        let mut enc = self
+        let enc = self
             .dev
             .device
             .create_command_encoder(&wgpu::CommandEncoderDescriptor {
                 label: Some("coupled impulses"),
             });
-        enc.copy_buffer_to_buffer(&b.cb, 0, &staging, 0, size);
-        self.dev.queue.submit([enc.finish()]);
-        super::wait_map(&self.dev, &staging)?;
-        {
-            let view = staging
-                .get_mapped_range(..)
-                .map_err(|e| GpuError::Device(format!("reading back from the device: {e}")))?;
-            let f: &[f32] = bytemuck::cast_slice(&view);
-            let v3 = |k: usize| DVec3::new(f[k].into(), f[k + 1].into(), f[k + 2].into());
-            for (k, c) in bodies.iter_mut().enumerate() {
-                let at = 4 * (CB as usize * k + CB_P as usize);
-                c.impulse = if c.moves() {
-                    (v3(at), v3(at + 4))
-                } else {
-                    (DVec3::ZERO, DVec3::ZERO)
-                };
-            }
+        let f: Vec<f32> = super::read_back(&self.dev, enc, &[(&b.cb, 0, 16 * CB * nb as u64)])?;
+        let v3 = |k: usize| DVec3::new(f[k].into(), f[k + 1].into(), f[k + 2].into());
+        for (k, c) in bodies.iter_mut().enumerate() {
+            let at = 4 * (CB as usize * k + CB_P as usize);
+            c.impulse = if c.moves() {
+                (v3(at), v3(at + 4))
+            } else {
+                (DVec3::ZERO, DVec3::ZERO)
+            };
         }
-        staging.unmap();
         Ok(())
     }
 
@@ -1499,32 +1483,14 @@ impl GpuFluid {
         if n == 0 {
             return Ok(Vec::new());
         }
-        let staging = self.dev.device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("solid forces staging"),
-            size: 16 * n,
-            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
-        let mut enc = self
+        let enc = self
             .dev
             .device
             .create_command_encoder(&wgpu::CommandEncoderDescriptor {
                 label: Some("solid forces"),
             });
-        enc.copy_buffer_to_buffer(&b.vf, 16 * V_SOLIDF * n, &staging, 0, 16 * n);
-        self.dev.queue.submit([enc.finish()]);
-        super::wait_map(&self.dev, &staging)?;
-        let out = {
-            let view = staging
-                .get_mapped_range(..)
-                .map_err(|e| GpuError::Device(format!("reading back from the device: {e}")))?;
-            let f: &[f32] = bytemuck::cast_slice(&view);
-            f.chunks_exact(4)
-                .map(|c| DVec3::new(c[0].into(), c[1].into(), c[2].into()))
-                .collect()
-        };
-        staging.unmap();
-        Ok(out)
+        let f: Vec<f32> = super::read_back(&self.dev, enc, &[(&b.vf, 16 * V_SOLIDF * n, 16 * n)])?;
+        Ok(super::vec3s(&f))
     }
 }
 

@@ -301,3 +301,46 @@ pub(crate) fn wait_map(dev: &GpuDevice, staging: &wgpu::Buffer) -> Result<(), Gp
         )),
     }
 }
+
+/// Append to `enc` the copies `(buffer, byte offset, bytes)` into one fresh staging
+/// buffer, one after the other, submit it and read the staging buffer back as `T`s
+/// (`u32` words, or `f32` components of `vec4<f32>` records).
+pub(crate) fn read_back<T: bytemuck::Pod>(
+    dev: &GpuDevice,
+    mut enc: wgpu::CommandEncoder,
+    copies: &[(&wgpu::Buffer, u64, u64)],
+) -> Result<Vec<T>, GpuError> {
+    let size: u64 = copies.iter().map(|c| c.2).sum();
+    if size == 0 {
+        dev.queue.submit([enc.finish()]);
+        return Ok(Vec::new());
+    }
+    let staging = dev.device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some("thaw read-back staging"),
+        size,
+        usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+        mapped_at_creation: false,
+    });
+    let mut at = 0;
+    for &(buf, offset, bytes) in copies {
+        enc.copy_buffer_to_buffer(buf, offset, &staging, at, bytes);
+        at += bytes;
+    }
+    dev.queue.submit([enc.finish()]);
+    wait_map(dev, &staging)?;
+    let out = {
+        let view = staging
+            .get_mapped_range(..)
+            .map_err(|e| GpuError::Device(format!("reading back from the device: {e}")))?;
+        bytemuck::cast_slice::<u8, T>(&view).to_vec()
+    };
+    staging.unmap();
+    Ok(out)
+}
+
+/// The `xyz` of each `vec4<f32>` record of `f`, in double precision.
+pub(crate) fn vec3s(f: &[f32]) -> Vec<glam::DVec3> {
+    f.chunks_exact(4)
+        .map(|c| glam::DVec3::new(c[0].into(), c[1].into(), c[2].into()))
+        .collect()
+}
