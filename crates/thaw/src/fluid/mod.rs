@@ -1164,7 +1164,7 @@ impl Fluid {
     }
 
     /// [`Fluid::step`] with the moving rigid bodies `bodies` (indexed as
-    /// [`Particles::body`]) strongly coupled to both pressure solves ([`coupling`]): their
+    /// [`Particles::body`]) strongly coupled to both pressure solves (`fluid/coupling.rs`): their
     /// velocities are unknowns of the solves, starting from their `predicted` motion, and
     /// each body's pressure impulse over the step is written to its `impulse`. The solids
     /// of a moving body keep the other forces of the water in [`Fluid::solid_force`] (its

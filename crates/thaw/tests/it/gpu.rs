@@ -1469,6 +1469,23 @@ fn gpu_water_contact_pairs_match_the_cpu_on_a_floating_cube() {
 /// a tank: once with the cube a solid of the water (its reactions carry the solves'
 /// share), once with it coupled to the solves (they leave that share out, the body's
 /// impulse), so heavy that the coupled solves move the water as the plain ones do.
+/// For the water of `sim` after a step of `dt`: its fastest particle, the largest
+/// difference of `other` (velocities of every particle, e.g. the device's) from its
+/// velocities, and `g dt`, m/s.
+fn water_velocity_gap(sim: &Simulation, other: &[DVec3], dt: f64) -> (f64, f64, f64) {
+    let p = &sim.particles;
+    let water = (0..p.len()).filter(|&i| p.phase[i] == thaw::materials::Phase::Water);
+    let vmax = water
+        .clone()
+        .map(|i| p.velocity[i].length())
+        .fold(0.0, f64::max);
+    let gap = water
+        .map(|i| (other[i] - p.velocity[i]).length())
+        .fold(0.0, f64::max);
+    let gdt = DVec3::from_array(sim.scene.file.simulation.gravity).length() * dt;
+    (vmax, gap, gdt)
+}
+
 #[test]
 fn gpu_solid_reactions_match_the_cpu_on_a_floating_cube() {
     let dt = 1e-3;
@@ -1507,18 +1524,8 @@ fn gpu_solid_reactions_match_the_cpu_on_a_floating_cube() {
             .fluid
             .step_coupled(&mut sim.particles, &sim.neighbors, dt, &mut bodies);
         let state = g.read_state().unwrap_or_else(|e| panic!("{e}"));
+        let (vmax, dv, gdt) = water_velocity_gap(&sim, &state.velocity, dt);
         let p = &sim.particles;
-        let water: Vec<usize> = (0..p.len())
-            .filter(|&i| p.phase[i] == thaw::materials::Phase::Water)
-            .collect();
-        let vmax = water
-            .iter()
-            .map(|&i| p.velocity[i].length())
-            .fold(0.0, f64::max);
-        let dv = water
-            .iter()
-            .map(|&i| (state.velocity[i] - p.velocity[i]).length())
-            .fold(0.0, f64::max);
         let cf = &sim.fluid.solid_force;
         let gf = g.solid_forces().unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(gf.len(), cf.len());
@@ -1546,7 +1553,6 @@ fn gpu_solid_reactions_match_the_cpu_on_a_floating_cube() {
         let et = (0..ctb.len())
             .map(|b| (gtb[b] - ctb[b]).length())
             .fold(0.0, f64::max);
-        let gdt = DVec3::from_array(sim.scene.file.simulation.gravity).length() * dt;
         eprintln!(
             "coupled {coupled}: iterations {}/{} and {}/{} (gpu/cpu); water velocities \
              {:.2e} of g dt ({vmax:.3} m/s the fastest); per-particle reactions {:.2e} of the \
@@ -1628,24 +1634,9 @@ fn a_coupled_gpu_step_matches_the_cpu_on_a_floating_cube() {
         .fluid
         .step_coupled(&mut sim.particles, &sim.neighbors, dt, &mut cpu_bodies);
     let state = g.read_state().unwrap_or_else(|e| panic!("{e}"));
-    let p = &sim.particles;
-    let water: Vec<usize> = (0..p.len())
-        .filter(|&i| p.phase[i] == thaw::materials::Phase::Water)
-        .collect();
-    let gdt = DVec3::from_array(sim.scene.file.simulation.gravity).length() * dt;
-    let vmax = water
-        .iter()
-        .map(|&i| p.velocity[i].length())
-        .fold(0.0, f64::max);
-    let dv = water
-        .iter()
-        .map(|&i| (state.velocity[i] - p.velocity[i]).length())
-        .fold(0.0, f64::max);
+    let (vmax, dv, gdt) = water_velocity_gap(&sim, &state.velocity, dt);
     let _ = plain.fluid.step(&mut plain.particles, &plain.neighbors, dt);
-    let coupling = water
-        .iter()
-        .map(|&i| (plain.particles.velocity[i] - p.velocity[i]).length())
-        .fold(0.0, f64::max);
+    let (_, coupling, _) = water_velocity_gap(&sim, &plain.particles.velocity, dt);
     let (mut ep, mut el, mut pmax, mut lmax) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
     for (c, d) in cpu_bodies.iter().zip(&gpu_bodies) {
         pmax = pmax.max(c.impulse.0.length());
