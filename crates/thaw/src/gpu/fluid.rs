@@ -970,6 +970,53 @@ impl GpuFluid {
         Ok(report)
     }
 
+    /// The densities pass alone, from the current positions, without a step: the output's
+    /// SPH densities of every particle (and the pass's other sums) for a scene whose water
+    /// does not flow (`[fluid] flow = false`), as the CPU computes them for its frames.
+    /// Returns the pass's flags (`FLAG_OVERFLOW`).
+    pub fn densities(&mut self) -> Result<u32, GpuError> {
+        let Some(b) = &self.bufs else {
+            return Err(GpuError::Device(
+                "the particles are not on the device".into(),
+            ));
+        };
+        if !self.uploaded {
+            return Err(GpuError::Device(
+                "the particles are not on the device".into(),
+            ));
+        }
+        let q = &self.dev.queue;
+        q.write_buffer(&self.params_buf, 0, bytemuck::bytes_of(&self.params));
+        let mut ctl = [0u32; CONTROL_WORDS];
+        ctl[0] = PH_DIV;
+        q.write_buffer(&b.ctl, 0, bytemuck::cast_slice(&ctl));
+        let grid = !self.grid_fresh;
+        self.grid_fresh = false;
+        let mut enc = self
+            .dev
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("densities"),
+            });
+        if grid {
+            enc.clear_buffer(&b.cells, 0, None);
+        }
+        {
+            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some("densities"),
+                timestamp_writes: None,
+            });
+            pass.set_bind_group(0, &b.bind, &[]);
+            if grid {
+                self.encode_grid(&mut pass, b);
+            }
+            pass.set_pipeline(self.pipelines.get("densities"));
+            pass.dispatch_workgroups(ceil_div(b.n, 64), 1, 1);
+        }
+        let ctl = self.submit_and_read_control(enc, b)?;
+        Ok(ctl[7])
+    }
+
     /// The neighbour search's counting sort into the grid (`cells` cleared before).
     fn encode_grid(&self, pass: &mut wgpu::ComputePass<'_>, b: &Buffers) {
         let pg = ceil_div(b.n, 64);

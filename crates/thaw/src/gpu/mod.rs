@@ -207,12 +207,6 @@ fn open(adapter: wgpu::Adapter) -> Result<GpuDevice, GpuError> {
 /// temperature at or below the melting point).
 pub fn unsupported(sim: &Simulation) -> Option<(String, String)> {
     let f = &sim.scene.file;
-    if !f.fluid.flow {
-        return Some((
-            "fluid.flow".into(),
-            "water that does not flow (flow = false)".into(),
-        ));
-    }
     for (i, o) in f.objects.iter().enumerate() {
         let name = sim.scene.object_name(i);
         if o.material != Phase::Water && !o.fixed {

@@ -300,6 +300,9 @@ impl Simulation {
 
     fn step_on(&mut self, g: &mut GpuFluid, max_dt: f64, dt: f64) -> Result<StepReport, SimError> {
         let (n_sub, phase_changes) = self.heat_on_device(g, max_dt, dt)?;
+        if !self.has_water() {
+            return self.still_step_on(g, max_dt, dt, n_sub, phase_changes);
+        }
         let ratio = self.fluid.warm_ratio(dt);
         let scale = self.fluid.previous_pressure_scale(dt);
         let r = g.step(dt, ratio, scale).map_err(device_error)?;
@@ -356,6 +359,43 @@ impl Simulation {
             thermal_substeps: n_sub,
             phase_changes,
             fluid: report,
+        })
+    }
+
+    /// The rest of a step on the device in which no water flows (`[fluid] flow = false`,
+    /// or no water yet), as [`Simulation::step_cpu`] runs it: nothing moves (the device
+    /// runs only fixed solids), and the step that ends at the caller's target time (a
+    /// frame) computes every particle's SPH density for the output on the device and
+    /// brings the particle arrays up to date.
+    fn still_step_on(
+        &mut self,
+        g: &mut GpuFluid,
+        max_dt: f64,
+        dt: f64,
+        n_sub: usize,
+        phase_changes: PhaseChanges,
+    ) -> Result<StepReport, SimError> {
+        if dt == max_dt {
+            let flags = g.densities().map_err(device_error)?;
+            if flags & FLAG_OVERFLOW != 0 {
+                return Err(SimError::Unstable(format!(
+                    "at t = {:.6} s (step {}) a particle has more than {MAX_NEIGHBORS} \
+                     neighbours within the kernel support, more than the GPU backend holds; \
+                     run with --device cpu",
+                    self.time + dt,
+                    self.steps + 1
+                )));
+            }
+            self.read_back_from(g)?;
+        }
+        self.time += dt;
+        self.steps += 1;
+        self.thermal_substeps += n_sub as u64;
+        Ok(StepReport {
+            dt,
+            thermal_substeps: n_sub,
+            phase_changes,
+            fluid: FluidReport::default(),
         })
     }
 }

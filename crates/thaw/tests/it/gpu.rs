@@ -69,8 +69,13 @@ fn copy(sim: &Simulation) -> Simulation {
 
 /// Step to each frame time up to `frames` frames, as the run loop does.
 fn run_frames(sim: &mut Simulation, frames: u64) {
+    run_frames_from(sim, 0, frames);
+}
+
+/// Step from frame `done` to each frame time up to `frames`, as the run loop does.
+fn run_frames_from(sim: &mut Simulation, done: u64, frames: u64) {
     let rate = sim.scene.file.simulation.frame_rate;
-    for k in 1..=frames {
+    for k in done + 1..=frames {
         let target = k as f64 / rate;
         loop {
             let remaining = target - sim.time;
@@ -394,12 +399,11 @@ temperature = 300.0
     let scene = parse_scene_str(&sun, "sun.toml", Path::new(".")).unwrap_or_else(|e| panic!("{e}"));
     let (key, _) = unsupported(&new_sim(&scene)).expect("radiation is not on the GPU yet");
     assert_eq!(key, "sun");
-    // Water that does not flow.
+    // Water that does not flow runs there (heat only).
     let still = format!("{src}[fluid]\nflow = false\n");
     let scene =
         parse_scene_str(&still, "still.toml", Path::new(".")).unwrap_or_else(|e| panic!("{e}"));
-    let (key, _) = unsupported(&new_sim(&scene)).expect("flow = false is not on the GPU yet");
-    assert_eq!(key, "fluid.flow");
+    assert_eq!(unsupported(&new_sim(&scene)), None);
 
     // The water-only dam break runs there.
     assert_eq!(unsupported(&new_sim(&dam_scene(""))), None);
@@ -1665,4 +1669,149 @@ fn a_coupled_gpu_step_matches_the_cpu_on_a_floating_cube() {
     assert!(ep <= 1e-3 * pmax, "impulses {ep:e} N s apart");
     assert!(el <= 1e-2 * lmax, "angular impulses {el:e} N m s apart");
     assert!(dv < 2e-3 * gdt, "water velocities {dv:e} m/s apart");
+}
+
+/// The one-phase Stefan problem of `thermal::one_phase_stefan_front_follows_neumann` with
+/// the ice fixed in place and the water still (`flow = false`), at a size lavapipe runs
+/// in seconds (12 x 6 x 6 particles, d = 4 mm): ice at the melting point heated from one
+/// end by a wall held at +10 °C.
+fn still_stefan_scene() -> Scene {
+    let d = STEFAN_D;
+    let src = format!(
+        r#"format = 1
+[fluid]
+flow = false  # heat only: the water stays where it is
+[simulation]
+gravity = [0.0, 0.0, 0.0]
+particle_spacing = {d}
+duration = 1.0
+thermal_time_scale = {STEFAN_SF}
+max_time_step = 0.01
+frame_rate = 10
+[air]
+temperature = 293.15
+heat_transfer_coefficient = 0.0
+[[object]]
+name = "wall"
+shape = "box"
+min = [{wall}, 0.0, 0.0]
+max = [0.0, {wy}, {wy}]
+material = "rigid"
+temperature = 283.15
+fixed = true
+fixed_temperature = true
+[[object]]
+name = "ice"
+shape = "box"
+min = [0.0, 0.0, 0.0]
+max = [{len}, {wy}, {wy}]
+material = "ice"
+temperature = 273.15
+fixed = true
+[materials.rigid]
+density = 1000.0
+specific_heat = 4186.0
+conductivity = 0.6
+[materials.water]
+density = 917.0  # melting in place, the water keeps the ice's mass and volume
+"#,
+        wall = -4.0 * d,
+        len = 12.0 * d,
+        wy = 6.0 * d
+    );
+    parse_scene_str(&src, "still-stefan.toml", Path::new(".")).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// Spacing of [`still_stefan_scene`], m.
+const STEFAN_D: f64 = 0.004;
+/// Thermal time scale of [`still_stefan_scene`].
+const STEFAN_SF: f64 = 4000.0;
+
+/// Melted depth of the Stefan bar, m: the spacing times the melted fraction summed along
+/// its central columns (within two spacings of its axis).
+fn melted_depth(sim: &Simulation) -> f64 {
+    let d = STEFAN_D;
+    let mid = 3.0 * d;
+    let (mut melted, mut cols) = (0.0, std::collections::HashSet::new());
+    let p = &sim.particles;
+    for i in 0..p.len() {
+        let x = p.position[i];
+        if (x.y - mid).abs() >= 2.0 * d || (x.z - mid).abs() >= 2.0 * d || x.x < 0.0 {
+            continue;
+        }
+        cols.insert(((x.y / d) as i64, (x.z / d) as i64));
+        melted += if p.phase[i] == thaw::materials::Phase::Water {
+            1.0
+        } else {
+            p.beta[i]
+        };
+    }
+    d * melted / cols.len() as f64
+}
+
+#[test]
+fn still_water_on_the_gpu_melts_a_stefan_front_as_neumann_and_as_the_cpu() {
+    let scene = still_stefan_scene();
+    let mut cpu = new_sim(&scene);
+    let mut gpu = new_sim(&scene);
+    let mut again = new_sim(&scene);
+    let e0 = cpu.stats(0).energy;
+    gpu.attach_gpu(device()).unwrap_or_else(|e| panic!("{e}"));
+    again.attach_gpu(device()).unwrap_or_else(|e| panic!("{e}"));
+    let water = scene.materials.water;
+    let alpha_l = water.conductivity / (water.density * water.specific_heat);
+    let lambda = 0.2453;
+    let rate = scene.file.simulation.frame_rate;
+    let mut done = 0;
+    for frames in [5, 10] {
+        run_frames_from(&mut cpu, done, frames);
+        run_frames_from(&mut gpu, done, frames);
+        if done == 0 {
+            // Determinism: a second GPU run to the first front, bit for bit.
+            run_frames_from(&mut again, 0, frames);
+            assert_same_run(&again, &gpu);
+        }
+        done = frames;
+        // Neumann: s = 2 lambda sqrt(alpha_l t), t in thermal seconds.
+        let front = 2.0 * lambda * (alpha_l * STEFAN_SF * frames as f64 / rate).sqrt();
+        let (dc, dg) = (melted_depth(&cpu), melted_depth(&gpu));
+        eprintln!(
+            "still stefan at {} s: front cpu {dc:.6} m, gpu {dg:.6} m, Neumann {front:.6} m \
+             ({:+.4}); water cpu {} gpu {}; {} sub-steps",
+            gpu.time,
+            (dg - front) / front,
+            cpu.stats(frames).water,
+            gpu.stats(frames).water,
+            gpu.thermal_substeps
+        );
+        // Two to three spacings melted: the lattice's front is within 4 % of Neumann's
+        // (the CPU test's 2 % is at 8 and 14 spacings).
+        assert!(
+            (dg - front).abs() < 0.04 * front,
+            "gpu front {dg} m vs Neumann {front} m"
+        );
+        assert!(
+            (dg - dc).abs() < 1e-3 * front,
+            "gpu front {dg} m vs cpu {dc} m"
+        );
+        // Nothing moves, and the frames' densities are the CPU's.
+        let at = by_id(&cpu);
+        for i in 0..gpu.particles.len() {
+            let j = at[gpu.particles.id[i] as usize];
+            let moved = (gpu.particles.position[i] - cpu.particles.position[j]).length();
+            assert!(
+                moved < 1e-8,
+                "particle {} moved {moved} m",
+                gpu.particles.id[i]
+            );
+            let (rg, rc) = (gpu.particles.density[i], cpu.particles.density[j]);
+            assert!(
+                (rg - rc).abs() <= 1e-5 * rc,
+                "density of particle {}: gpu {rg}, cpu {rc}",
+                gpu.particles.id[i]
+            );
+        }
+    }
+    assert!(gpu.stats(done).water > 0, "nothing melted");
+    assert_ledgers_close(&cpu, &gpu, e0);
 }
