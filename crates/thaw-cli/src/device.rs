@@ -10,7 +10,8 @@ pub enum DeviceArg {
     /// A GPU adapter, hardware or software (such as Mesa's lavapipe); exit 2 without one,
     /// or for a scene the GPU backend does not run yet.
     Gpu,
-    /// A hardware GPU adapter if there is one and the scene runs there, else the CPU.
+    /// A hardware GPU adapter if there is one and the scene runs there (nothing in it may
+    /// stop the device part way, `thaw::gpu::may_stop`), else the CPU.
     Auto,
 }
 
@@ -21,13 +22,21 @@ pub enum DeviceArg {
 /// without the backend.
 #[cfg(feature = "gpu")]
 pub fn choose(sim: &mut Simulation, arg: DeviceArg) -> Result<String, String> {
-    use thaw::gpu::{DeviceRequest, GpuError, adapter_line, select, unsupported};
+    use thaw::gpu::{DeviceRequest, GpuError, adapter_line, may_stop, select, unsupported};
     let req = match arg {
         DeviceArg::Cpu => return Ok("device: cpu".into()),
         DeviceArg::Gpu => DeviceRequest::Gpu,
         DeviceArg::Auto => DeviceRequest::Auto,
     };
-    if let Some((key, what)) = unsupported(sim) {
+    // Auto also leaves on the CPU what may stop the device part way.
+    let refused = unsupported(sim).or_else(|| {
+        if req == DeviceRequest::Auto {
+            may_stop(sim)
+        } else {
+            None
+        }
+    });
+    if let Some((key, what)) = refused {
         let e = GpuError::Unsupported { key, what };
         if req == DeviceRequest::Gpu {
             return Err(e.to_string());
@@ -65,7 +74,11 @@ pub fn choose(_sim: &mut Simulation, arg: DeviceArg) -> Result<String, String> {
 pub fn check_lines(sim: &Simulation) -> Vec<String> {
     let mut out = Vec::new();
     let support = thaw::gpu::unsupported(sim);
-    match (thaw::gpu::auto_choice(), &support) {
+    let stops = thaw::gpu::may_stop(sim);
+    match (
+        thaw::gpu::auto_choice(),
+        support.as_ref().or(stops.as_ref()),
+    ) {
         (Some(a), None) => out.push(format!("device: --device auto runs on {a}")),
         (Some(a), Some((key, what))) => out.push(format!(
             "device: --device auto runs on the CPU: {key}: {what} is not on the GPU backend \
@@ -89,6 +102,10 @@ pub fn check_lines(sim: &Simulation) -> Vec<String> {
     if let Some((key, what)) = support {
         out.push(format!(
             "  --device gpu refuses this scene: {key}: {what} is not on the GPU backend yet"
+        ));
+    } else if let Some((key, what)) = stops {
+        out.push(format!(
+            "  --device gpu runs this scene, and stops if it happens: {key}: {what}"
         ));
     }
     out

@@ -77,11 +77,12 @@ struct Params {
     ground_tol: f32,       // GROUND_CONTACT_TOLERANCE d, m
     full_tol: f32,         // a second moment within this of the identity: a full neighbourhood
     heat_ground: f32,      // the ground's height, relative, m
-    heat_pad0: f32,
-    heat_pad1: f32,
-    heat_pad2: f32,
+    k_ice: f32,            // ice's conductivity, W/(m K) (water that freezes takes ice's constants)
+    c_ice: f32,            // its specific heat, J/(kg K)
+    alpha_ice: f32,        // its diffusivity (seed), m^2/s
     hc_min: vec4<f32>,     // the container of the heat stage, relative position, m
     hc_max: vec4<f32>,
+    ice_h: vec4<f32>,      // ice's coefficients with air, ground, container (W/(m^2 K)), its rate bound
     // Solids (fixed ice, snow and rigid objects) as boundary particles of the water.
     n_water: u32,          // water particles (the solves' mean errors are over them)
     has_solids: u32,       // any particle not water
@@ -208,6 +209,7 @@ const C_HEAT_RN: u32 = 12u; // largest Newton rate S_f (h A) / (m c), 1/s
 const C_HEAT_SUB: u32 = 13u; // sub-steps whose sums are written in this submission
 const C_MELTED: u32 = 14u;  // particles that melted in this heat stage
 const C_RC_ARG: u32 = 15u;  // the first particle of the largest conduction rate (integer min)
+const C_FROZEN: u32 = 16u;  // particles that froze in this heat stage
 
 // Phases of a step: each guarded pass runs only in its phase, so the tail of a step can
 // be submitted again when a solve needs more iterations than one submission holds.
@@ -221,7 +223,7 @@ const FLAG_BAD: u32 = 1u;       // a non-finite or too fast particle
 const FLAG_OUTSIDE: u32 = 2u;   // a particle left the domain
 const FLAG_OVERFLOW: u32 = 4u;  // more than MAXN water neighbours
 const FLAG_HEAT: u32 = 8u;      // a temperature non-finite or outside [t_lo, t_hi]
-const FLAG_FREEZE: u32 = 16u;   // water reached its melting point with freezing on
+const FLAG_FREEZE: u32 = 16u;   // water froze in the heat stage (C_FROZEN of them)
 const FLAG_MELT: u32 = 32u;     // ice or snow melted in the heat stage (C_MELTED of them)
 const FLAG_BODIES: u32 = 64u;   // a water particle touches more than MAXB coupled bodies
 

@@ -69,13 +69,14 @@ const SUBSTEPS_PER_SUBMIT: usize = 64;
 /// neighbourhood round to a few 1e-7).
 const FULL_NEIGHBOURHOOD_TOLERANCE_F32: f32 = 1e-5;
 /// Control words (`C_*` in `common.wgsl`).
-const CONTROL_WORDS: usize = 16;
+const CONTROL_WORDS: usize = 20;
 const C_FLAGS: usize = 7;
 const C_HEAT_RC: usize = 11;
 const C_HEAT_RN: usize = 12;
 const C_HEAT_SUB: usize = 13;
 const C_MELTED: usize = 14;
 const C_RC_ARG: usize = 15;
+const C_FROZEN: usize = 16;
 const PH_DIV: u32 = 1;
 const PH_DONE: u32 = 5;
 /// Flags of the control word `C_FLAGS`.
@@ -174,9 +175,12 @@ struct Params {
     ground_tol: f32,
     full_tol: f32,
     heat_ground: f32,
-    heat_pad: [f32; 3],
+    k_ice: f32,
+    c_ice: f32,
+    alpha_ice: f32,
     hc_min: [f32; 4],
     hc_max: [f32; 4],
+    ice_h: [f32; 4],
     n_water: u32,
     has_solids: u32,
     beta_solid: f32,
@@ -214,6 +218,8 @@ pub struct GpuHeatReport {
     pub flags: u32,
     /// Particles that melted (ice or snow that became water, `FLAG_MELT`).
     pub melted: u32,
+    /// Particles that froze (water that became ice, `FLAG_FREEZE`).
+    pub frozen: u32,
 }
 
 /// The largest stability rates of the particles not held at a fixed temperature, 1/s
@@ -617,6 +623,16 @@ impl GpuFluid {
         p.h_ground = m.h_ground as f32;
         p.h_cont = m.h_container as f32;
         p.rate_bound = m.rate_bound as f32;
+        let ice = &w.ice;
+        p.k_ice = ice.conductivity as f32;
+        p.c_ice = ice.specific_heat as f32;
+        p.alpha_ice = ice.diffusivity as f32;
+        p.ice_h = [
+            ice.h_air as f32,
+            ice.h_ground as f32,
+            ice.h_container as f32,
+            ice.rate_bound as f32,
+        ];
         p.t_air = w.air_temperature as f32;
         p.t_ground = w.ground_temperature as f32;
         p.t_cont = w.container_temperature as f32;
@@ -1135,6 +1151,7 @@ impl GpuFluid {
             let (ctl, sums) = self.submit_and_read(enc, b, k)?;
             report.flags |= ctl[C_FLAGS];
             report.melted = ctl[C_MELTED];
+            report.frozen = ctl[C_FROZEN];
             report.sums.extend(sums);
         }
         Ok(report)

@@ -11,7 +11,8 @@
 //   of cooling with the air, the ground and the container (SPEC 3.3), integrated exactly
 //   on the liquid branch: Q = h A (T_ext - T) dt (1 - exp(-x))/x, x = S_f dt h A/(m c);
 // - `heat_update`: e += S_f dt P / m and the temperature from the particle's enthalpy
-//   curve (SPEC 3.5), melting ice and snow into water (SPEC 3.6);
+//   curve (SPEC 3.5), melting ice and snow into water (SPEC 3.6) and, with freezing on,
+//   freezing water into ice;
 // - fixed-order reductions: the largest stability rates (for the sub-step count) and each
 //   sub-step's powers from the air, the ground, the container and the held particles (the
 //   energy ledger, summed in f64 on the host).
@@ -226,12 +227,15 @@ fn relax(x: f32) -> f32 {
 
 // Particle i's entry of the conduction column (thermal::conduction_entry), its fixed
 // temperature apart (`held`): -k_solid for ice or snow on its melting plateau with
-// some of it melted (0 < e < L), else its material's k.
+// some of it melted (0 < e < L), and with freezing on -k_ice for water that has begun
+// to freeze (e < L: the water holds e - L < 0), else its material's k.
 fn conduction_entry(i: u32) -> f32 {
     let k = hf[hfi(H_K, i)];
     if (hf[hfi(H_FIXED, i)] != 0.0) { return k; }
     let s = hf[hfi(H_S, i)];
-    if (hf[hfi(H_KIND, i)] == KIND_MELTS && s > 0.0 && s < P.latent) { return -k; }
+    let kind = hf[hfi(H_KIND, i)];
+    if (kind == KIND_MELTS && s > 0.0 && s < P.latent) { return -k; }
+    if (kind == KIND_WATER && P.freezing != 0u && s < 0.0) { return -P.k_ice; }
     return k;
 }
 
@@ -268,10 +272,13 @@ fn pair_k(ki: f32, hi: bool, kj: f32, hj: bool) -> f32 {
 }
 
 // On the melting plateau of its curve (thermal's `on_plateau`): T = T_m while heat
-// changes beta; Newton's exchange is explicit there.
+// changes beta; Newton's exchange is explicit there. Ice and snow 0 <= e < L; with
+// freezing on, water 0 < e <= L (it holds e - L).
 fn on_plateau(i: u32) -> bool {
     let s = hf[hfi(H_S, i)];
-    return hf[hfi(H_KIND, i)] == KIND_MELTS && s >= 0.0 && s < P.latent;
+    let kind = hf[hfi(H_KIND, i)];
+    if (kind == KIND_WATER) { return P.freezing != 0u && s <= 0.0 && s > -P.latent; }
+    return kind == KIND_MELTS && s >= 0.0 && s < P.latent;
 }
 
 @compute @workgroup_size(64)
@@ -383,7 +390,10 @@ fn on_water_grid(s: f32) -> f32 {
 // (crate::materials' EnthalpyCurve, SPEC 3.5): water T = T_m + (e - L)/c_w (the device
 // holds e - L); ice and snow (the device holds e) T = T_m + e/c_s below the plateau, T_m
 // on it (0 <= e <= L) and water once e >= L (SPEC 3.6: the particle melts, flagged for
-// the host's hand-over, and holds e - L from then on); rigid T = T_m + e/c_s.
+// the host's hand-over, and holds e - L from then on); rigid T = T_m + e/c_s. With
+// freezing on, water on its plateau (0 < e <= L) is at T_m, and water that has given up
+// all its latent heat (e <= 0) freezes: ice with ice's constants from then on, flagged
+// for the host's hand-over (the CPU's EnthalpyCurve::phase_after).
 @compute @workgroup_size(64)
 fn heat_update(@builtin(global_invocation_id) gid: vec3<u32>) {
     let i = gid.x;
@@ -393,11 +403,28 @@ fn heat_update(@builtin(global_invocation_id) gid: vec3<u32>) {
     var s = hf[hfi(H_S, i)] + P.sdt * total / pos[i].w;
     let kind = hf[hfi(H_KIND, i)];
     var t: f32;
-    if (kind == KIND_WATER) {
+    if (kind == KIND_WATER && P.freezing != 0u && s + P.latent <= 0.0) {
+        // Frozen: it has given up all its latent heat (e <= 0, SPEC 3.6 with freezing
+        // on); ice from now on, holding e, with ice's constants.
+        s = s + P.latent;
+        t = P.t_melt + s / P.c_ice;
+        hf[hfi(H_KIND, i)] = KIND_MELTS;
+        hf[hfi(H_K, i)] = P.k_ice;
+        hf[hfi(H_C, i)] = P.c_ice;
+        hf[hfi(H_HA, i)] = P.ice_h.x;
+        hf[hfi(H_HG, i)] = P.ice_h.y;
+        hf[hfi(H_HC, i)] = P.ice_h.z;
+        hf[hfi(H_ALPHA, i)] = P.alpha_ice;
+        hf[hfi(H_RB, i)] = P.ice_h.w;
+        atomicOr(&ctl[C_FLAGS], FLAG_FREEZE);
+        atomicAdd(&ctl[C_FROZEN], 1u);
+    } else if (kind == KIND_WATER) {
         s = on_water_grid(s);
-        t = P.t_melt + s / P.c_w;
         if (P.freezing != 0u && s <= 0.0) {
-            atomicOr(&ctl[C_FLAGS], FLAG_FREEZE);
+            // Freezing: on the plateau (0 < e <= L).
+            t = P.t_melt;
+        } else {
+            t = P.t_melt + s / P.c_w;
         }
     } else if (kind == KIND_MELTS && s >= P.latent) {
         // Melted: water from now on, with water's constants.

@@ -202,9 +202,9 @@ fn open(adapter: wgpu::Adapter) -> Result<GpuDevice, GpuError> {
 /// snow and rigid objects with `fixed = true`, fixed-temperature sources among them), at
 /// any temperatures of the particles, the air, the ground and the container (the heat
 /// stage runs on the device: conduction, exchange with air, ground and container, ice and
-/// snow melting into the water, handed over on the host), without radiation (no sun or
-/// sky out of equilibrium), and no water that may freeze (`freezing = true` with a
-/// temperature at or below the melting point).
+/// snow melting into the water and, with `freezing = true`, water freezing into ice,
+/// handed over on the host), without radiation (no sun or sky out of equilibrium). Water
+/// that freezes into ice free to move stops a run on the device, saying so.
 pub fn unsupported(sim: &Simulation) -> Option<(String, String)> {
     let f = &sim.scene.file;
     for (i, o) in f.objects.iter().enumerate() {
@@ -223,44 +223,55 @@ pub fn unsupported(sim: &Simulation) -> Option<(String, String)> {
     if sim.bodies.list().iter().any(|b| !b.fixed) {
         return Some(("object".into(), "rigid bodies that move".into()));
     }
-    if sim
-        .particles
-        .phase
-        .iter()
-        .zip(&sim.particles.flags)
-        .any(|(&p, &fl)| p != Phase::Water && fl & crate::particles::flags::FIXED == 0)
-    {
+    // Solids of fixed objects, and ice frozen onto them, the ground or the container.
+    let p = &sim.particles;
+    let bodies = sim.bodies.list();
+    if (0..p.len()).any(|i| {
+        p.phase[i] != Phase::Water
+            && !p.has(i, crate::particles::flags::FIXED)
+            && !usize::try_from(p.body[i]).is_ok_and(|b| bodies.get(b).is_some_and(|b| b.fixed))
+    }) {
         return Some(("object".into(), "solid particles that move".into()));
     }
     if (f.sun.is_some() || f.sky.is_some()) && !sim.heat.in_equilibrium(&sim.particles) {
         let key = if f.sun.is_some() { "sun" } else { "sky" };
         return Some((key.into(), "radiation".into()));
     }
-    // Conduction and exchange keep every temperature between the scene's coldest and
-    // warmest.
-    let tm = sim.scene.materials.melting_point;
-    if f.simulation.freezing {
-        // Water above the melting point everywhere never reaches it.
-        let coldest = f
-            .objects
-            .iter()
-            .map(|o| o.temperature)
-            .chain([f.air.temperature])
-            .chain(f.ground.as_ref().map(|g| g.temperature))
-            .chain(f.container.as_ref().and_then(|c| c.temperature))
-            .chain(sim.particles.temperature.iter().copied())
-            .fold(f64::INFINITY, f64::min);
-        if coldest <= tm {
-            return Some((
-                "simulation.freezing".into(),
-                format!(
-                    "water that may freeze (freezing = true, and {coldest} K is at or below \
-                     the melting point {tm} K): phase change"
-                ),
-            ));
-        }
-    }
     None
+}
+
+/// What may stop a run of `sim` on the device part way, as `(scene key, what)`, though
+/// [`unsupported`] lets it start: water that may freeze (`freezing = true` with a
+/// temperature of an object, the air, the ground, the container or a particle at or
+/// below the melting point) may freeze into ice free to move, which the device does not
+/// run yet. `--device auto` runs such scenes on the CPU; `--device gpu` runs them and
+/// stops, saying so, if that happens. Conduction and exchange keep every temperature
+/// between the scene's coldest and warmest, so water above the melting point everywhere
+/// never reaches it.
+pub fn may_stop(sim: &Simulation) -> Option<(String, String)> {
+    let f = &sim.scene.file;
+    if !f.simulation.freezing {
+        return None;
+    }
+    let tm = sim.scene.materials.melting_point;
+    let coldest = f
+        .objects
+        .iter()
+        .map(|o| o.temperature)
+        .chain([f.air.temperature])
+        .chain(f.ground.as_ref().map(|g| g.temperature))
+        .chain(f.container.as_ref().and_then(|c| c.temperature))
+        .chain(sim.particles.temperature.iter().copied())
+        .fold(f64::INFINITY, f64::min);
+    (coldest <= tm).then(|| {
+        (
+            "simulation.freezing".into(),
+            format!(
+                "water that may freeze into ice free to move (freezing = true, and \
+                 {coldest} K is at or below the melting point {tm} K)"
+            ),
+        )
+    })
 }
 
 /// The heat stage's constants of a simulation the GPU backend runs

@@ -106,9 +106,11 @@ impl Simulation {
     /// and on the melting plateau its temperature, the melting point exactly (the
     /// device's is the melting point in single precision, to which it uploads again).
     fn derive_melted_fractions(&mut self) {
+        let freezing = self.scene.file.simulation.freezing;
         let p = &mut self.particles;
         for i in 0..p.len() {
-            if p.phase[i] == crate::materials::Phase::Water {
+            // Water keeps all its latent heat (beta = 1) unless it may freeze.
+            if p.phase[i] == crate::materials::Phase::Water && !freezing {
                 continue;
             }
             let c = self.heat.curve(p.phase[i], f64::from(p.snow_content[i]));
@@ -173,17 +175,19 @@ impl Simulation {
         g.upload(p, heat_on, &consts).map_err(device_error)
     }
 
-    /// The phase-change event of a heat stage on the device that melted ice or snow
-    /// (`melted` particles, by the device's count): the particles are read back, each
-    /// takes the phase its enthalpy gives by the CPU's curve
+    /// The phase-change event of a heat stage on the device that melted ice or snow or
+    /// froze water (`melted` and `frozen` particles, by the device's counts): the
+    /// particles are read back, each takes the phase its enthalpy gives by the CPU's curve
     /// ([`crate::materials::EnthalpyCurve::phase_after`]), the thermal state is checked as
     /// the CPU checks it, the CPU's hand-over moves the melted ones from their bodies into
-    /// the water ([`Simulation::hand_over_phase_changes`]), and the particles go back onto
-    /// the device. Returns the phase changes.
-    fn melt_event(
+    /// the water and bonds the frozen ones into ice ([`Simulation::hand_over_phase_changes`]),
+    /// and the particles go back onto the device. Ice that froze must join a fixed body
+    /// (frozen onto a fixed object, the ground or the container): the device does not
+    /// move bodies yet. Returns the phase changes.
+    fn phase_event(
         &mut self,
         g: &mut GpuFluid,
-        melted: u32,
+        (melted, frozen): (u32, u32),
         sub: f64,
         dt_th: f64,
     ) -> Result<PhaseChanges, SimError> {
@@ -213,10 +217,10 @@ impl Simulation {
                 }
             }
         }
-        if changes.melted != melted as usize || changes.frozen > 0 {
+        if changes.melted != melted as usize || changes.frozen != frozen as usize {
             return Err(SimError::Unstable(format!(
-                "at t = {:.6} s (step {}) the device melted {melted} particles and their \
-                 enthalpies give {} melted and {} frozen",
+                "at t = {:.6} s (step {}) the device melted {melted} and froze {frozen} \
+                 particles and their enthalpies give {} melted and {} frozen",
                 self.time,
                 self.steps + 1,
                 changes.melted,
@@ -231,6 +235,20 @@ impl Simulation {
         self.positions_changed = true;
         self.update_neighbors();
         self.hand_over_phase_changes(changes);
+        if changes.frozen > 0
+            && let Some(b) = self.bodies.list().iter().find(|b| !b.fixed)
+        {
+            let name = self.scene.object_name(b.object as usize);
+            return Err(SimError::Unstable(format!(
+                "at t = {:.6} s (step {}) water froze into ice that is free to move (a body \
+                 of {} particles, first of {name}, touching no fixed object, ground or \
+                 container); moving bodies are not on the GPU backend yet: run with \
+                 --device cpu",
+                self.time + sub,
+                self.steps + 1,
+                b.particles
+            )));
+        }
         self.upload_to(g)?;
         Ok(changes)
     }
@@ -279,16 +297,8 @@ impl Simulation {
             t.sources += sdt * s[3];
         }
         self.stage_times.add(Stage::Heat, t0);
-        if r.flags & FLAG_FREEZE != 0 {
-            return Err(SimError::Unstable(format!(
-                "at t = {:.6} s (step {}) water reached its melting point with freezing on; \
-                 freezing is not on the GPU backend yet: run with --device cpu",
-                self.time + dt,
-                self.steps + 1
-            )));
-        }
-        if r.flags & FLAG_MELT != 0 {
-            let changes = self.melt_event(g, r.melted, sub, dt_th)?;
+        if r.flags & (FLAG_MELT | FLAG_FREEZE) != 0 {
+            let changes = self.phase_event(g, (r.melted, r.frozen), sub, dt_th)?;
             return Ok((n_sub, changes));
         }
         if r.flags & FLAG_HEAT != 0 {

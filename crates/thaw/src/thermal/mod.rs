@@ -152,6 +152,8 @@ pub struct WaterHeatConstants {
     /// Water's own constants, as a water particle's ([`HeatModel::particle_constants`]):
     /// a solid that melts on the device takes them.
     pub material: ParticleHeatConstants,
+    /// Ice's, as an ice particle's: water that freezes on the device takes them.
+    pub ice: ParticleHeatConstants,
     /// K.
     pub air_temperature: f64,
     pub ground_temperature: f64,
@@ -865,13 +867,12 @@ impl HeatModel {
     /// The constants of the heat stage for water particles, as this model computes them,
     /// for the GPU backend ([`crate::gpu`], which runs the heat stage of water and fixed
     /// solids): the water's properties, its coefficients with air, ground and container, the rate
-    /// bound of [`HeatModel::freezing_rate_bound`], the kernel and its lattice
-    /// normalisation.
+    /// bound of [`HeatModel::freezing_rate_bound`], ice's constants (which water that
+    /// freezes takes), the kernel and its lattice normalisation.
     pub fn water_constants(&self) -> WaterHeatConstants {
         let pr = self.materials.properties(Phase::Water, 0.0);
         let curve = self.curve(Phase::Water, 0.0);
-        // Water with all its latent heat (beta = 1) conducts with its own conductivity
-        // ([`conduction_entry`]): the device freezes nothing.
+        let ice = self.materials.properties(Phase::Ice, 0.0);
         WaterHeatConstants {
             formulation: self.params.formulation,
             thermal_time_scale: self.params.thermal_time_scale,
@@ -879,6 +880,7 @@ impl HeatModel {
             laplacian: 45.0 / (std::f64::consts::PI * self.lap.support().powi(6)),
             gamma: self.gamma,
             material: self.material_constants(Phase::Water, &pr, curve.melts),
+            ice: self.material_constants(Phase::Ice, &ice, true),
             air_temperature: self.params.air_temperature,
             ground_temperature: self.params.ground.map_or(0.0, |g| g.1),
             container_temperature: self

@@ -7,7 +7,7 @@ use glam::DVec3;
 use std::path::Path;
 use thaw::bodies::WaterLoad;
 use thaw::gpu::bodies::GpuBodies;
-use thaw::gpu::{DeviceRequest, GpuDevice, GpuError, select, unsupported};
+use thaw::gpu::{DeviceRequest, GpuDevice, GpuError, may_stop, select, unsupported};
 use thaw::output::checkpoint::{self, WriterState};
 use thaw::scene::{Scene, parse_scene_str};
 use thaw::simulation::SLIVER;
@@ -362,8 +362,9 @@ temperature = 263.15
     let e = GpuError::Unsupported { key, what };
     assert!(e.to_string().contains("--device cpu"), "{e}");
 
-    // Warm water in cool air runs there (conduction, exchange with air and ground); with
-    // freezing on and air at the melting point it is refused, naming the switch.
+    // Warm water in cool air runs there (conduction, exchange with air and ground), with
+    // freezing on and air at the melting point too, though `--device auto` leaves that
+    // on the CPU (it may freeze into ice free to move, which stops the device).
     let src = r#"format = 1
 [simulation]
 particle_spacing = 0.01
@@ -387,13 +388,13 @@ temperature = 300.0
         .replace("duration = 0.1", "duration = 0.1\nfreezing = true");
     let scene = parse_scene_str(&freezing, "freezing.toml", Path::new("."))
         .unwrap_or_else(|e| panic!("{e}"));
-    let (key, what) = unsupported(&new_sim(&scene)).expect("freezing is not on the GPU yet");
-    assert_eq!(key, "simulation.freezing", "{what}");
-    // Freezing on, everything above the melting point: no water can freeze.
+    assert_eq!(unsupported(&new_sim(&scene)), None);
+    let (key, _) = may_stop(&new_sim(&scene)).expect("freezing water may stop the device");
+    assert_eq!(key, "simulation.freezing");
     let warm = src.replace("duration = 0.1", "duration = 0.1\nfreezing = true");
     let scene =
         parse_scene_str(&warm, "warm.toml", Path::new(".")).unwrap_or_else(|e| panic!("{e}"));
-    assert_eq!(unsupported(&new_sim(&scene)), None);
+    assert_eq!(may_stop(&new_sim(&scene)), None);
     // Sunlight on water out of equilibrium: radiation.
     let sun = format!("{src}[sun]\nelevation = 45.0\n");
     let scene = parse_scene_str(&sun, "sun.toml", Path::new(".")).unwrap_or_else(|e| panic!("{e}"));
@@ -1814,4 +1815,200 @@ fn still_water_on_the_gpu_melts_a_stefan_front_as_neumann_and_as_the_cpu() {
     }
     assert!(gpu.stats(done).water > 0, "nothing melted");
     assert_ledgers_close(&cpu, &gpu, e0);
+}
+
+/// One-phase Stefan freezing (`freezing::stefan_freezing_on_a_cold_plate_follows_neumann`)
+/// at a size lavapipe runs in seconds: water at the melting point, 6 x 8 x 6 particles
+/// (d = 2 mm) in an adiabatic container, on a plate held at -10 °C.
+fn freezing_scene() -> Scene {
+    let d = 0.002;
+    let src = format!(
+        r#"format = 1
+[simulation]
+particle_spacing = {d}
+duration = 1.0
+thermal_time_scale = 5000.0
+freezing = true
+frame_rate = 20
+[air]
+temperature = 273.15
+heat_transfer_coefficient = 0.0
+[container]
+min = [0.0, 0.0, 0.0]
+max = [{w}, {h}, {w}]
+[[object]]
+name = "plate"
+shape = "box"
+min = [0.0, 0.0, 0.0]
+max = [{w}, {p}, {w}]
+material = "rigid"
+temperature = 263.15
+fixed = true
+fixed_temperature = true
+[[object]]
+name = "water"
+shape = "box"
+min = [0.0, {p}, 0.0]
+max = [{w}, {top}, {w}]
+material = "water"
+temperature = 273.15
+[materials.rigid]
+density = 917.0
+specific_heat = 2050.0
+conductivity = 2.22
+"#,
+        w = 6.0 * d,
+        p = 2.0 * d,
+        top = 10.0 * d,
+        h = 12.0 * d,
+    );
+    parse_scene_str(&src, "gpu-freezing.toml", Path::new(".")).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// Frozen mass of the scene's water object, kg: `sum m (1 - beta)` over its particles.
+fn frozen_mass(sim: &Simulation) -> f64 {
+    let p = &sim.particles;
+    (0..p.len())
+        .filter(|&i| p.object[i] == 1)
+        .map(|i| p.mass[i] * (1.0 - p.beta[i]))
+        .sum()
+}
+
+#[test]
+fn water_freezing_onto_a_cold_plate_on_the_gpu_follows_the_cpu_and_neumann() {
+    let scene = freezing_scene();
+    let mut cpu = new_sim(&scene);
+    let mut gpu = new_sim(&scene);
+    let mut again = new_sim(&scene);
+    let e0 = cpu.stats(0).energy;
+    gpu.attach_gpu(device()).unwrap_or_else(|e| panic!("{e}"));
+    again.attach_gpu(device()).unwrap_or_else(|e| panic!("{e}"));
+    let d = scene.file.simulation.particle_spacing;
+    let ice = scene.materials.ice;
+    let rho_w = scene.materials.water.density;
+    let alpha = ice.conductivity / (rho_w * ice.specific_heat);
+    // Neumann's lambda for the Stefan number c_ice 10 K / L, by bisection of
+    // lambda exp(lambda^2) erf(lambda) = St / sqrt(pi).
+    let stefan = ice.specific_heat * 10.0 / scene.materials.latent_heat;
+    let lambda = {
+        let erf = |x: f64| {
+            // Abramowitz & Stegun 7.1.26, |error| < 1.5e-7.
+            let t = 1.0 / (1.0 + 0.327_591_1 * x);
+            let y = t
+                * (0.254_829_592
+                    + t * (-0.284_496_736
+                        + t * (1.421_413_741 + t * (-1.453_152_027 + t * 1.061_405_429))));
+            1.0 - y * (-x * x).exp()
+        };
+        let (mut lo, mut hi) = (0.0_f64, 2.0_f64);
+        for _ in 0..60 {
+            let l = 0.5 * (lo + hi);
+            if l * (l * l).exp() * erf(l) > stefan / std::f64::consts::PI.sqrt() {
+                hi = l;
+            } else {
+                lo = l;
+            }
+        }
+        0.5 * (lo + hi)
+    };
+    let area = (6.0 * d) * (6.0 * d);
+    let at_start: Vec<DVec3> = gpu.particles.position.clone();
+    run_frames(&mut cpu, 1);
+    run_frames(&mut gpu, 1);
+    run_frames(&mut again, 1);
+    let t = scene.file.simulation.thermal_time_scale * gpu.time;
+    let front = 2.0 * lambda * (alpha * t).sqrt();
+    let (fc, fg) = (frozen_mass(&cpu), frozen_mass(&gpu));
+    let (dc, dg) = (fc / (rho_w * area), fg / (rho_w * area));
+    let (sc, sg) = (cpu.stats(1), gpu.stats(1));
+    eprintln!(
+        "gpu freezing at {} s: frozen depth cpu {:.3} d, gpu {:.3} d, Neumann {:.3} d; ice \
+         particles cpu {} gpu {}; {} / {} sub-steps; bodies {} / {}",
+        gpu.time,
+        dc / d,
+        dg / d,
+        front / d,
+        sc.ice,
+        sg.ice,
+        cpu.thermal_substeps,
+        gpu.thermal_substeps,
+        cpu.bodies.list().len(),
+        gpu.bodies.list().len()
+    );
+    assert!(sg.ice > 0, "nothing froze on the device");
+    assert!(
+        (dg - dc).abs() < 0.03 * dc,
+        "frozen depth gpu {dg} m, cpu {dc} m"
+    );
+    // Four spacings frozen: the lattice's front within 10 % of Neumann's (the CPU test's
+    // 5 % is at 8 and 14 spacings).
+    assert!(
+        (dg - front).abs() < 0.1 * front,
+        "gpu front {dg} m, Neumann {front} m"
+    );
+    // The ice froze onto the plate's fixed body and stays put.
+    assert_eq!(gpu.bodies.dynamic_count(), 0);
+    let p = &gpu.particles;
+    for i in 0..p.len() {
+        if p.object[i] == 1 && p.phase[i] != thaw::materials::Phase::Water {
+            let b = usize::try_from(p.body[i]).unwrap_or(usize::MAX);
+            assert!(
+                gpu.bodies.list().get(b).is_some_and(|b| b.fixed),
+                "ice particle {i} in body {}",
+                p.body[i]
+            );
+        }
+    }
+    assert_eq!(p.position.len(), at_start.len());
+    assert_ledgers_close(&cpu, &gpu, e0);
+    assert_same_run(&again, &gpu);
+}
+
+#[test]
+fn water_freezing_into_ice_free_to_move_stops_a_gpu_run_saying_so() {
+    // A drop of water at the melting point in air 40 K colder, nothing to freeze onto.
+    let src = r#"format = 1
+[simulation]
+particle_spacing = 0.002
+duration = 1.0
+thermal_time_scale = 20000.0
+freezing = true
+gravity = [0.0, 0.0, 0.0]
+[air]
+temperature = 233.15
+heat_transfer_coefficient = 100.0
+[[object]]
+name = "drop"
+shape = "box"
+min = [0.0, 0.0, 0.0]
+max = [0.004, 0.004, 0.004]
+material = "water"
+temperature = 273.15
+"#;
+    let scene = parse_scene_str(src, "drop.toml", Path::new(".")).unwrap_or_else(|e| panic!("{e}"));
+    let mut cpu = new_sim(&scene);
+    let mut gpu = new_sim(&scene);
+    assert_eq!(unsupported(&gpu), None);
+    gpu.attach_gpu(device()).unwrap_or_else(|e| panic!("{e}"));
+    let err = loop {
+        match gpu.step(1.0 - gpu.time) {
+            Ok(_) if gpu.time < 1.0 => {}
+            Ok(_) => panic!("the drop never froze on the device"),
+            Err(e) => break e.to_string(),
+        }
+    };
+    assert!(
+        err.contains("free to move") && err.contains("--device cpu"),
+        "{err}"
+    );
+    // The CPU runs it: the drop freezes into a body of its own.
+    let until = gpu.time + 0.01;
+    while cpu.time < until {
+        cpu.step(until - cpu.time).unwrap_or_else(|e| panic!("{e}"));
+    }
+    assert!(
+        cpu.stats(0).ice > 0,
+        "the drop did not freeze on the CPU either"
+    );
+    assert_eq!(cpu.bodies.dynamic_count(), 1);
 }
