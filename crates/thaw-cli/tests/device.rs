@@ -30,12 +30,14 @@ fn show(args: &[&str], o: &Output) -> String {
     )
 }
 
-/// 8 ice particles.
+/// 8 ice particles in sunlight (radiation is not on the GPU backend).
 const ICE: &str = r#"format = 1
 [simulation]
 particle_spacing = 0.01
 duration = 0.1
 frame_rate = 10
+[sun]
+elevation = 45.0
 [[object]]
 name = "block"
 shape = "box"
@@ -78,7 +80,7 @@ fn run_json(out: &Path) -> serde_json::Value {
 }
 
 #[test]
-fn device_gpu_refuses_a_scene_with_ice_naming_the_key_and_writes_nothing() {
+fn device_gpu_refuses_a_scene_with_sunlit_ice_naming_the_key_and_writes_nothing() {
     let dir = TempDir::new("gpu-ice");
     let scene = write_scene(dir.path(), "ice.toml", ICE);
     let out = dir.path().join("out");
@@ -96,14 +98,14 @@ fn device_gpu_refuses_a_scene_with_ice_naming_the_key_and_writes_nothing() {
     let o = thaw(&args);
     assert_eq!(o.status.code(), Some(2), "{}", show(&args, &o));
     let err = String::from_utf8_lossy(&o.stderr);
-    for want in ["object 'block'.fixed", "ice", "--device cpu"] {
+    for want in ["sun", "radiation", "--device cpu"] {
         assert!(err.contains(want), "no '{want}' in: {}", show(&args, &o));
     }
     assert!(!out.exists(), "a refused run wrote {}", out.display());
 }
 
 #[test]
-fn device_auto_and_cpu_run_a_scene_with_ice_on_the_cpu() {
+fn device_auto_and_cpu_run_a_scene_with_sunlit_ice_on_the_cpu() {
     let dir = TempDir::new("auto-ice");
     let scene = write_scene(dir.path(), "ice.toml", ICE);
     for device in ["auto", "cpu"] {
@@ -126,7 +128,7 @@ fn device_auto_and_cpu_run_a_scene_with_ice_on_the_cpu() {
         if device == "auto" && cfg!(feature = "gpu") {
             // The log and run.json say why the CPU.
             let note = info["device_note"].as_str().unwrap_or_default();
-            assert!(note.contains("object 'block'.fixed"), "{info}");
+            assert!(note.contains("sun"), "{info}");
             let args = ["run", &scene, "-o", &out_s, "--no-preview", "--force"];
             let o = thaw(&args);
             let err = String::from_utf8_lossy(&o.stderr);
@@ -178,6 +180,32 @@ fn require_adapter(o: &Output, args: &[&str]) {
 #[test]
 fn device_gpu_runs_a_water_scene_records_the_adapter_and_repeats_byte_for_byte() {
     gpu_runs_repeat(&TempDir::new("gpu-water"), WATER);
+}
+
+/// An ice cube (2 x 2 x 2 particles, a rigid body) let go above warm water, melting fast:
+/// the body moves coupled to the water's step on the device, and its melted particles
+/// join the water.
+#[cfg(feature = "gpu")]
+#[test]
+fn device_gpu_runs_a_melting_ice_cube_that_moves_and_repeats_byte_for_byte() {
+    let scene = WATER
+        .replace(
+            "material = \"water\"\ntemperature = 293.15",
+            "material = \"water\"\ntemperature = 323.15",
+        )
+        .replace(
+            "duration = 0.1",
+            "duration = 0.1\nthermal_time_scale = 3000.0",
+        );
+    let scene = format!(
+        "{scene}[[object]]\nname = \"cube\"\nshape = \"box\"\nmin = [0.01, 0.05, 0.01]\n\
+         max = [0.03, 0.07, 0.03]\nmaterial = \"ice\"\ntemperature = 273.15\n"
+    );
+    assert!(scene.contains("323.15") && scene.contains("3000.0"));
+    let dir = TempDir::new("gpu-moving-ice");
+    let out = gpu_runs_repeat(&dir, &scene);
+    let info = run_json(&out);
+    assert!(info["device_note"].is_null(), "{info}");
 }
 
 /// Warm water in cold air, in a tank whose walls are colder still: the heat stage runs on

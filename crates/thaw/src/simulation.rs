@@ -261,6 +261,10 @@ pub struct Simulation {
     /// ([`Simulation::attach_gpu`]).
     #[cfg(feature = "gpu")]
     gpu: Option<Box<crate::gpu::GpuFluid>>,
+    /// The moving bodies' kernels on the GPU, bound to the water's step's particles
+    /// (made at the first upload of a scene with a moving body).
+    #[cfg(feature = "gpu")]
+    gpu_bodies: Option<Box<crate::gpu::bodies::GpuBodies>>,
     /// The extent of the particles as the scene sets them up (before any step): the GPU
     /// backend's positions are relative to its centre, the same for a run resumed from a
     /// checkpoint (whose particles have moved).
@@ -653,6 +657,8 @@ impl Simulation {
             device_seconds: 0.0,
             #[cfg(feature = "gpu")]
             gpu: None,
+            #[cfg(feature = "gpu")]
+            gpu_bodies: None,
             #[cfg(feature = "gpu")]
             setup_extent: extent,
         };

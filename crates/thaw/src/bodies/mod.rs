@@ -296,6 +296,20 @@ pub enum WaterLoad<'a> {
     },
 }
 
+/// What the bodies stage finds its contacts from ([`Bodies::step_near`]).
+#[derive(Clone, Copy, Debug)]
+pub enum Near<'a> {
+    /// The neighbour list of every particle's current position (within at least 1.5 d),
+    /// the CPU's.
+    List(&'a NeighborList),
+    /// The water particles within [`Bodies::water_reach`] of a moving body's particle, as
+    /// (body particle, water particle, the water particle's position in m), sorted by the
+    /// two indices (the GPU backend's `GpuBodies::water_pairs`); the body particles'
+    /// neighbours among themselves are searched from their positions. The water
+    /// particles' positions in the arrays are not read.
+    WaterPairs(&'a [(usize, usize, DVec3)]),
+}
+
 /// What membership updates did in a step.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct Membership {
@@ -1208,6 +1222,31 @@ impl Bodies {
         (force, torque)
     }
 
+    /// The particles of moving bodies that may touch a plane (the ground, a container
+    /// wall) in the next bodies step: of a phase that melts (whose contact radius shrinks
+    /// with its melted fraction, `contact_radius`) and within the contact margin plus half
+    /// a spacing of a plane at the full radius (a step moves no body particle more than
+    /// 0.4 spacings, [`Bodies::time_step_limit`]), in increasing index. Their melted
+    /// fractions are all the plane contacts read of `p.beta`.
+    pub fn plane_candidates(&self, p: &Particles) -> Vec<usize> {
+        let d = self.params.spacing;
+        let reach = (contacts::CONTACT_MARGIN + 0.5) * d;
+        let bodies = &self.state.bodies;
+        (0..p.len())
+            .filter(|&i| {
+                usize::try_from(p.body[i])
+                    .ok()
+                    .and_then(|b| bodies.get(b))
+                    .is_some_and(|b| !b.fixed)
+                    && p.phase[i].melts()
+                    && self
+                        .planes
+                        .iter()
+                        .any(|pl| pl.gap(p.position[i], d).is_some_and(|g| g < reach))
+            })
+            .collect()
+    }
+
     /// Distance within which a water particle takes part in a body particle's contacts,
     /// m: [`WATER_CONTACT`] spacings plus the contact margin.
     pub fn water_reach(&self) -> f64 {
@@ -1227,6 +1266,22 @@ impl Bodies {
         dt: f64,
         load: Option<WaterLoad<'_>>,
         coupled: &[CoupledBody],
+    ) -> Result<BodyReport, String> {
+        self.step_near(p, nl, dt, load, coupled, Near::List(nl))
+    }
+
+    /// [`Bodies::step_with`] with the contacts found from `near`: with
+    /// [`Near::WaterPairs`] (the GPU backend, whose water positions stay on the device)
+    /// the same contacts as from a complete neighbour list. `nl` serves the membership
+    /// changes alone (none when the step's phase changes were handed over before).
+    pub fn step_near(
+        &mut self,
+        p: &mut Particles,
+        nl: &NeighborList,
+        dt: f64,
+        load: Option<WaterLoad<'_>>,
+        coupled: &[CoupledBody],
+        near: Near<'_>,
     ) -> Result<BodyReport, String> {
         let membership = self.update_membership(p, nl);
         let mut report = BodyReport {
@@ -1304,7 +1359,7 @@ impl Bodies {
         }
 
         // Contacts.
-        let detected = self.detect(p, nl);
+        let detected = self.detect(p, near);
         let mut list = contacts::reduce(detected.clone());
         report.contacts = list.len();
         let mut touched = vec![false; nb];
@@ -1507,7 +1562,7 @@ impl Bodies {
 
     /// Contacts of the particles of dynamic bodies with the planes and with particles of
     /// other bodies, within [`contacts::CONTACT_MARGIN`] spacings, sorted by group.
-    fn detect(&self, p: &Particles, nl: &NeighborList) -> Vec<Contact> {
+    fn detect(&self, p: &Particles, near: Near<'_>) -> Vec<Contact> {
         let d = self.params.spacing;
         let margin = contacts::CONTACT_MARGIN * d;
         let bodies = &self.state.bodies;
@@ -1549,42 +1604,80 @@ impl Bodies {
             // from a solid (one spacing) this never acts, so buoyancy and drag come from
             // the water alone.
             let key = (b, nb + self.planes.len());
-            for &i in self.of(b) {
-                let x = p.position[i];
-                for &j in nl.of(i) {
-                    let j = j as usize;
-                    if p.phase[j] != crate::materials::Phase::Water {
-                        continue;
+            let mut water_contact = |i: usize, xj: DVec3| {
+                let r = p.position[i] - xj;
+                let rl = r.length();
+                let gap = rl - WATER_CONTACT * d;
+                if gap < margin && rl > 1e-9 * d {
+                    let n = r / rl;
+                    out.push(Contact::new(
+                        b,
+                        None,
+                        i,
+                        None,
+                        xj + n * (0.5 * WATER_CONTACT * d),
+                        n,
+                        gap,
+                        0.0,
+                        0.0,
+                        key,
+                    ));
+                }
+            };
+            match near {
+                Near::List(nl) => {
+                    for &i in self.of(b) {
+                        for &j in nl.of(i) {
+                            let j = j as usize;
+                            if p.phase[j] == crate::materials::Phase::Water {
+                                water_contact(i, p.position[j]);
+                            }
+                        }
                     }
-                    let r = x - p.position[j];
-                    let rl = r.length();
-                    let gap = rl - WATER_CONTACT * d;
-                    if gap < margin && rl > 1e-9 * d {
-                        let n = r / rl;
-                        out.push(Contact::new(
-                            b,
-                            None,
-                            i,
-                            None,
-                            p.position[j] + n * (0.5 * WATER_CONTACT * d),
-                            n,
-                            gap,
-                            0.0,
-                            0.0,
-                            key,
-                        ));
+                }
+                Near::WaterPairs(pairs) => {
+                    for &i in self.of(b) {
+                        let from = pairs.partition_point(|q| q.0 < i);
+                        for q in pairs[from..].iter().take_while(|q| q.0 == i) {
+                            water_contact(i, q.2);
+                        }
                     }
                 }
             }
         }
         if nb > 1 {
             let reach2 = (d + margin).powi(2);
+            // With the water's pairs alone, the body particles' own list, from their
+            // positions (indices into `solids`).
+            let (solids, own) = match near {
+                Near::List(_) => (Vec::new(), None),
+                Near::WaterPairs(_) => {
+                    let solids: Vec<usize> = (0..p.len()).filter(|&i| p.body[i] >= 0).collect();
+                    let x: Vec<DVec3> = solids.iter().map(|&i| p.position[i]).collect();
+                    let list = NeighborList::build(&x, d + margin);
+                    (solids, Some(list))
+                }
+            };
+            let mut rows: Vec<u32> = Vec::new();
             for i in 0..p.len() {
                 let bi = p.body[i];
                 if bi < 0 {
                     continue;
                 }
-                for &j in nl.of(i) {
+                let row: &[u32] = match (near, &own) {
+                    (Near::List(nl), _) => nl.of(i),
+                    (Near::WaterPairs(_), Some(list)) => {
+                        let k = solids.partition_point(|&s| s < i);
+                        rows.clear();
+                        rows.extend(list.of(k).iter().map(|&m| solids[m as usize] as u32));
+                        // In increasing index, as the rows of a list built on the CPU are
+                        // not promised to be: the contacts' order is the same each run.
+                        rows.sort_unstable();
+                        &rows
+                    }
+                    (Near::WaterPairs(_), None) => &[],
+                };
+                for &j in row {
                     let j = j as usize;
                     let bj = p.body[j];
                     if j <= i || bj < 0 || bj == bi {

@@ -9,10 +9,12 @@
 //! | `body_place`: `x = c + R (l - c_f)`, `v = v_c + w x (x - c)` | `Bodies::place` |
 //! | `body_sums`: force and torque about the centre of mass per body | [`crate::bodies::Bodies::water_sums`] |
 //!
-//! This stage holds its own particle buffers (positions relative to the scene's centre,
-//! velocities, the water's force on each particle, which [`GpuBodies::sums_from`] copies
-//! from the water's step on the device); the water's step does not bind them yet
-//! (docs/gpu.md, "What is refused").
+//! A run binds the water's step's own position and velocity buffers
+//! ([`GpuBodies::upload_into`]): `body_place` moves the body particles the water's step
+//! sees, and the water-contact list is of its water. [`GpuBodies::upload`] makes buffers of
+//! its own from the particle arrays instead, for comparisons with the CPU. The water's
+//! force on each particle is copied on the device from the water's step
+//! ([`GpuBodies::sums_from`]).
 
 use super::{GpuDevice, GpuError, GpuFluid};
 use crate::bodies::Bodies;
@@ -172,6 +174,49 @@ impl GpuBodies {
         reach: f64,
         cap: usize,
     ) {
+        self.upload_with(dev, p, bodies, reach, cap, None);
+    }
+
+    /// [`GpuBodies::upload`] onto the water's step's own position and velocity buffers
+    /// (`fluid` holds `p`'s particles, just uploaded): `body_place` then moves the body
+    /// particles the water's step sees, and the water-contact list is of the water's
+    /// positions there. Only the membership (body codes, frame offsets, members) and the
+    /// transforms are uploaded; the particles' state is the water step's. Call it again
+    /// after every upload of `fluid`.
+    pub fn upload_into(
+        &mut self,
+        fluid: &GpuFluid,
+        p: &Particles,
+        bodies: &Bodies,
+        reach: f64,
+        cap: usize,
+    ) -> Result<(), GpuError> {
+        let (pos, vel, n) = fluid.particle_buffers()?;
+        if n != p.len() as u64 {
+            return Err(GpuError::Device(format!(
+                "the water's step holds {n} particles, the simulation {}",
+                p.len()
+            )));
+        }
+        let shared = (pos.clone(), vel.clone());
+        self.upload_with(fluid.device(), p, bodies, reach, cap, Some(shared));
+        Ok(())
+    }
+
+    /// The capacity of the water-contact list, pairs.
+    pub fn pair_capacity(&self) -> usize {
+        self.bufs.as_ref().map_or(0, |b| b.cap)
+    }
+
+    fn upload_with(
+        &mut self,
+        dev: &GpuDevice,
+        p: &Particles,
+        bodies: &Bodies,
+        reach: f64,
+        cap: usize,
+        shared: Option<(wgpu::Buffer, wgpu::Buffer)>,
+    ) {
         let list = bodies.list();
         let n = p.len();
         let nb = list.len();
@@ -209,8 +254,6 @@ impl GpuBodies {
             members[*slot as usize] = i as u32;
             *slot += 1;
         }
-        let pos: Vec<[f32; 4]> = p.position.iter().map(|&x| vec4(x - self.centre)).collect();
-        let vel: Vec<[f32; 4]> = p.velocity.iter().map(|&v| vec4(v)).collect();
         let device = &dev.device;
         let usage = wgpu::BufferUsages::STORAGE
             | wgpu::BufferUsages::COPY_DST
@@ -236,8 +279,18 @@ impl GpuBodies {
         let body_of = init("thaw body of", &bytes_of(&body_of));
         let offset = init("thaw body offsets", &bytes_of(&offset));
         let xf = init("thaw body transforms", &bytes_of(&self.transforms(bodies)));
-        let pos = init("thaw body positions", &bytes_of(&pos));
-        let vel = init("thaw body velocities", &bytes_of(&vel));
+        let (pos, vel) = match shared {
+            Some(buffers) => buffers,
+            None => {
+                let pos: Vec<[f32; 4]> =
+                    p.position.iter().map(|&x| vec4(x - self.centre)).collect();
+                let vel: Vec<[f32; 4]> = p.velocity.iter().map(|&v| vec4(v)).collect();
+                (
+                    init("thaw body positions", &bytes_of(&pos)),
+                    init("thaw body velocities", &bytes_of(&vel)),
+                )
+            }
+        };
         let members = init("thaw body members", &bytes_of(&members));
         let start = init("thaw body starts", &bytes_of(&start));
         let force = init("thaw body forces", &bytes_of(&vec![[0.0; 4]; n]));

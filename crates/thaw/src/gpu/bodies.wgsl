@@ -50,7 +50,8 @@ fn body_place(@builtin(global_invocation_id) gid: vec3<u32>) {
     let k = 6u * u32(b);
     let l = offset[i].xyz;
     let off = xf[k + 1u].xyz * l.x + xf[k + 2u].xyz * l.y + xf[k + 3u].xyz * l.z;
-    bpos[i] = vec4<f32>(xf[k].xyz + off, 0.0);
+    // w: the water's step keeps the particle's mass there.
+    bpos[i] = vec4<f32>(xf[k].xyz + off, bpos[i].w);
     bvel[i] = vec4<f32>(xf[k + 4u].xyz + cross(xf[k + 5u].xyz, off), 0.0);
 }
 

@@ -414,6 +414,10 @@ pub struct GpuFluid {
     grid_fresh: bool,
     /// Records of bodies coupled to the solves ([`GpuFluid::set_coupled`]); 0: none.
     coupled: u32,
+    /// Which bodies the particles' coupling codes on the device are for (those that
+    /// moved at the last [`GpuFluid::set_coupled`]); `None` after an upload, which resets
+    /// the codes. Unchanged, the codes are not written again.
+    coupled_codes: Option<Vec<bool>>,
 }
 
 /// A particle's kind on the device (`H_KIND`).
@@ -513,6 +517,7 @@ impl GpuFluid {
             melt_relaxation_time: fluid.gpu_constants().melt_relaxation_time,
             grid_fresh: false,
             coupled: 0,
+            coupled_codes: None,
         })
     }
 
@@ -766,6 +771,7 @@ impl GpuFluid {
         self.heat_on = heat_on;
         self.grid_fresh = false;
         self.coupled = 0;
+        self.coupled_codes = None;
         self.params.n = n as u32;
         self.params.n_water = n_water as u32;
         self.params.has_solids = u32::from(n_water < nu);
@@ -1359,25 +1365,31 @@ impl GpuFluid {
             )));
         }
         let active = bodies.iter().any(CoupledBody::moves);
-        let code: Vec<[f32; 4]> = p
-            .body
-            .iter()
-            .map(|&body| {
-                let coupled = usize::try_from(body)
-                    .ok()
-                    .filter(|&k| active && bodies.get(k).is_some_and(CoupledBody::moves));
-                // -(1 + B): the particle of coupled body B (exact in f32 below 2^24).
-                let w = match coupled {
-                    Some(k) => -(1.0 + k as f32),
-                    None => solid_bp,
-                };
-                [0.0, 0.0, 0.0, w]
-            })
-            .collect();
+        let mask: Vec<bool> = bodies.iter().map(|c| active && c.moves()).collect();
         let q = &self.dev.queue;
-        if !code.is_empty() {
-            q.write_buffer(&b.vf, 16 * V_SOLIDF * b.n, bytemuck::cast_slice(&code));
+        // The codes are per particle: written only when the set of moving bodies changed
+        // (the particles' bodies change only with an upload, which resets them).
+        if self.coupled_codes.as_ref() != Some(&mask) {
+            let code: Vec<[f32; 4]> = p
+                .body
+                .iter()
+                .map(|&body| {
+                    let coupled = usize::try_from(body)
+                        .ok()
+                        .filter(|&k| active && bodies.get(k).is_some_and(CoupledBody::moves));
+                    // -(1 + B): the particle of coupled body B (exact in f32 below 2^24).
+                    let w = match coupled {
+                        Some(k) => -(1.0 + k as f32),
+                        None => solid_bp,
+                    };
+                    [0.0, 0.0, 0.0, w]
+                })
+                .collect();
+            if !code.is_empty() {
+                q.write_buffer(&b.vf, 16 * V_SOLIDF * b.n, bytemuck::cast_slice(&code));
+            }
         }
+        self.coupled_codes = Some(mask);
         self.coupled = 0;
         if !active {
             return Ok(());
@@ -1464,6 +1476,39 @@ impl GpuFluid {
             };
         }
         Ok(())
+    }
+
+    /// The enthalpies (J/kg) of the solid particles `which` on the device (a word each:
+    /// the few that the host needs between read-backs, e.g. the moving bodies' particles
+    /// near a wall, whose melted fractions set their contact radii).
+    pub fn solid_enthalpies(&self, which: &[usize]) -> Result<Vec<f64>, GpuError> {
+        let b = self.buffers()?;
+        if let Some(&i) = which.iter().find(|&&i| i as u64 >= b.n) {
+            return Err(GpuError::Device(format!(
+                "particle {i} of {} asked for",
+                b.n
+            )));
+        }
+        let copies: Vec<(&wgpu::Buffer, u64, u64)> = which
+            .iter()
+            .map(|&i| (&b.hf, 4 * (H_S * b.n + i as u64), 4))
+            .collect();
+        let enc = self
+            .dev
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("solid enthalpies"),
+            });
+        let e: Vec<f32> = super::read_back(&self.dev, enc, &copies)?;
+        Ok(e.into_iter().map(f64::from).collect())
+    }
+
+    /// The position and velocity buffers of the particles (`vec4<f32>` each, positions
+    /// relative to the scene's centre with the mass in `w`) and their count, for the
+    /// moving bodies' kernels to place the body particles in ([`super::bodies::GpuBodies::upload_into`]).
+    pub(crate) fn particle_buffers(&self) -> Result<(&wgpu::Buffer, &wgpu::Buffer, u64), GpuError> {
+        let b = self.buffers()?;
+        Ok((&b.pos, &b.vel, b.n))
     }
 
     /// The buffer and byte offset of the last step's water force on each particle, one

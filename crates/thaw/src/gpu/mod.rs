@@ -4,7 +4,7 @@
 //!
 //! [`select`] picks the adapter for a [`DeviceRequest`]; [`unsupported`] names the first
 //! part of a scene the device does not run yet; [`crate::simulation::Simulation::attach_gpu`]
-//! moves a simulation's water and fixed solids onto the device. The shaders compute in
+//! moves a simulation's water, fixed solids and moving bodies onto the device. The shaders compute in
 //! single precision with positions relative to the scene's centre; parameters, kernels
 //! and the step-size rules come from the CPU's code ([`crate::fluid::Fluid`],
 //! [`crate::thermal::HeatModel`]).
@@ -198,8 +198,10 @@ fn open(adapter: wgpu::Adapter) -> Result<GpuDevice, GpuError> {
 }
 
 /// The first part of a simulation the GPU backend does not run yet, as `(scene key, what)`;
-/// `None` when all of it runs there: water (any shape, flowing) and fixed solids (ice,
-/// snow and rigid objects with `fixed = true`, fixed-temperature sources among them), at
+/// `None` when all of it runs there: water (any shape, flowing), fixed solids (ice, snow
+/// and rigid objects with `fixed = true`, fixed-temperature sources among them) and rigid
+/// bodies that move (coupled to the water's pressure solves on the device, moved and
+/// their contacts solved on the host from per-body sums), at
 /// any temperatures of the particles, the air, the ground and the container (the heat
 /// stage runs on the device: conduction, exchange with air, ground and container, ice and
 /// snow melting into the water, handed over on the host), without radiation (no sun or
@@ -213,30 +215,16 @@ pub fn unsupported(sim: &Simulation) -> Option<(String, String)> {
             "water that does not flow (flow = false)".into(),
         ));
     }
-    for (i, o) in f.objects.iter().enumerate() {
-        let name = sim.scene.object_name(i);
-        if o.material != Phase::Water && !o.fixed {
-            return Some((
-                format!("{name}.fixed"),
-                format!(
-                    "{} that moves (fixed = false: a rigid body; only fixed solids run on \
-                     the GPU)",
-                    o.material.name()
-                ),
-            ));
-        }
-    }
-    if sim.bodies.list().iter().any(|b| !b.fixed) {
-        return Some(("object".into(), "rigid bodies that move".into()));
-    }
-    if sim
-        .particles
-        .phase
-        .iter()
-        .zip(&sim.particles.flags)
-        .any(|(&p, &fl)| p != Phase::Water && fl & crate::particles::flags::FIXED == 0)
-    {
-        return Some(("object".into(), "solid particles that move".into()));
+    let p = &sim.particles;
+    if (0..p.len()).any(|i| {
+        p.phase[i] != Phase::Water
+            && p.flags[i] & crate::particles::flags::FIXED == 0
+            && p.body[i] < 0
+    }) {
+        return Some((
+            "object".into(),
+            "solid particles of no body that move".into(),
+        ));
     }
     if (f.sun.is_some() || f.sky.is_some()) && !sim.heat.in_equilibrium(&sim.particles) {
         let key = if f.sun.is_some() { "sun" } else { "sky" };

@@ -5,8 +5,10 @@
 //! target time (a frame), and whenever a check needs them.
 
 use super::{DENSITY_ERROR_BLOWUP, HEAT_EVERY, Simulation, Stage, StepReport};
+use crate::bodies::{Membership, Near, WaterLoad};
 use crate::error::SimError;
 use crate::fluid::FluidReport;
+use crate::gpu::bodies::GpuBodies;
 use crate::gpu::fluid::{
     FLAG_BAD, FLAG_BODIES, FLAG_FREEZE, FLAG_HEAT, FLAG_MELT, FLAG_OUTSIDE, FLAG_OVERFLOW,
     MAX_NEIGHBORS, SceneConstants,
@@ -15,6 +17,9 @@ use crate::gpu::{GpuDevice, GpuError, GpuFluid, heat_setup, unsupported};
 use crate::thermal::PhaseChanges;
 use glam::DVec3;
 use std::time::Instant;
+
+/// The smallest water-contact list of the moving bodies on the device, pairs.
+const MIN_WATER_PAIRS: usize = 1024;
 
 fn device_error(e: GpuError) -> SimError {
     SimError::Unstable(e.to_string())
@@ -162,15 +167,48 @@ impl Simulation {
     }
 
     /// Put the particle arrays on the device, each particle's heat constants from the heat
-    /// model. A scene in thermal equilibrium stays so: its heat stage never runs, as on
-    /// the CPU.
-    fn upload_to(&self, g: &mut GpuFluid) -> Result<(), SimError> {
+    /// model, and the moving bodies' membership onto the same particles
+    /// ([`Simulation::upload_bodies`]). A scene in thermal equilibrium stays so: its heat
+    /// stage never runs, as on the CPU.
+    fn upload_to(&mut self, g: &mut GpuFluid) -> Result<(), SimError> {
         let heat_on = !self.heat.in_equilibrium(&self.particles);
         let p = &self.particles;
         let consts: Vec<_> = (0..p.len())
             .map(|i| self.heat.particle_constants(p, i))
             .collect();
-        g.upload(p, heat_on, &consts).map_err(device_error)
+        g.upload(p, heat_on, &consts).map_err(device_error)?;
+        self.upload_bodies(g, 0)
+    }
+
+    /// The moving bodies' membership (each particle's body, its place in the body's frame,
+    /// the bodies' members and transforms) onto the water's step's particles on the
+    /// device ([`GpuBodies::upload_into`]), with room for at least `pairs` water-contact
+    /// pairs; nothing without a moving body.
+    fn upload_bodies(&mut self, g: &GpuFluid, pairs: usize) -> Result<(), SimError> {
+        if self.bodies.list().iter().all(|b| b.fixed) {
+            self.gpu_bodies = None;
+            return Ok(());
+        }
+        let mut gb = match self.gpu_bodies.take() {
+            Some(gb) => gb,
+            None => Box::new(GpuBodies::new(g.device(), self.gpu_centre()).map_err(device_error)?),
+        };
+        // Water stays about a spacing off a body's particles: pairs within the contact
+        // reach are few, and a list that overflows is made larger and searched again.
+        let solids = self.particles.body.iter().filter(|&&b| b >= 0).count();
+        let cap = pairs
+            .max(gb.pair_capacity())
+            .max(MIN_WATER_PAIRS)
+            .max(solids);
+        let reach = self.bodies.water_reach();
+        // The body particles placed from the transforms on the device, as every step
+        // leaves them (not the host's positions in single precision): a run resumed from a
+        // checkpoint has the same.
+        let r = gb
+            .upload_into(g, &self.particles, &self.bodies, reach, cap)
+            .and_then(|()| gb.place(g.device(), &self.bodies));
+        self.gpu_bodies = Some(gb);
+        r.map_err(device_error)
     }
 
     /// The phase-change event of a heat stage on the device that melted ice or snow
@@ -300,6 +338,18 @@ impl Simulation {
 
     fn step_on(&mut self, g: &mut GpuFluid, max_dt: f64, dt: f64) -> Result<StepReport, SimError> {
         let (n_sub, phase_changes) = self.heat_on_device(g, max_dt, dt)?;
+        // The moving bodies' velocities are unknowns of the water's pressure solves
+        // (strong coupling, `couple.wgsl`), as `Simulation::step_cpu` has them.
+        let water = self.has_water();
+        if self.gpu_bodies.is_some() {
+            if water {
+                self.bodies.coupled(dt, &mut self.coupled);
+            } else {
+                self.coupled.clear();
+            }
+            g.set_coupled(&self.particles, &self.coupled)
+                .map_err(device_error)?;
+        }
         let ratio = self.fluid.warm_ratio(dt);
         let scale = self.fluid.previous_pressure_scale(dt);
         let r = g.step(dt, ratio, scale).map_err(device_error)?;
@@ -335,16 +385,28 @@ impl Simulation {
         }
         let frame = dt == max_dt;
         let check = r.flags & FLAG_BAD != 0 || r.density_error > DENSITY_ERROR_BLOWUP;
-        if frame || check || r.flags & FLAG_OUTSIDE != 0 {
-            self.read_back_from(g)?;
-        }
         if check {
+            self.read_back_from(g)?;
             self.check_mechanics(&report, dt)?;
+        }
+        // The bodies stage on the CPU, from the device's per-body sums.
+        let mut body_out = false;
+        if let Some(mut gb) = self.gpu_bodies.take() {
+            let moved = self.bodies_on_device(g, &mut gb, dt, water);
+            self.gpu_bodies = Some(gb);
+            // A body particle that left the domain: its body is retired as on the CPU.
+            let (p, dom) = (&self.particles, &self.domain);
+            body_out = moved?
+                && (0..p.len()).any(|i| p.body[i] >= 0 && !super::inside(dom, p.position[i]));
+        }
+        let outside = r.flags & FLAG_OUTSIDE != 0 || body_out;
+        if frame || outside {
+            self.read_back_from(g)?;
         }
         self.time += dt;
         self.steps += 1;
         self.thermal_substeps += n_sub as u64;
-        if r.flags & FLAG_OUTSIDE != 0 && self.retire_escaped() > 0 {
+        if outside && self.retire_escaped() > 0 {
             g.invalidate();
         }
         let t = &mut self.solver_totals;
@@ -357,5 +419,104 @@ impl Simulation {
             phase_changes,
             fluid: report,
         })
+    }
+
+    /// The melted fractions of the moving bodies' particles that may touch a wall or the
+    /// ground this step ([`crate::bodies::Bodies::plane_candidates`]), from their
+    /// enthalpies on the device (a word each), as the CPU's heat stage leaves them: their
+    /// contact radii shrink as they melt. The other particles' are those of the last
+    /// read-back, which nothing reads before the next.
+    fn refresh_contact_fractions(&mut self, g: &GpuFluid) -> Result<(), SimError> {
+        let which = self.bodies.plane_candidates(&self.particles);
+        if which.is_empty() {
+            return Ok(());
+        }
+        let e = g.solid_enthalpies(&which).map_err(device_error)?;
+        let p = &mut self.particles;
+        for (&i, &e) in which.iter().zip(&e) {
+            let c = self.heat.curve(p.phase[i], f64::from(p.snow_content[i]));
+            p.beta[i] = c.temperature_beta(p.phase[i], e).1;
+        }
+        Ok(())
+    }
+
+    /// The bodies stage of a step on the device, as [`Simulation::step_cpu`] runs it after
+    /// the water's step: the water's force and torque on each body summed on the device
+    /// (`body_sums`), the coupled bodies' pressure impulses and the water particles within
+    /// the bodies' contact reach read back (per-body data and the few pairs), the bodies
+    /// moved and their contacts solved on the CPU ([`crate::bodies::Bodies::step_near`]),
+    /// and their particles placed from the new transforms in the water's own buffers
+    /// (`body_place`). Returns whether a body moved.
+    fn bodies_on_device(
+        &mut self,
+        g: &GpuFluid,
+        gb: &mut GpuBodies,
+        dt: f64,
+        water: bool,
+    ) -> Result<bool, SimError> {
+        let t0 = Instant::now();
+        let dev = g.device();
+        let (force, torque) = if water {
+            g.coupled_impulses(&mut self.coupled)
+                .map_err(device_error)?;
+            gb.sums_from(dev, g).map_err(device_error)?
+        } else {
+            (Vec::new(), Vec::new())
+        };
+        let mut pairs = gb.water_pairs(dev).map_err(device_error)?;
+        if pairs.overflow {
+            // Rare: a list with room for them all, and the search again.
+            let reach = self.bodies.water_reach();
+            gb.upload_into(g, &self.particles, &self.bodies, reach, 2 * pairs.found)
+                .map_err(device_error)?;
+            pairs = gb.water_pairs(dev).map_err(device_error)?;
+            if pairs.overflow {
+                return Err(SimError::Unstable(format!(
+                    "at t = {:.6} s (step {}) {} water particles are within the moving \
+                     bodies' contact reach, more than the device's list holds",
+                    self.time,
+                    self.steps + 1,
+                    pairs.found
+                )));
+            }
+        }
+        if g.heat_on() {
+            self.refresh_contact_fractions(g)?;
+        }
+        let load = water.then_some(WaterLoad::PerBody {
+            force: &force,
+            torque: &torque,
+        });
+        let coupled: &[crate::fluid::CoupledBody] = if water { &self.coupled } else { &[] };
+        let report = self
+            .bodies
+            .step_near(
+                &mut self.particles,
+                &self.neighbors,
+                dt,
+                load,
+                coupled,
+                Near::WaterPairs(&pairs.pairs),
+            )
+            .map_err(|m| {
+                SimError::Unstable(format!(
+                    "at t = {:.6} s: {m}; likely cause: a time step too large for the forces \
+                     (lower max_time_step)",
+                    self.time
+                ))
+            })?;
+        if report.membership != Membership::default() {
+            return Err(SimError::Unstable(format!(
+                "at t = {:.6} s (step {}) the bodies' membership changed after the water's \
+                 step on the device ({:?}); the GPU backend hands phase changes over before it",
+                self.time,
+                self.steps + 1,
+                report.membership
+            )));
+        }
+        gb.place(dev, &self.bodies).map_err(device_error)?;
+        self.positions_changed |= report.moved;
+        self.stage_times.add(Stage::Bodies, t0);
+        Ok(report.moved)
     }
 }

@@ -446,18 +446,73 @@ fn surface_level(p: &Particles, d: f64, exclude: (f64, f64)) -> f64 {
 /// pulls with up to `P gamma = 9 mN`, about 3 % of the cube's weight.)
 #[test]
 fn ice_floats_with_its_density_ratio_submerged_and_a_dense_block_sinks() {
-    let d = 0.004;
+    let f = floating_fractions(FLOAT_SPACING, &|_| {});
+    println!("ice: the cube's bottom at {:.5} m", f.bottom);
+    assert!(
+        (f.displaced - 0.917).abs() < 0.02,
+        "the ice displaces {} of its volume",
+        f.displaced
+    );
+    assert!(
+        (f.depth - 0.917).abs() < 0.02,
+        "the ice floats with {} of its height below the surface",
+        f.depth
+    );
+    assert!(
+        f.tilt.abs() < 0.5 * FLOAT_SPACING,
+        "the cube stays upright: {} m of tilt",
+        f.tilt
+    );
+    assert!(
+        f.speed < 0.01,
+        "the floating cube still moves at {} m/s",
+        f.speed
+    );
+    let (_, _, bottom, _, _) = floating_run(FLOAT_SPACING, Some(2000.0), 1.0, 1, &|_| {});
+    println!("dense block: bottom at {bottom:.5} m");
+    assert!(
+        bottom < 0.5 * FLOAT_SPACING,
+        "the dense block sank only to {bottom} m"
+    );
+}
+
+/// The particle spacing of the floating-cube test, m.
+pub(crate) const FLOAT_SPACING: f64 = 0.004;
+
+/// What the floating-cube test measures ([`floating_fractions`]).
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Floating {
+    /// The displaced volume over the cube's.
+    pub displaced: f64,
+    /// The cube's height below the surface over its side.
+    pub depth: f64,
+    /// The cube's height less its side, m.
+    pub tilt: f64,
+    /// The cube's fastest particle at 2 s, m/s.
+    pub speed: f64,
+    /// The cube's mean bottom, m.
+    pub bottom: f64,
+}
+
+/// The pool of the floating-cube test at the particle spacing `d` (m; the test's is
+/// [`FLOAT_SPACING`]), with a cube of ice of `density` (kg/m^3) three
+/// quarters under its surface if any, set up by `attach` (e.g. onto a GPU), run to `t`
+/// (the cube's speed is read then); then the surface level and the cube's extent at
+/// `samples` instants 0.05 s apart from `t` on, and their means: at any one instant the
+/// calm pool's surface measure moves by up to 0.06 mm (0.012 in the displaced fraction)
+/// and the cube bobs by about 0.1 mm. Returns (level, water particles, bottom, top,
+/// speed).
+pub(crate) fn floating_run(
+    d: f64,
+    density: Option<f64>,
+    t: f64,
+    samples: usize,
+    attach: &dyn Fn(&mut Simulation),
+) -> (f64, usize, f64, f64, f64) {
     let w = 0.08;
-    let side = 0.032;
-    let area = w * w;
-    // Run to `t` (the cube's speed is read then), then read the surface level and the cube's
-    // extent at `samples` instants 0.05 s apart from `t` on and return their means: at any
-    // one instant the calm pool's surface measure moves by up to 0.06 mm (0.012 in the
-    // displaced fraction) and the cube bobs by about 0.1 mm.
-    let run = |density: Option<f64>, t: f64, samples: usize| {
-        let cube = density.map_or(String::new(), |rho| {
-            format!(
-                r#"[materials.ice]
+    let cube = density.map_or(String::new(), |rho| {
+        format!(
+            r#"[materials.ice]
 density = {rho}
 [[object]]
 name = "cube"
@@ -467,10 +522,10 @@ max = [0.056, 0.056, 0.056]
 material = "ice"
 temperature = 273.15
 "#
-            )
-        });
-        let mut s = sim(&format!(
-            r#"format = 1
+        )
+    });
+    let mut s = sim(&format!(
+        r#"format = 1
 [simulation]
 particle_spacing = {d}
 duration = 10.0
@@ -490,42 +545,50 @@ max = [{w}, 0.048, {w}]
 material = "water"
 temperature = 273.15
 {cube}"#
-        ));
-        advance(&mut s, t, [0.0; 3], [w, 0.12, w]);
+    ));
+    attach(&mut s);
+    advance(&mut s, t, [0.0; 3], [w, 0.12, w]);
+    let p = &s.particles;
+    let ice: Vec<usize> = (0..p.len()).filter(|&i| p.phase[i] == Phase::Ice).collect();
+    let n_water = p.len() - ice.len();
+    let speed = ice
+        .iter()
+        .map(|&i| p.velocity[i].length())
+        .fold(0.0, f64::max);
+    let (mut level, mut bottom, mut top) = (0.0, 0.0, 0.0);
+    for k in 0..samples {
+        advance(&mut s, t + 0.05 * k as f64, [0.0; 3], [w, 0.12, w]);
         let p = &s.particles;
-        let ice: Vec<usize> = (0..p.len()).filter(|&i| p.phase[i] == Phase::Ice).collect();
-        let n_water = p.len() - ice.len();
-        let speed = ice
-            .iter()
-            .map(|&i| p.velocity[i].length())
-            .fold(0.0, f64::max);
-        let (mut level, mut bottom, mut top) = (0.0, 0.0, 0.0);
-        for k in 0..samples {
-            advance(&mut s, t + 0.05 * k as f64, [0.0; 3], [w, 0.12, w]);
-            let p = &s.particles;
-            level += surface_level(p, d, (0.016, 0.064)) / samples as f64;
-            // By phase at each instant: the particles are reordered as they move.
-            let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-            for i in (0..p.len()).filter(|&i| p.phase[i] == Phase::Ice) {
-                lo = lo.min(p.position[i].y - 0.5 * d);
-                hi = hi.max(p.position[i].y + 0.5 * d);
-            }
-            if !ice.is_empty() {
-                bottom += lo / samples as f64;
-                top += hi / samples as f64;
-            }
+        level += surface_level(p, d, (0.016, 0.064)) / samples as f64;
+        // By phase at each instant: the particles are reordered as they move.
+        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+        for i in (0..p.len()).filter(|&i| p.phase[i] == Phase::Ice) {
+            lo = lo.min(p.position[i].y - 0.5 * d);
+            hi = hi.max(p.position[i].y + 0.5 * d);
         }
-        (level, n_water, bottom, top, speed)
-    };
+        if !ice.is_empty() {
+            bottom += lo / samples as f64;
+            top += hi / samples as f64;
+        }
+    }
+    (level, n_water, bottom, top, speed)
+}
+
+/// The floating-cube test's fractions at the spacing `d`, each run set up by `attach`: the plain pool's
+/// surface measure's offset from its volume's level (from 1 s), then the ice cube's
+/// (917 kg/m^3, from 2 s).
+pub(crate) fn floating_fractions(d: f64, attach: &dyn Fn(&mut Simulation)) -> Floating {
+    let (w, side) = (0.08, 0.032);
+    let area = w * w;
     let d3 = d * d * d;
-    let (level0, n0, ..) = run(None, 1.0, 11);
+    let (level0, n0, ..) = floating_run(d, None, 1.0, 11, attach);
     // The plain pool's true level is N d^3 / A; the surface measure reads it this low.
     let offset = n0 as f64 * d3 / area - level0;
     assert!(
         offset.abs() < 0.5 * d,
         "the plain pool's surface {level0} m is off its volume's level by {offset} m"
     );
-    let (measured, n_water, bottom, top, speed) = run(Some(917.0), 2.0, 11);
+    let (measured, n_water, bottom, top, speed) = floating_run(d, Some(917.0), 2.0, 11, attach);
     let level = measured + offset;
     let displaced = (area * level - n_water as f64 * d3) / (side * side * side);
     let depth = (level - bottom) / side;
@@ -535,22 +598,13 @@ temperature = 273.15
          displaced fraction {displaced:.4}, depth fraction {depth:.4}, tilt {tilt:.5} m, \
          speed {speed:.4} m/s"
     );
-    assert!(
-        (displaced - 0.917).abs() < 0.02,
-        "the ice displaces {displaced} of its volume"
-    );
-    assert!(
-        (depth - 0.917).abs() < 0.02,
-        "the ice floats with {depth} of its height below the surface"
-    );
-    assert!(
-        tilt.abs() < 0.5 * d,
-        "the cube stays upright: {tilt} m of tilt"
-    );
-    assert!(speed < 0.01, "the floating cube still moves at {speed} m/s");
-    let (_, _, bottom, _, _) = run(Some(2000.0), 1.0, 1);
-    println!("dense block: bottom at {bottom:.5} m");
-    assert!(bottom < 0.5 * d, "the dense block sank only to {bottom} m");
+    Floating {
+        displaced,
+        depth,
+        tilt,
+        speed,
+        bottom,
+    }
 }
 
 /// The built-in `ice-in-water` (here at 6 mm spacing rather than 4 mm, for time): the ice

@@ -344,9 +344,8 @@ temperature = 263.15
 "#;
     let scene = parse_scene_str(ice, "ice.toml", Path::new(".")).unwrap_or_else(|e| panic!("{e}"));
     let sim = new_sim(&scene);
-    let (key, what) = unsupported(&sim).expect("moving ice is not on the GPU yet");
-    assert_eq!(key, "object 'cube'.fixed", "{what}");
-    // Fixed, it runs there, melting in the warm air or not.
+    // Moving (a rigid body) or fixed, it runs there, melting in the warm air or not.
+    assert_eq!(unsupported(&sim), None);
     let fixed = ice.replace("temperature = 263.15", "temperature = 263.15\nfixed = true");
     let cold = fixed.replace("temperature = 293.15", "temperature = 263.15");
     for src in [&fixed, &cold] {
@@ -354,8 +353,6 @@ temperature = 263.15
             parse_scene_str(src, "ice.toml", Path::new(".")).unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(unsupported(&new_sim(&scene)), None);
     }
-    let e = GpuError::Unsupported { key, what };
-    assert!(e.to_string().contains("--device cpu"), "{e}");
 
     // Warm water in cool air runs there (conduction, exchange with air and ground); with
     // freezing on and air at the melting point it is refused, naming the switch.
@@ -384,6 +381,8 @@ temperature = 300.0
         .unwrap_or_else(|e| panic!("{e}"));
     let (key, what) = unsupported(&new_sim(&scene)).expect("freezing is not on the GPU yet");
     assert_eq!(key, "simulation.freezing", "{what}");
+    let e = GpuError::Unsupported { key, what };
+    assert!(e.to_string().contains("--device cpu"), "{e}");
     // Freezing on, everything above the melting point: no water can freeze.
     let warm = src.replace("duration = 0.1", "duration = 0.1\nfreezing = true");
     let scene =
@@ -1065,6 +1064,11 @@ fn a_gpu_run_with_fixed_solids_resumed_from_a_checkpoint_equals_the_uninterrupte
 /// warm water, in a tank, with a fast thermal clock: the block's lower layers melt within
 /// the run and their water joins the pool.
 fn melting_scene() -> Scene {
+    melting_scene_with("fixed = true")
+}
+
+/// [`melting_scene`] with `block` (a line of TOML) in the block's object.
+fn melting_scene_with(block: &str) -> Scene {
     let src = r#"format = 1
 [simulation]
 particle_spacing = 0.008
@@ -1092,7 +1096,7 @@ min = [0.048, 0.016, 0.0]
 max = [0.08, 0.048, 0.04]
 material = "ice"
 temperature = 273.15
-fixed = true
+BLOCK
 [[object]]
 name = "pool"
 shape = "box"
@@ -1101,7 +1105,8 @@ max = [0.04, 0.048, 0.04]
 material = "water"
 temperature = 303.15
 "#;
-    parse_scene_str(src, "gpu-melting.toml", Path::new(".")).unwrap_or_else(|e| panic!("{e}"))
+    let src = src.replace("BLOCK", block);
+    parse_scene_str(&src, "gpu-melting.toml", Path::new(".")).unwrap_or_else(|e| panic!("{e}"))
 }
 
 #[test]
@@ -1665,4 +1670,193 @@ fn a_coupled_gpu_step_matches_the_cpu_on_a_floating_cube() {
     assert!(ep <= 1e-3 * pmax, "impulses {ep:e} N s apart");
     assert!(el <= 1e-2 * lmax, "angular impulses {el:e} N m s apart");
     assert!(dv < 2e-3 * gdt, "water velocities {dv:e} m/s apart");
+}
+
+/// The largest distance between the moving bodies' centres of mass of `a` and `b`, m
+/// (the same bodies, in the same order).
+fn body_gap(a: &Simulation, b: &Simulation) -> f64 {
+    assert_eq!(a.bodies.list().len(), b.bodies.list().len(), "bodies");
+    a.bodies
+        .list()
+        .iter()
+        .zip(b.bodies.list())
+        .map(|(x, y)| x.com.distance(y.com))
+        .fold(0.0, f64::max)
+}
+
+/// The floating-cube test of `fluid.rs` (an ice cube of 917 kg/m^3, 3.2 cm side, let go
+/// three quarters under the surface of a pool) at 8 mm spacing (4 x 4 x 4 ice particles,
+/// 600 of water), run to 2 s and measured over 0.2 s, with the water's step on the GPU and
+/// the cube moving as a rigid body coupled to it, against the same run on the CPU: the
+/// cube's bottom, the surface level and the submerged fractions. (At this spacing neither
+/// backend resolves Archimedes' 91.7 % to 2 %: the CPU floats the cube 0.975 deep; the
+/// test at 4 mm is [`a_floating_ice_cube_on_the_gpu_displaces_its_density_ratio`].)
+#[test]
+fn a_floating_ice_cube_on_the_gpu_floats_as_on_the_cpu() {
+    use crate::fluid::floating_run;
+    let d = 0.008;
+    let (lc, nc, bc, tc, vc) = floating_run(d, Some(917.0), 2.0, 5, &|_| {});
+    let (lg, ng, bg, tg, vg) = floating_run(d, Some(917.0), 2.0, 5, &|s: &mut Simulation| {
+        assert_eq!(unsupported(s), None);
+        s.attach_gpu(device()).unwrap_or_else(|e| panic!("{e}"))
+    });
+    let side = 0.032;
+    eprintln!(
+        "floating cube at d = {d} m (gpu / cpu): bottom {bg:.5} / {bc:.5} m ({:.3} spacings \
+         apart), top {tg:.5} / {tc:.5} m, surface {lg:.5} / {lc:.5} m, depth fraction \
+         {:.4} / {:.4}, speed {vg:.4} / {vc:.4} m/s",
+        (bg - bc).abs() / d,
+        (lg - bg) / side,
+        (lc - bc) / side
+    );
+    assert_eq!(ng, nc, "water particles");
+    assert!(
+        (bg - bc).abs() < 0.125 * d,
+        "the cube's bottom at {bg} m on the GPU, {bc} m on the CPU"
+    );
+    assert!(
+        (lg - lc).abs() < 0.05 * d,
+        "the surface at {lg} m on the GPU, {lc} m on the CPU"
+    );
+    assert!(
+        (tg - bg - side).abs() < 0.5 * d,
+        "tilt {} m",
+        tg - bg - side
+    );
+    assert!(vg < 0.01, "the cube still moves at {vg} m/s on the GPU");
+}
+
+/// Archimedes on the device: the floating-cube test of `fluid.rs` (d = 4 mm, 512 ice
+/// particles, 4,800 of water, 3 s of simulated time, both backends) to the same bounds
+/// (91.7 % submerged within 2 %). About ten minutes on lavapipe: run it with
+/// `cargo test --release -p thaw --test it -- --ignored gpu::a_floating_ice_cube_on_the_gpu_displaces`.
+#[test]
+#[ignore = "about ten minutes on lavapipe"]
+fn a_floating_ice_cube_on_the_gpu_displaces_its_density_ratio() {
+    use crate::fluid::{FLOAT_SPACING, floating_fractions};
+    let d = FLOAT_SPACING;
+    let c = floating_fractions(d, &|_| {});
+    let g = floating_fractions(d, &|s: &mut Simulation| {
+        assert_eq!(unsupported(s), None);
+        s.attach_gpu(device()).unwrap_or_else(|e| panic!("{e}"))
+    });
+    eprintln!(
+        "floating cube: displaced {:.4} / {:.4}, depth {:.4} / {:.4} (gpu / cpu), bottom \
+         {:.5} / {:.5} m ({:.3} spacings apart), tilt {:.5} / {:.5} m, speed {:.4} / {:.4} m/s",
+        g.displaced,
+        c.displaced,
+        g.depth,
+        c.depth,
+        g.bottom,
+        c.bottom,
+        (g.bottom - c.bottom).abs() / d,
+        g.tilt,
+        c.tilt,
+        g.speed,
+        c.speed
+    );
+    assert!(
+        (g.displaced - 0.917).abs() < 0.02,
+        "the ice displaces {} of its volume on the GPU",
+        g.displaced
+    );
+    assert!(
+        (g.depth - 0.917).abs() < 0.02,
+        "the ice floats with {} of its height below the surface on the GPU",
+        g.depth
+    );
+    assert!(g.tilt.abs() < 0.5 * d, "tilt {} m", g.tilt);
+    assert!(g.speed < 0.01, "the cube still moves at {} m/s", g.speed);
+}
+
+/// [`melting_scene`] with the ice block free to move: a rigid body resting on the hot
+/// plate (a fixed body) beside the pool, melting from below into it.
+fn moving_melting_scene() -> Scene {
+    melting_scene_with("fixed = false")
+}
+
+/// A melting run with a moving body on the device against the CPU's, and twice on the
+/// device, bit for bit: the block's particles that melt leave its body (a membership
+/// event: the device's bodies are uploaded again), the block settles onto the plate
+/// (contacts with a fixed body, on the host) and the meltwater joins the pool.
+#[test]
+fn a_moving_ice_block_melting_on_the_gpu_follows_the_cpu_and_repeats_bit_for_bit() {
+    let scene = moving_melting_scene();
+    assert_eq!(unsupported(&new_sim(&scene)), None);
+    let mut cpu = new_sim(&scene);
+    let mut gpu = new_sim(&scene);
+    let mut again = new_sim(&scene);
+    assert!(gpu.bodies.list().iter().any(|b| !b.fixed), "no moving body");
+    gpu.attach_gpu(device()).unwrap_or_else(|e| panic!("{e}"));
+    again.attach_gpu(device()).unwrap_or_else(|e| panic!("{e}"));
+    let frames = 3;
+    run_frames(&mut cpu, frames);
+    run_frames(&mut gpu, frames);
+    run_frames(&mut again, frames);
+    let (sc, sg) = (cpu.stats(frames), gpu.stats(frames));
+    let ice0 = new_sim(&scene).stats(0).ice;
+    let d = scene.file.simulation.particle_spacing;
+    let gap = body_gap(&cpu, &gpu);
+    eprintln!(
+        "moving block after {} s: cpu {} steps, gpu {} steps; ice {} / {} of {ice0}, bodies          {} / {}, melted mass {:.5e} / {:.5e} kg; body centres {:.3e} m apart ({:.3} spacings)",
+        cpu.time,
+        cpu.steps,
+        gpu.steps,
+        sc.ice,
+        sg.ice,
+        sc.bodies,
+        sg.bodies,
+        sc.melted_mass,
+        sg.melted_mass,
+        gap,
+        gap / d
+    );
+    assert!(sg.ice < ice0, "nothing melted on the GPU");
+    let melted = |s: &thaw::stats::FrameStats| ice0 - s.ice;
+    assert!(
+        melted(&sg).abs_diff(melted(&sc)) <= melted(&sc) / 10,
+        "melted particles {} vs {}",
+        melted(&sg),
+        melted(&sc)
+    );
+    assert_eq!(sg.bodies, sc.bodies, "bodies");
+    // Meltwater left the moving body.
+    let p = &gpu.particles;
+    for i in 0..p.len() {
+        if p.phase[i] == thaw::materials::Phase::Water {
+            assert_eq!(
+                p.body[i], -1,
+                "water particle {} in body {}",
+                p.id[i], p.body[i]
+            );
+        }
+    }
+    // The block rests on the plate and against the container's walls: contacts that
+    // switch on and off with differences of single precision in the water's force, and
+    // whose radii against the walls shrink as its particles melt. Measured on lavapipe:
+    // 7.7e-5 m (0.010 spacings) after 0.15 s, in the same 71 steps.
+    assert!(gap < 0.05 * d, "the bodies' centres {gap} m apart");
+    assert_same_run(&again, &gpu);
+    let coms = |s: &Simulation| s.bodies.list().iter().map(|b| b.com).collect::<Vec<_>>();
+    assert_eq!(coms(&again), coms(&gpu), "the bodies' centres");
+}
+
+#[test]
+fn a_gpu_run_with_a_moving_body_resumed_from_a_checkpoint_equals_the_uninterrupted_one() {
+    let scene = moving_melting_scene();
+    let (whole, resumed) = whole_and_resumed_on_the_device(&scene);
+    assert!(
+        whole.stats(2).ice < new_sim(&scene).stats(0).ice,
+        "nothing melted"
+    );
+    assert_eq!(resumed.steps, whole.steps);
+    assert_eq!(resumed.thermal_substeps, whole.thermal_substeps);
+    assert_eq!(resumed.particles.id, whole.particles.id);
+    assert_eq!(resumed.particles.phase, whole.particles.phase);
+    assert_eq!(resumed.particles.body, whole.particles.body);
+    assert_eq!(resumed.particles.position, whole.particles.position);
+    assert_eq!(resumed.particles.velocity, whole.particles.velocity);
+    assert_eq!(resumed.heat.totals, whole.heat.totals);
+    let coms = |s: &Simulation| s.bodies.list().iter().map(|b| b.com).collect::<Vec<_>>();
+    assert_eq!(coms(&resumed), coms(&whole), "the bodies' centres");
 }
