@@ -35,10 +35,10 @@
 //! in the step that ends at the caller's target time (a frame).
 //!
 //! With the GPU backend attached ([`Simulation::attach_gpu`], cargo feature `gpu`), a
-//! step of a water-only scene runs the water on the device (`simulation/gpu_step.rs`,
-//! [`crate::gpu`]); the step length, the checks and the bookkeeping stay here, and the
-//! particle arrays are brought up to date at each frame ([`Simulation::sync_device`]
-//! between frames).
+//! step runs the water and the heat stage on the device (`simulation/gpu_step.rs`,
+//! [`crate::gpu`]); the step length, the checks, the bookkeeping and the moving bodies'
+//! integration and contacts (from per-body sums) stay here, and the particle arrays are
+//! brought up to date at each frame ([`Simulation::sync_device`] between frames).
 
 use crate::bodies::{Bodies, BodyParams};
 use crate::domain::{Retired, RetiredParticle, inside, scene_domain};

@@ -1,7 +1,8 @@
 //! [`Simulation::step`] on the GPU backend ([`crate::gpu`]): the heat stage and the
 //! water's step run on the device; the step length, the thermal sub-steps' count, the
-//! checks and the bookkeeping (the heat ledger in double precision) are the CPU path's.
-//! The particle arrays are brought up to date at the step that ends at the caller's
+//! checks and the bookkeeping (the heat ledger in double precision) are the CPU path's,
+//! and so are the moving bodies' integration and contacts, from per-body sums read back
+//! from the device ([`Simulation::bodies_on_device`]). The particle arrays are brought up to date at the step that ends at the caller's
 //! target time (a frame), and whenever a check needs them.
 
 use super::{DENSITY_ERROR_BLOWUP, HEAT_EVERY, Simulation, Stage, StepReport};

@@ -1728,10 +1728,17 @@ fn a_floating_ice_cube_on_the_gpu_floats_as_on_the_cpu() {
 
 /// Archimedes on the device: the floating-cube test of `fluid.rs` (d = 4 mm, 512 ice
 /// particles, 4,800 of water, 3 s of simulated time, both backends) to the same bounds
-/// (91.7 % submerged within 2 %). About ten minutes on lavapipe: run it with
+/// (91.7 % submerged within 2 %). 48 minutes on lavapipe on a 2-core machine: run it with
 /// `cargo test --release -p thaw --test it -- --ignored gpu::a_floating_ice_cube_on_the_gpu_displaces`.
+/// Measured so: the cube's bottom 0.013 spacings from the CPU's and its depth fraction
+/// 0.932 (the CPU's 0.928) within the bound, but its displaced fraction 0.959 (the
+/// CPU's 0.919) outside it. Both fractions take the surface level corrected by the plain
+/// pool's offset, and the gap is that correction's: the surface measured around the
+/// floating cube is within 0.03 mm of the CPU's, but the plain pool (water only, 1 s)
+/// reads 0.24 mm lower on the device than on the CPU. With the CPU's correction the
+/// device's fractions would be 0.912 and 0.925. Not resolved yet.
 #[test]
-#[ignore = "about ten minutes on lavapipe"]
+#[ignore = "48 minutes on lavapipe; fails on the displaced fraction (0.959): docs/gpu.md"]
 fn a_floating_ice_cube_on_the_gpu_displaces_its_density_ratio() {
     use crate::fluid::{FLOAT_SPACING, floating_fractions};
     let d = FLOAT_SPACING;
