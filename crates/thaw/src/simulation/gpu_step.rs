@@ -2,8 +2,9 @@
 //! water's step run on the device; the step length, the thermal sub-steps' count, the
 //! checks and the bookkeeping (the heat ledger in double precision) are the CPU path's,
 //! and so are the moving bodies' integration and contacts, from per-body sums read back
-//! from the device ([`Simulation::bodies_on_device`]). The particle arrays are brought up to date at the step that ends at the caller's
-//! target time (a frame), and whenever a check needs them.
+//! from the device ([`Simulation::bodies_on_device`]). The particle arrays are brought
+//! up to date at the step that ends at the caller's target time (a frame), and whenever
+//! a check needs them.
 
 use super::{DENSITY_ERROR_BLOWUP, HEAT_EVERY, Simulation, Stage, StepReport};
 use crate::bodies::{Membership, Near, WaterLoad};
@@ -178,14 +179,14 @@ impl Simulation {
             .map(|i| self.heat.particle_constants(p, i))
             .collect();
         g.upload(p, heat_on, &consts).map_err(device_error)?;
-        self.upload_bodies(g, 0)
+        self.upload_bodies(g)
     }
 
     /// The moving bodies' membership (each particle's body, its place in the body's frame,
     /// the bodies' members and transforms) onto the water's step's particles on the
-    /// device ([`GpuBodies::upload_into`]), with room for at least `pairs` water-contact
-    /// pairs; nothing without a moving body.
-    fn upload_bodies(&mut self, g: &GpuFluid, pairs: usize) -> Result<(), SimError> {
+    /// device ([`GpuBodies::upload_into`]), the water-contact list as large as it grew;
+    /// nothing without a moving body.
+    fn upload_bodies(&mut self, g: &GpuFluid) -> Result<(), SimError> {
         if self.bodies.list().iter().all(|b| b.fixed) {
             self.gpu_bodies = None;
             return Ok(());
@@ -197,10 +198,7 @@ impl Simulation {
         // Water stays about a spacing off a body's particles: pairs within the contact
         // reach are few, and a list that overflows is made larger and searched again.
         let solids = self.particles.body.iter().filter(|&&b| b >= 0).count();
-        let cap = pairs
-            .max(gb.pair_capacity())
-            .max(MIN_WATER_PAIRS)
-            .max(solids);
+        let cap = gb.pair_capacity().max(MIN_WATER_PAIRS).max(solids);
         let reach = self.bodies.water_reach();
         // The body particles placed from the transforms on the device, as every step
         // leaves them (not the host's positions in single precision): a run resumed from a
