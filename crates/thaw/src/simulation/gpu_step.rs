@@ -462,7 +462,12 @@ impl Simulation {
         } else {
             (Vec::new(), Vec::new())
         };
-        let mut pairs = gb.water_pairs(dev).map_err(device_error)?;
+        // No water, no water contacts (and no search over every particle).
+        let mut pairs = if water {
+            gb.water_pairs(dev).map_err(device_error)?
+        } else {
+            crate::gpu::bodies::WaterPairs::default()
+        };
         if pairs.overflow {
             // Rare: a list with room for them all, and the search again.
             let reach = self.bodies.water_reach();
