@@ -251,7 +251,8 @@ const H_HG: u32 = 23u;
 const H_HC: u32 = 24u;
 const H_ALPHA: u32 = 25u; // diffusivity (seed), m^2/s
 const H_RB: u32 = 26u;    // HeatModel::freezing_rate_bound
-const N_HEAT_FIELDS: u32 = 27u;
+const H_BODY: u32 = 27u;  // its body (Particles::body), -1: none
+const N_HEAT_FIELDS: u32 = 28u;
 const KIND_WATER: f32 = 0.0;
 const KIND_MELTS: f32 = 1.0;
 const KIND_RIGID: f32 = 2.0;
@@ -259,6 +260,19 @@ fn is_water(i: u32) -> bool { return hf[H_KIND * P.n + i] == KIND_WATER; }
 fn hfi(field: u32, i: u32) -> u32 { return field * P.n + i; }
 // Sub-step k's sums of air, ground, container and source powers, W.
 fn heat_sums_at(k: u32) -> u32 { return N_HEAT_FIELDS * P.n + 4u * k; }
+// Sub-steps whose sums one submission holds (fluid.rs SUBSTEPS_PER_SUBMIT).
+const SUBSTEPS_PER_SUBMIT: u32 = 64u;
+// Body b's rotation from its frame to the world, a unit quaternion (x, y, z, w).
+fn body_frame(b: u32) -> vec4<f32> {
+    let at = N_HEAT_FIELDS * P.n + 4u * SUBSTEPS_PER_SUBMIT + 4u * b;
+    return vec4<f32>(hf[at], hf[at + 1u], hf[at + 2u], hf[at + 3u]);
+}
+// v rotated by the inverse of the unit quaternion q (world to the body's frame).
+fn to_frame(q: vec4<f32>, v: vec3<f32>) -> vec3<f32> {
+    let u = -q.xyz;
+    let t = 2.0 * cross(u, v);
+    return v + q.w * t + cross(u, t);
+}
 
 fn sfi(field: u32, i: u32) -> u32 { return field * P.n + i; }
 fn vfi(field: u32, i: u32) -> u32 { return field * P.n + i; }

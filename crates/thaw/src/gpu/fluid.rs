@@ -45,7 +45,8 @@ const F_WDEN: u64 = 7;
 const F_DOUT: u64 = 8;
 const F_EXCESS: u64 = 14;
 /// Heat fields (`N_HEAT_FIELDS`, `H_*` in `common.wgsl`).
-const HEAT_FIELDS: u64 = 27;
+const HEAT_FIELDS: u64 = 28;
+const H_BODY: u64 = 27;
 const H_S: u64 = 0;
 const H_T: u64 = 1;
 const H_VOL: u64 = 2;
@@ -420,6 +421,10 @@ pub struct GpuFluid {
     grid_fresh: bool,
     /// Records of bodies coupled to the solves ([`GpuFluid::set_coupled`]); 0: none.
     coupled: u32,
+    /// Which bodies the particles' coupling codes on the device are for (those that
+    /// moved at the last [`GpuFluid::set_coupled`]); `None` after an upload, which resets
+    /// the codes. Unchanged, the codes are not written again.
+    coupled_codes: Option<Vec<bool>>,
 }
 
 /// A particle's kind on the device (`H_KIND`).
@@ -519,6 +524,7 @@ impl GpuFluid {
             melt_relaxation_time: fluid.gpu_constants().melt_relaxation_time,
             grid_fresh: false,
             coupled: 0,
+            coupled_codes: None,
         })
     }
 
@@ -776,12 +782,14 @@ impl GpuFluid {
             hf[at(H_HC)] = c.h_container as f32;
             hf[at(H_ALPHA)] = c.diffusivity as f32;
             hf[at(H_RB)] = c.rate_bound as f32;
+            hf[at(H_BODY)] = p.body[i] as f32;
         }
         let n_water = p.phase.iter().filter(|&&ph| ph == Phase::Water).count();
         q.write_buffer(&b.hf, 0, bytemuck::cast_slice(&hf));
         self.heat_on = heat_on;
         self.grid_fresh = false;
         self.coupled = 0;
+        self.coupled_codes = None;
         self.params.n = n as u32;
         self.params.n_water = n_water as u32;
         self.params.has_solids = u32::from(n_water < nu);
@@ -814,7 +822,8 @@ impl GpuFluid {
         let partials = self.storage("partials", 16 * n.div_ceil(256), read);
         let hf = self.storage(
             "heat",
-            4 * (HEAT_FIELDS * n + 4 * SUBSTEPS_PER_SUBMIT as u64),
+            // The fields, the sub-steps' sums, and a rotation per body (at most n).
+            4 * (HEAT_FIELDS * n + 4 * SUBSTEPS_PER_SUBMIT as u64 + 4 * n),
             read,
         );
         let blocks = self.storage("blocks", 4 * (table / 256), read);
@@ -1031,6 +1040,30 @@ impl GpuFluid {
         }
         let ctl = self.submit_and_read_control(enc, b)?;
         Ok(ctl[7])
+    }
+
+    /// Each body's rotation from its frame to the world (by body index, as
+    /// [`Particles::body`] numbers them), for the exposed faces of its particles, which
+    /// lie in its frame (`crate::thermal::exchange`; the heat stage's `heat_geometry`).
+    /// Per-body data: called before each heat stage of a scene with bodies.
+    pub fn set_body_frames(&self, rotations: &[glam::DQuat]) -> Result<(), GpuError> {
+        let b = self.buffers()?;
+        if rotations.len() > b.n as usize {
+            return Err(GpuError::Device(format!(
+                "{} bodies, more than the {} particles",
+                rotations.len(),
+                b.n
+            )));
+        }
+        let q: Vec<[f32; 4]> = rotations
+            .iter()
+            .map(|r| [r.x as f32, r.y as f32, r.z as f32, r.w as f32])
+            .collect();
+        let at = 4 * (HEAT_FIELDS * b.n + 4 * SUBSTEPS_PER_SUBMIT as u64);
+        self.dev
+            .queue
+            .write_buffer(&b.hf, at, bytemuck::cast_slice(&q));
+        Ok(())
     }
 
     /// The neighbour search's counting sort into the grid (`cells` cleared before).
@@ -1423,25 +1456,31 @@ impl GpuFluid {
             )));
         }
         let active = bodies.iter().any(CoupledBody::moves);
-        let code: Vec<[f32; 4]> = p
-            .body
-            .iter()
-            .map(|&body| {
-                let coupled = usize::try_from(body)
-                    .ok()
-                    .filter(|&k| active && bodies.get(k).is_some_and(CoupledBody::moves));
-                // -(1 + B): the particle of coupled body B (exact in f32 below 2^24).
-                let w = match coupled {
-                    Some(k) => -(1.0 + k as f32),
-                    None => solid_bp,
-                };
-                [0.0, 0.0, 0.0, w]
-            })
-            .collect();
+        let mask: Vec<bool> = bodies.iter().map(|c| active && c.moves()).collect();
         let q = &self.dev.queue;
-        if !code.is_empty() {
-            q.write_buffer(&b.vf, 16 * V_SOLIDF * b.n, bytemuck::cast_slice(&code));
+        // The codes are per particle: written only when the set of moving bodies changed
+        // (the particles' bodies change only with an upload, which resets them).
+        if self.coupled_codes.as_ref() != Some(&mask) {
+            let code: Vec<[f32; 4]> = p
+                .body
+                .iter()
+                .map(|&body| {
+                    let coupled = usize::try_from(body)
+                        .ok()
+                        .filter(|&k| active && bodies.get(k).is_some_and(CoupledBody::moves));
+                    // -(1 + B): the particle of coupled body B (exact in f32 below 2^24).
+                    let w = match coupled {
+                        Some(k) => -(1.0 + k as f32),
+                        None => solid_bp,
+                    };
+                    [0.0, 0.0, 0.0, w]
+                })
+                .collect();
+            if !code.is_empty() {
+                q.write_buffer(&b.vf, 16 * V_SOLIDF * b.n, bytemuck::cast_slice(&code));
+            }
         }
+        self.coupled_codes = Some(mask);
         self.coupled = 0;
         if !active {
             return Ok(());
@@ -1528,6 +1567,39 @@ impl GpuFluid {
             };
         }
         Ok(())
+    }
+
+    /// The enthalpies (J/kg) of the solid particles `which` on the device (a word each:
+    /// the few that the host needs between read-backs, e.g. the moving bodies' particles
+    /// near a wall, whose melted fractions set their contact radii).
+    pub fn solid_enthalpies(&self, which: &[usize]) -> Result<Vec<f64>, GpuError> {
+        let b = self.buffers()?;
+        if let Some(&i) = which.iter().find(|&&i| i as u64 >= b.n) {
+            return Err(GpuError::Device(format!(
+                "particle {i} of {} asked for",
+                b.n
+            )));
+        }
+        let copies: Vec<(&wgpu::Buffer, u64, u64)> = which
+            .iter()
+            .map(|&i| (&b.hf, 4 * (H_S * b.n + i as u64), 4))
+            .collect();
+        let enc = self
+            .dev
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("solid enthalpies"),
+            });
+        let e: Vec<f32> = super::read_back(&self.dev, enc, &copies)?;
+        Ok(e.into_iter().map(f64::from).collect())
+    }
+
+    /// The position and velocity buffers of the particles (`vec4<f32>` each, positions
+    /// relative to the scene's centre with the mass in `w`) and their count, for the
+    /// moving bodies' kernels to place the body particles in ([`super::bodies::GpuBodies::upload_into`]).
+    pub(crate) fn particle_buffers(&self) -> Result<(&wgpu::Buffer, &wgpu::Buffer, u64), GpuError> {
+        let b = self.buffers()?;
+        Ok((&b.pos, &b.vel, b.n))
     }
 
     /// The buffer and byte offset of the last step's water force on each particle, one

@@ -80,6 +80,9 @@ fn heat_geometry(@builtin(global_invocation_id) gid: vec3<u32>) {
     var g: array<array<f32, 6>, 6>;
     var full: array<bool, 6>;
     var part: array<f32, 6>;
+    let body = hf[hfi(H_BODY, i)];
+    var frame = vec4<f32>(0.0, 0.0, 0.0, 1.0);
+    if (body >= 0.0) { frame = body_frame(u32(body)); }
     let c = cell_of(xi);
     let reach = i32(P.heat_reach);
     let sorted = sorted_at();
@@ -93,13 +96,16 @@ fn heat_geometry(@builtin(global_invocation_id) gid: vec3<u32>) {
             if (any(cell_of(pj) != cc)) { continue; }
             var r = pj - xi;
             let r2 = dot(r, r);
+            // The faces lie in the particle's frame: its body's (exchange.rs).
+            var rf = r;
+            if (body >= 0.0) { rf = to_frame(frame, r); }
             // The contact radius may exceed a short heat support (1.5 spacings).
             if (r2 >= max(hh2, P.rc2) || r2 == 0.0) { continue; }
             let len = sqrt(r2);
             // Faces covered (exchange.rs `face_cover`).
             if (r2 < P.rc2) {
                 for (var k = 0u; k < 3u; k++) {
-                    let comp = r[k];
+                    let comp = rf[k];
                     var face = 2u * k;
                     if (comp < 0.0) { face += 1u; }
                     let cos_theta = abs(comp) / len;

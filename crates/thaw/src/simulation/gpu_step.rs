@@ -1,12 +1,16 @@
 //! [`Simulation::step`] on the GPU backend ([`crate::gpu`]): the heat stage and the
 //! water's step run on the device; the step length, the thermal sub-steps' count, the
-//! checks and the bookkeeping (the heat ledger in double precision) are the CPU path's.
-//! The particle arrays are brought up to date at the step that ends at the caller's
-//! target time (a frame), and whenever a check needs them.
+//! checks and the bookkeeping (the heat ledger in double precision) are the CPU path's,
+//! and so are the moving bodies' integration and contacts, from per-body sums read back
+//! from the device ([`Simulation::bodies_on_device`]). The particle arrays are brought
+//! up to date at the step that ends at the caller's target time (a frame), and whenever
+//! a check needs them.
 
 use super::{DENSITY_ERROR_BLOWUP, HEAT_EVERY, Simulation, Stage, StepReport};
+use crate::bodies::{Membership, Near, WaterLoad};
 use crate::error::SimError;
 use crate::fluid::FluidReport;
+use crate::gpu::bodies::GpuBodies;
 use crate::gpu::fluid::{
     FLAG_BAD, FLAG_BODIES, FLAG_FREEZE, FLAG_HEAT, FLAG_MELT, FLAG_OUTSIDE, FLAG_OVERFLOW,
     MAX_NEIGHBORS, SceneConstants,
@@ -15,6 +19,9 @@ use crate::gpu::{GpuDevice, GpuError, GpuFluid, heat_setup, unsupported};
 use crate::thermal::PhaseChanges;
 use glam::DVec3;
 use std::time::Instant;
+
+/// The smallest water-contact list of the moving bodies on the device, pairs.
+const MIN_WATER_PAIRS: usize = 1024;
 
 fn device_error(e: GpuError) -> SimError {
     SimError::Unstable(e.to_string())
@@ -164,15 +171,45 @@ impl Simulation {
     }
 
     /// Put the particle arrays on the device, each particle's heat constants from the heat
-    /// model. A scene in thermal equilibrium stays so: its heat stage never runs, as on
-    /// the CPU.
-    fn upload_to(&self, g: &mut GpuFluid) -> Result<(), SimError> {
+    /// model, and the moving bodies' membership onto the same particles
+    /// ([`Simulation::upload_bodies`]). A scene in thermal equilibrium stays so: its heat
+    /// stage never runs, as on the CPU.
+    fn upload_to(&mut self, g: &mut GpuFluid) -> Result<(), SimError> {
         let heat_on = !self.heat.in_equilibrium(&self.particles);
         let p = &self.particles;
         let consts: Vec<_> = (0..p.len())
             .map(|i| self.heat.particle_constants(p, i))
             .collect();
-        g.upload(p, heat_on, &consts).map_err(device_error)
+        g.upload(p, heat_on, &consts).map_err(device_error)?;
+        self.upload_bodies(g)
+    }
+
+    /// The moving bodies' membership (each particle's body, its place in the body's frame,
+    /// the bodies' members and transforms) onto the water's step's particles on the
+    /// device ([`GpuBodies::upload_into`]), the water-contact list as large as it grew;
+    /// nothing without a moving body.
+    fn upload_bodies(&mut self, g: &GpuFluid) -> Result<(), SimError> {
+        if self.bodies.list().iter().all(|b| b.fixed) {
+            self.gpu_bodies = None;
+            return Ok(());
+        }
+        let mut gb = match self.gpu_bodies.take() {
+            Some(gb) => gb,
+            None => Box::new(GpuBodies::new(g.device(), self.gpu_centre()).map_err(device_error)?),
+        };
+        // Water stays about a spacing off a body's particles: pairs within the contact
+        // reach are few, and a list that overflows is made larger and searched again.
+        let solids = self.particles.body.iter().filter(|&&b| b >= 0).count();
+        let cap = gb.pair_capacity().max(MIN_WATER_PAIRS).max(solids);
+        let reach = self.bodies.water_reach();
+        // The body particles placed from the transforms on the device, as every step
+        // leaves them (not the host's positions in single precision): a run resumed from a
+        // checkpoint has the same.
+        let r = gb
+            .upload_into(g, &self.particles, &self.bodies, reach, cap)
+            .and_then(|()| gb.place(g.device(), &self.bodies));
+        self.gpu_bodies = Some(gb);
+        r.map_err(device_error)
     }
 
     /// The phase-change event of a heat stage on the device that melted ice or snow or
@@ -181,9 +218,8 @@ impl Simulation {
     /// ([`crate::materials::EnthalpyCurve::phase_after`]), the thermal state is checked as
     /// the CPU checks it, the CPU's hand-over moves the melted ones from their bodies into
     /// the water and bonds the frozen ones into ice ([`Simulation::hand_over_phase_changes`]),
-    /// and the particles go back onto the device. Ice that froze must join a fixed body
-    /// (frozen onto a fixed object, the ground or the container): the device does not
-    /// move bodies yet. Returns the phase changes.
+    /// and the particles go back onto the device with the bodies' membership. Returns the
+    /// phase changes.
     fn phase_event(
         &mut self,
         g: &mut GpuFluid,
@@ -235,20 +271,6 @@ impl Simulation {
         self.positions_changed = true;
         self.update_neighbors();
         self.hand_over_phase_changes(changes);
-        if changes.frozen > 0
-            && let Some(b) = self.bodies.list().iter().find(|b| !b.fixed)
-        {
-            let name = self.scene.object_name(b.object as usize);
-            return Err(SimError::Unstable(format!(
-                "at t = {:.6} s (step {}) water froze into ice that is free to move (a body \
-                 of {} particles, first of {name}, touching no fixed object, ground or \
-                 container); moving bodies are not on the GPU backend yet: run with \
-                 --device cpu",
-                self.time + sub,
-                self.steps + 1,
-                b.particles
-            )));
-        }
         self.upload_to(g)?;
         Ok(changes)
     }
@@ -257,7 +279,7 @@ impl Simulation {
     /// [`HEAT_EVERY`] steps and at the caller's target time, over the time since the last
     /// one, from the positions at this step's start, sub-stepped to the stability limit
     /// from the device's largest rates. Returns the sub-steps taken and the phase changes
-    /// (handed over to the water, [`Simulation::melt_event`]).
+    /// (handed over, [`Simulation::phase_event`]).
     fn heat_on_device(
         &mut self,
         g: &mut GpuFluid,
@@ -276,6 +298,11 @@ impl Simulation {
             return Ok((0, none));
         }
         let t0 = Instant::now();
+        if !self.bodies.list().is_empty() {
+            // The exposed faces of a body's particles lie in its frame.
+            let frames: Vec<_> = self.bodies.list().iter().map(|b| b.orientation).collect();
+            g.set_body_frames(&frames).map_err(device_error)?;
+        }
         let rates = g.heat_rates().map_err(device_error)?;
         self.heat.set_rates_from_device(
             &self.particles,
@@ -313,6 +340,18 @@ impl Simulation {
         if !self.has_water() {
             return self.still_step_on(g, max_dt, dt, n_sub, phase_changes);
         }
+        // The moving bodies' velocities are unknowns of the water's pressure solves
+        // (strong coupling, `couple.wgsl`), as `Simulation::step_cpu` has them.
+        let water = true;
+        if self.gpu_bodies.is_some() {
+            if water {
+                self.bodies.coupled(dt, &mut self.coupled);
+            } else {
+                self.coupled.clear();
+            }
+            g.set_coupled(&self.particles, &self.coupled)
+                .map_err(device_error)?;
+        }
         let ratio = self.fluid.warm_ratio(dt);
         let scale = self.fluid.previous_pressure_scale(dt);
         let r = g.step(dt, ratio, scale).map_err(device_error)?;
@@ -348,16 +387,28 @@ impl Simulation {
         }
         let frame = dt == max_dt;
         let check = r.flags & FLAG_BAD != 0 || r.density_error > DENSITY_ERROR_BLOWUP;
-        if frame || check || r.flags & FLAG_OUTSIDE != 0 {
-            self.read_back_from(g)?;
-        }
         if check {
+            self.read_back_from(g)?;
             self.check_mechanics(&report, dt)?;
+        }
+        // The bodies stage on the CPU, from the device's per-body sums.
+        let mut body_out = false;
+        if let Some(mut gb) = self.gpu_bodies.take() {
+            let moved = self.bodies_on_device(g, &mut gb, dt, water);
+            self.gpu_bodies = Some(gb);
+            // A body particle that left the domain: its body is retired as on the CPU.
+            let (p, dom) = (&self.particles, &self.domain);
+            body_out = moved?
+                && (0..p.len()).any(|i| p.body[i] >= 0 && !super::inside(dom, p.position[i]));
+        }
+        let outside = r.flags & FLAG_OUTSIDE != 0 || body_out;
+        if frame || outside {
+            self.read_back_from(g)?;
         }
         self.time += dt;
         self.steps += 1;
         self.thermal_substeps += n_sub as u64;
-        if r.flags & FLAG_OUTSIDE != 0 && self.retire_escaped() > 0 {
+        if outside && self.retire_escaped() > 0 {
             g.invalidate();
         }
         let t = &mut self.solver_totals;
@@ -373,10 +424,11 @@ impl Simulation {
     }
 
     /// The rest of a step on the device in which no water flows (`[fluid] flow = false`,
-    /// or no water yet), as [`Simulation::step_cpu`] runs it: nothing moves (the device
-    /// runs only fixed solids), and the step that ends at the caller's target time (a
-    /// frame) computes every particle's SPH density for the output on the device and
-    /// brings the particle arrays up to date.
+    /// or no water yet), as [`Simulation::step_cpu`] runs it: the step that ends at the
+    /// caller's target time (a frame) computes every particle's SPH density for the output
+    /// on the device from the positions at the step's start, the bodies move without the
+    /// water's forces ([`Simulation::bodies_on_device`]), and at a frame the particle
+    /// arrays are brought up to date.
     fn still_step_on(
         &mut self,
         g: &mut GpuFluid,
@@ -385,7 +437,8 @@ impl Simulation {
         n_sub: usize,
         phase_changes: PhaseChanges,
     ) -> Result<StepReport, SimError> {
-        if dt == max_dt {
+        let frame = dt == max_dt;
+        if frame {
             let flags = g.densities().map_err(device_error)?;
             if flags & FLAG_OVERFLOW != 0 {
                 return Err(SimError::Unstable(format!(
@@ -396,16 +449,134 @@ impl Simulation {
                     self.steps + 1
                 )));
             }
+        }
+        let mut body_out = false;
+        if let Some(mut gb) = self.gpu_bodies.take() {
+            let moved = self.bodies_on_device(g, &mut gb, dt, false);
+            self.gpu_bodies = Some(gb);
+            // A body particle that left the domain: its body is retired as on the CPU.
+            let (p, dom) = (&self.particles, &self.domain);
+            body_out = moved?
+                && (0..p.len()).any(|i| p.body[i] >= 0 && !super::inside(dom, p.position[i]));
+        }
+        if frame || body_out {
             self.read_back_from(g)?;
         }
         self.time += dt;
         self.steps += 1;
         self.thermal_substeps += n_sub as u64;
+        if body_out && self.retire_escaped() > 0 {
+            g.invalidate();
+        }
         Ok(StepReport {
             dt,
             thermal_substeps: n_sub,
             phase_changes,
             fluid: FluidReport::default(),
         })
+    }
+
+    /// The melted fractions of the moving bodies' particles that may touch a wall or the
+    /// ground this step ([`crate::bodies::Bodies::plane_candidates`]), from their
+    /// enthalpies on the device (a word each), as the CPU's heat stage leaves them: their
+    /// contact radii shrink as they melt. The other particles' are those of the last
+    /// read-back, which nothing reads before the next.
+    fn refresh_contact_fractions(&mut self, g: &GpuFluid) -> Result<(), SimError> {
+        let which = self.bodies.plane_candidates(&self.particles);
+        if which.is_empty() {
+            return Ok(());
+        }
+        let e = g.solid_enthalpies(&which).map_err(device_error)?;
+        let p = &mut self.particles;
+        for (&i, &e) in which.iter().zip(&e) {
+            let c = self.heat.curve(p.phase[i], f64::from(p.snow_content[i]));
+            p.beta[i] = c.temperature_beta(p.phase[i], e).1;
+        }
+        Ok(())
+    }
+
+    /// The bodies stage of a step on the device, as [`Simulation::step_cpu`] runs it after
+    /// the water's step: the water's force and torque on each body summed on the device
+    /// (`body_sums`), the coupled bodies' pressure impulses and the water particles within
+    /// the bodies' contact reach read back (per-body data and the few pairs), the bodies
+    /// moved and their contacts solved on the CPU ([`crate::bodies::Bodies::step_near`]),
+    /// and their particles placed from the new transforms in the water's own buffers
+    /// (`body_place`). Returns whether a body moved.
+    fn bodies_on_device(
+        &mut self,
+        g: &GpuFluid,
+        gb: &mut GpuBodies,
+        dt: f64,
+        water: bool,
+    ) -> Result<bool, SimError> {
+        let t0 = Instant::now();
+        let dev = g.device();
+        let (force, torque) = if water {
+            g.coupled_impulses(&mut self.coupled)
+                .map_err(device_error)?;
+            gb.sums_from(dev, g).map_err(device_error)?
+        } else {
+            (Vec::new(), Vec::new())
+        };
+        // No water, no water contacts (and no search over every particle).
+        let mut pairs = if water {
+            gb.water_pairs(dev).map_err(device_error)?
+        } else {
+            crate::gpu::bodies::WaterPairs::default()
+        };
+        if pairs.overflow {
+            // Rare: a list with room for them all, and the search again.
+            let reach = self.bodies.water_reach();
+            gb.upload_into(g, &self.particles, &self.bodies, reach, 2 * pairs.found)
+                .map_err(device_error)?;
+            pairs = gb.water_pairs(dev).map_err(device_error)?;
+            if pairs.overflow {
+                return Err(SimError::Unstable(format!(
+                    "at t = {:.6} s (step {}) {} water particles are within the moving \
+                     bodies' contact reach, more than the device's list holds",
+                    self.time,
+                    self.steps + 1,
+                    pairs.found
+                )));
+            }
+        }
+        if g.heat_on() {
+            self.refresh_contact_fractions(g)?;
+        }
+        let load = water.then_some(WaterLoad::PerBody {
+            force: &force,
+            torque: &torque,
+        });
+        let coupled: &[crate::fluid::CoupledBody] = if water { &self.coupled } else { &[] };
+        let report = self
+            .bodies
+            .step_near(
+                &mut self.particles,
+                &self.neighbors,
+                dt,
+                load,
+                coupled,
+                Near::WaterPairs(&pairs.pairs),
+            )
+            .map_err(|m| {
+                SimError::Unstable(format!(
+                    "at t = {:.6} s: {m}; likely cause: a time step too large for the forces \
+                     (lower max_time_step)",
+                    self.time
+                ))
+            })?;
+        if report.membership != Membership::default() {
+            return Err(SimError::Unstable(format!(
+                "at t = {:.6} s (step {}) the bodies' membership changed after the water's \
+                 step on the device ({:?}); the GPU backend hands phase changes over before it",
+                self.time,
+                self.steps + 1,
+                report.membership
+            )));
+        }
+        gb.place(dev, &self.bodies).map_err(device_error)?;
+        self.positions_changed |= report.moved;
+        self.stage_times.add(Stage::Bodies, t0);
+        Ok(report.moved)
     }
 }

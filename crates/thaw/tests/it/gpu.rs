@@ -7,7 +7,7 @@ use glam::DVec3;
 use std::path::Path;
 use thaw::bodies::WaterLoad;
 use thaw::gpu::bodies::GpuBodies;
-use thaw::gpu::{DeviceRequest, GpuDevice, GpuError, may_stop, select, unsupported};
+use thaw::gpu::{DeviceRequest, GpuDevice, GpuError, select, unsupported};
 use thaw::output::checkpoint::{self, WriterState};
 use thaw::scene::{Scene, parse_scene_str};
 use thaw::simulation::SLIVER;
@@ -349,9 +349,8 @@ temperature = 263.15
 "#;
     let scene = parse_scene_str(ice, "ice.toml", Path::new(".")).unwrap_or_else(|e| panic!("{e}"));
     let sim = new_sim(&scene);
-    let (key, what) = unsupported(&sim).expect("moving ice is not on the GPU yet");
-    assert_eq!(key, "object 'cube'.fixed", "{what}");
-    // Fixed, it runs there, melting in the warm air or not.
+    // Moving (a rigid body) or fixed, it runs there, melting in the warm air or not.
+    assert_eq!(unsupported(&sim), None);
     let fixed = ice.replace("temperature = 263.15", "temperature = 263.15\nfixed = true");
     let cold = fixed.replace("temperature = 293.15", "temperature = 263.15");
     for src in [&fixed, &cold] {
@@ -359,12 +358,9 @@ temperature = 263.15
             parse_scene_str(src, "ice.toml", Path::new(".")).unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(unsupported(&new_sim(&scene)), None);
     }
-    let e = GpuError::Unsupported { key, what };
-    assert!(e.to_string().contains("--device cpu"), "{e}");
 
     // Warm water in cool air runs there (conduction, exchange with air and ground), with
-    // freezing on and air at the melting point too, though `--device auto` leaves that
-    // on the CPU (it may freeze into ice free to move, which stops the device).
+    // freezing on and air at the melting point too.
     let src = r#"format = 1
 [simulation]
 particle_spacing = 0.01
@@ -389,17 +385,13 @@ temperature = 300.0
     let scene = parse_scene_str(&freezing, "freezing.toml", Path::new("."))
         .unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(unsupported(&new_sim(&scene)), None);
-    let (key, _) = may_stop(&new_sim(&scene)).expect("freezing water may stop the device");
-    assert_eq!(key, "simulation.freezing");
-    let warm = src.replace("duration = 0.1", "duration = 0.1\nfreezing = true");
-    let scene =
-        parse_scene_str(&warm, "warm.toml", Path::new(".")).unwrap_or_else(|e| panic!("{e}"));
-    assert_eq!(may_stop(&new_sim(&scene)), None);
     // Sunlight on water out of equilibrium: radiation.
     let sun = format!("{src}[sun]\nelevation = 45.0\n");
     let scene = parse_scene_str(&sun, "sun.toml", Path::new(".")).unwrap_or_else(|e| panic!("{e}"));
-    let (key, _) = unsupported(&new_sim(&scene)).expect("radiation is not on the GPU yet");
+    let (key, what) = unsupported(&new_sim(&scene)).expect("radiation is not on the GPU yet");
     assert_eq!(key, "sun");
+    let e = GpuError::Unsupported { key, what };
+    assert!(e.to_string().contains("--device cpu"), "{e}");
     // Water that does not flow runs there (heat only).
     let still = format!("{src}[fluid]\nflow = false\n");
     let scene =
@@ -1070,6 +1062,11 @@ fn a_gpu_run_with_fixed_solids_resumed_from_a_checkpoint_equals_the_uninterrupte
 /// warm water, in a tank, with a fast thermal clock: the block's lower layers melt within
 /// the run and their water joins the pool.
 fn melting_scene() -> Scene {
+    melting_scene_with("fixed = true")
+}
+
+/// [`melting_scene`] with `block` (a line of TOML) in the block's object.
+fn melting_scene_with(block: &str) -> Scene {
     let src = r#"format = 1
 [simulation]
 particle_spacing = 0.008
@@ -1097,7 +1094,7 @@ min = [0.048, 0.016, 0.0]
 max = [0.08, 0.048, 0.04]
 material = "ice"
 temperature = 273.15
-fixed = true
+BLOCK
 [[object]]
 name = "pool"
 shape = "box"
@@ -1106,7 +1103,8 @@ max = [0.04, 0.048, 0.04]
 material = "water"
 temperature = 303.15
 "#;
-    parse_scene_str(src, "gpu-melting.toml", Path::new(".")).unwrap_or_else(|e| panic!("{e}"))
+    let src = src.replace("BLOCK", block);
+    parse_scene_str(&src, "gpu-melting.toml", Path::new(".")).unwrap_or_else(|e| panic!("{e}"))
 }
 
 #[test]
@@ -1160,8 +1158,10 @@ fn a_fixed_ice_block_melting_on_the_gpu_follows_the_cpu_closes_its_ledger_and_re
         melted(&sg),
         melted(&sc)
     );
+    // Its faces lie in its frame on both (it turns a little as it lands): with the
+    // world's axes on the device it melted 3.9 % slower.
     assert!(
-        (sg.melted_mass - sc.melted_mass).abs() <= 0.02 * sc.melted_mass,
+        (sg.melted_mass - sc.melted_mass).abs() <= 1e-4 * sc.melted_mass,
         "melted mass {} vs {} kg",
         sg.melted_mass,
         sc.melted_mass
@@ -1965,12 +1965,14 @@ fn water_freezing_onto_a_cold_plate_on_the_gpu_follows_the_cpu_and_neumann() {
 }
 
 #[test]
-fn water_freezing_into_ice_free_to_move_stops_a_gpu_run_saying_so() {
-    // A drop of water at the melting point in air 40 K colder, nothing to freeze onto.
+fn a_drop_freezing_in_cold_air_on_the_gpu_becomes_a_body_free_to_move_as_on_the_cpu() {
+    // A drop of water at the melting point in air 40 K colder, nothing to freeze onto:
+    // its ice is a body of its own, which the device moves.
     let src = r#"format = 1
 [simulation]
 particle_spacing = 0.002
 duration = 1.0
+frame_rate = 50
 thermal_time_scale = 20000.0
 freezing = true
 gravity = [0.0, 0.0, 0.0]
@@ -1990,25 +1992,305 @@ temperature = 273.15
     let mut gpu = new_sim(&scene);
     assert_eq!(unsupported(&gpu), None);
     gpu.attach_gpu(device()).unwrap_or_else(|e| panic!("{e}"));
-    let err = loop {
-        match gpu.step(1.0 - gpu.time) {
-            Ok(_) if gpu.time < 1.0 => {}
-            Ok(_) => panic!("the drop never froze on the device"),
-            Err(e) => break e.to_string(),
-        }
-    };
-    assert!(
-        err.contains("free to move") && err.contains("--device cpu"),
-        "{err}"
+    run_frames(&mut cpu, 1);
+    run_frames(&mut gpu, 1);
+    let (sc, sg) = (cpu.stats(1), gpu.stats(1));
+    eprintln!(
+        "frozen drop at {} s: ice cpu {} gpu {}, melted mass cpu {:.4e} gpu {:.4e} kg, moving \
+         bodies cpu {} gpu {}",
+        gpu.time,
+        sc.ice,
+        sg.ice,
+        sc.melted_mass,
+        sg.melted_mass,
+        cpu.bodies.dynamic_count(),
+        gpu.bodies.dynamic_count()
     );
-    // The CPU runs it: the drop freezes into a body of its own.
-    let until = gpu.time + 0.01;
-    while cpu.time < until {
-        cpu.step(until - cpu.time).unwrap_or_else(|e| panic!("{e}"));
-    }
-    assert!(
-        cpu.stats(0).ice > 0,
-        "the drop did not freeze on the CPU either"
-    );
+    assert_eq!((sc.ice, sg.ice), (8, 8), "the drop froze through on both");
     assert_eq!(cpu.bodies.dynamic_count(), 1);
+    assert_eq!(gpu.bodies.dynamic_count(), 1);
+    assert!(
+        (sg.melted_mass - sc.melted_mass).abs() <= 1e-3 * sc.melted_mass.abs(),
+        "melted mass gpu {} kg, cpu {} kg",
+        sg.melted_mass,
+        sc.melted_mass
+    );
+    assert!(body_gap(&cpu, &gpu) < 1e-3 * scene.file.simulation.particle_spacing);
+}
+
+/// The largest distance between the moving bodies' centres of mass of `a` and `b`, m
+/// (the same bodies, in the same order).
+fn body_gap(a: &Simulation, b: &Simulation) -> f64 {
+    assert_eq!(a.bodies.list().len(), b.bodies.list().len(), "bodies");
+    a.bodies
+        .list()
+        .iter()
+        .zip(b.bodies.list())
+        .map(|(x, y)| x.com.distance(y.com))
+        .fold(0.0, f64::max)
+}
+
+/// The floating-cube test of `fluid.rs` (an ice cube of 917 kg/m^3, 3.2 cm side, let go
+/// three quarters under the surface of a pool) at 8 mm spacing (4 x 4 x 4 ice particles,
+/// 600 of water), run to 2 s and measured over 0.2 s, with the water's step on the GPU and
+/// the cube moving as a rigid body coupled to it, against the same run on the CPU: the
+/// cube's bottom, the surface level and the submerged fractions. (At this spacing neither
+/// backend resolves Archimedes' 91.7 % to 2 %: the CPU floats the cube 0.975 deep; the
+/// test at 4 mm is [`a_floating_ice_cube_on_the_gpu_displaces_its_density_ratio`].)
+#[test]
+fn a_floating_ice_cube_on_the_gpu_floats_as_on_the_cpu() {
+    use crate::fluid::floating_run;
+    let d = 0.008;
+    let (lc, nc, bc, tc, vc) = floating_run(d, Some(917.0), 2.0, 5, &|_| {});
+    let (lg, ng, bg, tg, vg) = floating_run(d, Some(917.0), 2.0, 5, &|s: &mut Simulation| {
+        assert_eq!(unsupported(s), None);
+        s.attach_gpu(device()).unwrap_or_else(|e| panic!("{e}"))
+    });
+    let side = 0.032;
+    eprintln!(
+        "floating cube at d = {d} m (gpu / cpu): bottom {bg:.5} / {bc:.5} m ({:.3} spacings \
+         apart), top {tg:.5} / {tc:.5} m, surface {lg:.5} / {lc:.5} m, depth fraction \
+         {:.4} / {:.4}, speed {vg:.4} / {vc:.4} m/s",
+        (bg - bc).abs() / d,
+        (lg - bg) / side,
+        (lc - bc) / side
+    );
+    assert_eq!(ng, nc, "water particles");
+    assert!(
+        (bg - bc).abs() < 0.125 * d,
+        "the cube's bottom at {bg} m on the GPU, {bc} m on the CPU"
+    );
+    assert!(
+        (lg - lc).abs() < 0.05 * d,
+        "the surface at {lg} m on the GPU, {lc} m on the CPU"
+    );
+    assert!(
+        (tg - bg - side).abs() < 0.5 * d,
+        "tilt {} m",
+        tg - bg - side
+    );
+    assert!(vg < 0.01, "the cube still moves at {vg} m/s on the GPU");
+}
+
+/// Archimedes on the device: the floating-cube test of `fluid.rs` (d = 4 mm, 512 ice
+/// particles, 4,800 of water, 3 s of simulated time, both backends) to the same bounds
+/// (91.7 % submerged within 2 %). 48 minutes on lavapipe on a 2-core machine: run it with
+/// `cargo test --release -p thaw --test it -- --ignored gpu::a_floating_ice_cube_on_the_gpu_displaces`.
+/// Measured so: the cube's bottom 0.013 spacings from the CPU's and its depth fraction
+/// 0.932 (the CPU's 0.928) within the bound, but its displaced fraction 0.959 (the
+/// CPU's 0.919) outside it. Both fractions take the surface level corrected by the plain
+/// pool's offset, and the gap is that correction's: the surface measured around the
+/// floating cube is within 0.03 mm of the CPU's, but the plain pool (water only, 1 s)
+/// reads 0.24 mm lower on the device than on the CPU. With the CPU's correction the
+/// device's fractions would be 0.912 and 0.925. Not resolved yet.
+#[test]
+#[ignore = "48 minutes on lavapipe; fails on the displaced fraction (0.959): docs/gpu.md"]
+fn a_floating_ice_cube_on_the_gpu_displaces_its_density_ratio() {
+    use crate::fluid::{FLOAT_SPACING, floating_fractions};
+    let d = FLOAT_SPACING;
+    let c = floating_fractions(d, &|_| {});
+    let g = floating_fractions(d, &|s: &mut Simulation| {
+        assert_eq!(unsupported(s), None);
+        s.attach_gpu(device()).unwrap_or_else(|e| panic!("{e}"))
+    });
+    eprintln!(
+        "floating cube: displaced {:.4} / {:.4}, depth {:.4} / {:.4} (gpu / cpu), bottom \
+         {:.5} / {:.5} m ({:.3} spacings apart), tilt {:.5} / {:.5} m, speed {:.4} / {:.4} m/s",
+        g.displaced,
+        c.displaced,
+        g.depth,
+        c.depth,
+        g.bottom,
+        c.bottom,
+        (g.bottom - c.bottom).abs() / d,
+        g.tilt,
+        c.tilt,
+        g.speed,
+        c.speed
+    );
+    assert!(
+        (g.displaced - 0.917).abs() < 0.02,
+        "the ice displaces {} of its volume on the GPU",
+        g.displaced
+    );
+    assert!(
+        (g.depth - 0.917).abs() < 0.02,
+        "the ice floats with {} of its height below the surface on the GPU",
+        g.depth
+    );
+    assert!(g.tilt.abs() < 0.5 * d, "tilt {} m", g.tilt);
+    assert!(g.speed < 0.01, "the cube still moves at {} m/s", g.speed);
+}
+
+/// [`melting_scene`] with the ice block free to move: a rigid body resting on the hot
+/// plate (a fixed body) beside the pool, melting from below into it.
+fn moving_melting_scene() -> Scene {
+    melting_scene_with("fixed = false")
+}
+
+/// A melting run with a moving body on the device against the CPU's, and twice on the
+/// device, bit for bit: the block's particles that melt leave its body (a membership
+/// event: the device's bodies are uploaded again), the block settles onto the plate
+/// (contacts with a fixed body, on the host) and the meltwater joins the pool.
+#[test]
+fn a_moving_ice_block_melting_on_the_gpu_follows_the_cpu_and_repeats_bit_for_bit() {
+    let scene = moving_melting_scene();
+    assert_eq!(unsupported(&new_sim(&scene)), None);
+    let mut cpu = new_sim(&scene);
+    let mut gpu = new_sim(&scene);
+    let mut again = new_sim(&scene);
+    assert!(gpu.bodies.list().iter().any(|b| !b.fixed), "no moving body");
+    gpu.attach_gpu(device()).unwrap_or_else(|e| panic!("{e}"));
+    again.attach_gpu(device()).unwrap_or_else(|e| panic!("{e}"));
+    let frames = 3;
+    run_frames(&mut cpu, frames);
+    run_frames(&mut gpu, frames);
+    run_frames(&mut again, frames);
+    let (sc, sg) = (cpu.stats(frames), gpu.stats(frames));
+    let ice0 = new_sim(&scene).stats(0).ice;
+    let d = scene.file.simulation.particle_spacing;
+    let gap = body_gap(&cpu, &gpu);
+    eprintln!(
+        "moving block after {} s: cpu {} steps, gpu {} steps; ice {} / {} of {ice0}, bodies          {} / {}, melted mass {:.5e} / {:.5e} kg; body centres {:.3e} m apart ({:.3} spacings)",
+        cpu.time,
+        cpu.steps,
+        gpu.steps,
+        sc.ice,
+        sg.ice,
+        sc.bodies,
+        sg.bodies,
+        sc.melted_mass,
+        sg.melted_mass,
+        gap,
+        gap / d
+    );
+    assert!(sg.ice < ice0, "nothing melted on the GPU");
+    let melted = |s: &thaw::stats::FrameStats| ice0 - s.ice;
+    assert!(
+        melted(&sg).abs_diff(melted(&sc)) <= melted(&sc) / 10,
+        "melted particles {} vs {}",
+        melted(&sg),
+        melted(&sc)
+    );
+    assert_eq!(sg.bodies, sc.bodies, "bodies");
+    // Meltwater left the moving body.
+    let p = &gpu.particles;
+    for i in 0..p.len() {
+        if p.phase[i] == thaw::materials::Phase::Water {
+            assert_eq!(
+                p.body[i], -1,
+                "water particle {} in body {}",
+                p.id[i], p.body[i]
+            );
+        }
+    }
+    // The block rests on the plate and against the container's walls: contacts that
+    // switch on and off with differences of single precision in the water's force, and
+    // whose radii against the walls shrink as its particles melt. Measured on lavapipe:
+    // 7.7e-5 m (0.010 spacings) after 0.15 s, in the same 71 steps.
+    assert!(gap < 0.05 * d, "the bodies' centres {gap} m apart");
+    assert_same_run(&again, &gpu);
+    let coms = |s: &Simulation| s.bodies.list().iter().map(|b| b.com).collect::<Vec<_>>();
+    assert_eq!(coms(&again), coms(&gpu), "the bodies' centres");
+}
+
+#[test]
+fn a_gpu_run_with_a_moving_body_resumed_from_a_checkpoint_equals_the_uninterrupted_one() {
+    let scene = moving_melting_scene();
+    let (whole, resumed) = whole_and_resumed_on_the_device(&scene);
+    assert!(
+        whole.stats(2).ice < new_sim(&scene).stats(0).ice,
+        "nothing melted"
+    );
+    assert_eq!(resumed.steps, whole.steps);
+    assert_eq!(resumed.thermal_substeps, whole.thermal_substeps);
+    assert_eq!(resumed.particles.id, whole.particles.id);
+    assert_eq!(resumed.particles.phase, whole.particles.phase);
+    assert_eq!(resumed.particles.body, whole.particles.body);
+    assert_eq!(resumed.particles.position, whole.particles.position);
+    assert_eq!(resumed.particles.velocity, whole.particles.velocity);
+    assert_eq!(resumed.heat.totals, whole.heat.totals);
+    let coms = |s: &Simulation| s.bodies.list().iter().map(|b| b.com).collect::<Vec<_>>();
+    assert_eq!(coms(&resumed), coms(&whole), "the bodies' centres");
+}
+
+#[test]
+fn a_block_falling_with_still_meltwater_on_the_gpu_moves_as_on_the_cpu() {
+    // `flow = false`: the water's step is left out, the bodies still move. An ice block
+    // (4 x 4 x 4 particles, d = 4 mm) at its melting point in warm air, let go 1 cm above
+    // the ground: it falls and lands as on the CPU while its surface melts in place, and
+    // its exposed faces (in its own frame) take the CPU's heat from the air.
+    let src = r#"format = 1
+[fluid]
+flow = false
+[simulation]
+particle_spacing = 0.004
+duration = 1.0
+frame_rate = 10
+thermal_time_scale = 2000.0
+[air]
+temperature = 303.15
+[ground]
+height = 0.0
+temperature = 273.15
+[[object]]
+name = "block"
+shape = "box"
+min = [0.0, 0.01, 0.0]
+max = [0.016, 0.026, 0.016]
+material = "ice"
+temperature = 273.15
+"#;
+    let scene =
+        parse_scene_str(src, "block.toml", Path::new(".")).unwrap_or_else(|e| panic!("{e}"));
+    let mut cpu = new_sim(&scene);
+    let mut gpu = new_sim(&scene);
+    assert_eq!(unsupported(&gpu), None);
+    gpu.attach_gpu(device()).unwrap_or_else(|e| panic!("{e}"));
+    let d = scene.file.simulation.particle_spacing;
+    run_frames(&mut cpu, 3);
+    run_frames(&mut gpu, 3);
+    let (sc, sg) = (cpu.stats(3), gpu.stats(3));
+    let bottom = |s: &Simulation| {
+        let p = &s.particles;
+        (0..p.len())
+            .filter(|&i| p.phase[i] != thaw::materials::Phase::Water)
+            .map(|i| p.position[i].y)
+            .fold(f64::INFINITY, f64::min)
+    };
+    eprintln!(
+        "falling block at {} s: body centres {:.3e} m apart; lowest ice cpu {:.5} gpu {:.5} m; \
+         water cpu {} gpu {}, melted mass cpu {:.4e} gpu {:.4e} kg",
+        gpu.time,
+        body_gap(&cpu, &gpu),
+        bottom(&cpu),
+        bottom(&gpu),
+        sc.water,
+        sg.water,
+        sc.melted_mass,
+        sg.melted_mass
+    );
+    assert!(
+        gpu.bodies.dynamic_count() > 0,
+        "the block stopped being a body"
+    );
+    // Landed on the ground on both: its lowest particles within a spacing of it.
+    assert!(
+        bottom(&gpu) < d,
+        "the block did not land on the device: {}",
+        bottom(&gpu)
+    );
+    assert!(
+        body_gap(&cpu, &gpu) < 0.1 * d,
+        "body centres {} m apart",
+        body_gap(&cpu, &gpu)
+    );
+    // Its faces lie in its frame on both (it turns a little as it lands): with the
+    // world's axes on the device it melted 3.9 % slower.
+    assert!(
+        (sg.melted_mass - sc.melted_mass).abs() <= 1e-4 * sc.melted_mass,
+        "melted mass gpu {} kg, cpu {} kg",
+        sg.melted_mass,
+        sc.melted_mass
+    );
 }
