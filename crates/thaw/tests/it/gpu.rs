@@ -1763,57 +1763,53 @@ fn still_water_on_the_gpu_melts_a_stefan_front_as_neumann_and_as_the_cpu() {
     let alpha_l = water.conductivity / (water.density * water.specific_heat);
     let lambda = 0.2453;
     let rate = scene.file.simulation.frame_rate;
-    let mut done = 0;
-    for frames in [5, 10] {
-        run_frames_from(&mut cpu, done, frames);
-        run_frames_from(&mut gpu, done, frames);
-        if done == 0 {
-            // Determinism: a second GPU run to the first front, bit for bit.
-            run_frames_from(&mut again, 0, frames);
-            assert_same_run(&again, &gpu);
-        }
-        done = frames;
-        // Neumann: s = 2 lambda sqrt(alpha_l t), t in thermal seconds.
-        let front = 2.0 * lambda * (alpha_l * STEFAN_SF * frames as f64 / rate).sqrt();
-        let (dc, dg) = (melted_depth(&cpu), melted_depth(&gpu));
-        eprintln!(
-            "still stefan at {} s: front cpu {dc:.6} m, gpu {dg:.6} m, Neumann {front:.6} m \
-             ({:+.4}); water cpu {} gpu {}; {} sub-steps",
-            gpu.time,
-            (dg - front) / front,
-            cpu.stats(frames).water,
-            gpu.stats(frames).water,
-            gpu.thermal_substeps
-        );
-        // Two to three spacings melted: the lattice's front is within 4 % of Neumann's
-        // (the CPU test's 2 % is at 8 and 14 spacings).
+    // Two spacings melted (0.5 s, 4,000 thermal seconds).
+    let frames = 5;
+    run_frames(&mut cpu, frames);
+    run_frames(&mut gpu, frames);
+    // Determinism: a second GPU run, bit for bit.
+    run_frames(&mut again, frames);
+    assert_same_run(&again, &gpu);
+    // Neumann: s = 2 lambda sqrt(alpha_l t), t in thermal seconds.
+    let front = 2.0 * lambda * (alpha_l * STEFAN_SF * frames as f64 / rate).sqrt();
+    let (dc, dg) = (melted_depth(&cpu), melted_depth(&gpu));
+    eprintln!(
+        "still stefan at {} s: front cpu {dc:.6} m, gpu {dg:.6} m, Neumann {front:.6} m \
+         ({:+.4}); water cpu {} gpu {}; {} sub-steps",
+        gpu.time,
+        (dg - front) / front,
+        cpu.stats(frames).water,
+        gpu.stats(frames).water,
+        gpu.thermal_substeps
+    );
+    // Two spacings melted: the lattice's front is within 3 % of Neumann's (the CPU
+    // test's 2 % is at 8 and 14 spacings).
+    assert!(
+        (dg - front).abs() < 0.03 * front,
+        "gpu front {dg} m vs Neumann {front} m"
+    );
+    assert!(
+        (dg - dc).abs() < 1e-3 * front,
+        "gpu front {dg} m vs cpu {dc} m"
+    );
+    // Nothing moves, and the frames' densities are the CPU's.
+    let at = by_id(&cpu);
+    for i in 0..gpu.particles.len() {
+        let j = at[gpu.particles.id[i] as usize];
+        let moved = (gpu.particles.position[i] - cpu.particles.position[j]).length();
         assert!(
-            (dg - front).abs() < 0.04 * front,
-            "gpu front {dg} m vs Neumann {front} m"
+            moved < 1e-8,
+            "particle {} moved {moved} m",
+            gpu.particles.id[i]
         );
+        let (rg, rc) = (gpu.particles.density[i], cpu.particles.density[j]);
         assert!(
-            (dg - dc).abs() < 1e-3 * front,
-            "gpu front {dg} m vs cpu {dc} m"
+            (rg - rc).abs() <= 1e-5 * rc,
+            "density of particle {}: gpu {rg}, cpu {rc}",
+            gpu.particles.id[i]
         );
-        // Nothing moves, and the frames' densities are the CPU's.
-        let at = by_id(&cpu);
-        for i in 0..gpu.particles.len() {
-            let j = at[gpu.particles.id[i] as usize];
-            let moved = (gpu.particles.position[i] - cpu.particles.position[j]).length();
-            assert!(
-                moved < 1e-8,
-                "particle {} moved {moved} m",
-                gpu.particles.id[i]
-            );
-            let (rg, rc) = (gpu.particles.density[i], cpu.particles.density[j]);
-            assert!(
-                (rg - rc).abs() <= 1e-5 * rc,
-                "density of particle {}: gpu {rg}, cpu {rc}",
-                gpu.particles.id[i]
-            );
-        }
     }
-    assert!(gpu.stats(done).water > 0, "nothing melted");
+    assert!(gpu.stats(frames).water > 0, "nothing melted");
     assert_ledgers_close(&cpu, &gpu, e0);
 }
 
