@@ -1188,13 +1188,7 @@ impl Simulation {
                 forces.map(crate::bodies::WaterLoad::PerParticle),
                 coupled,
             )
-            .map_err(|m| {
-                SimError::Unstable(format!(
-                    "at t = {:.6} s: {m}; likely cause: a time step too large for the forces \
-                     (lower max_time_step)",
-                    self.time
-                ))
-            })?;
+            .map_err(|m| bodies_failed(self.time, &m))?;
         self.positions_changed |= bodies.moved;
         self.stage_times.add(Stage::Bodies, t0);
 
@@ -1631,4 +1625,12 @@ impl Simulation {
     pub fn stats(&self, frame: u64) -> FrameStats {
         FrameStats::compute(self, frame)
     }
+}
+
+/// The error of a bodies stage that failed at time `t`, s, with message `m` (both backends).
+pub(crate) fn bodies_failed(t: f64, m: &str) -> SimError {
+    SimError::Unstable(format!(
+        "at t = {t:.6} s: {m}; likely cause: a time step too large for the forces (lower \
+         max_time_step)"
+    ))
 }

@@ -419,6 +419,8 @@ pub struct GpuFluid {
     /// True when the grid was built from the current positions by a heat stage, so the
     /// step that follows it reuses it.
     grid_fresh: bool,
+    /// The bodies' rotations as [`GpuFluid::set_body_frames`] uploads them (reused).
+    frames_scratch: Vec<[f32; 4]>,
     /// Records of bodies coupled to the solves ([`GpuFluid::set_coupled`]); 0: none.
     coupled: u32,
     /// Which bodies the particles' coupling codes on the device are for (those that
@@ -523,6 +525,7 @@ impl GpuFluid {
             thermal_time_scale: heat.water.thermal_time_scale,
             melt_relaxation_time: fluid.gpu_constants().melt_relaxation_time,
             grid_fresh: false,
+            frames_scratch: Vec::new(),
             coupled: 0,
             coupled_codes: None,
         })
@@ -1046,23 +1049,25 @@ impl GpuFluid {
     /// [`Particles::body`] numbers them), for the exposed faces of its particles, which
     /// lie in its frame (`crate::thermal::exchange`; the heat stage's `heat_geometry`).
     /// Per-body data: called before each heat stage of a scene with bodies.
-    pub fn set_body_frames(&self, rotations: &[glam::DQuat]) -> Result<(), GpuError> {
+    pub fn set_body_frames(
+        &mut self,
+        rotations: impl Iterator<Item = glam::DQuat>,
+    ) -> Result<(), GpuError> {
+        let q = &mut self.frames_scratch;
+        q.clear();
+        q.extend(rotations.map(|r| [r.x as f32, r.y as f32, r.z as f32, r.w as f32]));
         let b = self.buffers()?;
-        if rotations.len() > b.n as usize {
+        if self.frames_scratch.len() > b.n as usize {
             return Err(GpuError::Device(format!(
                 "{} bodies, more than the {} particles",
-                rotations.len(),
+                self.frames_scratch.len(),
                 b.n
             )));
         }
-        let q: Vec<[f32; 4]> = rotations
-            .iter()
-            .map(|r| [r.x as f32, r.y as f32, r.z as f32, r.w as f32])
-            .collect();
         let at = 4 * (HEAT_FIELDS * b.n + 4 * SUBSTEPS_PER_SUBMIT as u64);
         self.dev
             .queue
-            .write_buffer(&b.hf, at, bytemuck::cast_slice(&q));
+            .write_buffer(&b.hf, at, bytemuck::cast_slice(&self.frames_scratch));
         Ok(())
     }
 

@@ -300,8 +300,8 @@ impl Simulation {
         let t0 = Instant::now();
         if !self.bodies.list().is_empty() {
             // The exposed faces of a body's particles lie in its frame.
-            let frames: Vec<_> = self.bodies.list().iter().map(|b| b.orientation).collect();
-            g.set_body_frames(&frames).map_err(device_error)?;
+            g.set_body_frames(self.bodies.list().iter().map(|b| b.orientation))
+                .map_err(device_error)?;
         }
         let rates = g.heat_rates().map_err(device_error)?;
         self.heat.set_rates_from_device(
@@ -558,13 +558,7 @@ impl Simulation {
                 coupled,
                 Near::WaterPairs(&pairs.pairs),
             )
-            .map_err(|m| {
-                SimError::Unstable(format!(
-                    "at t = {:.6} s: {m}; likely cause: a time step too large for the forces \
-                     (lower max_time_step)",
-                    self.time
-                ))
-            })?;
+            .map_err(|m| super::bodies_failed(self.time, &m))?;
         if report.membership != Membership::default() {
             return Err(SimError::Unstable(format!(
                 "at t = {:.6} s (step {}) the bodies' membership changed after the water's \
