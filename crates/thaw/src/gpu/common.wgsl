@@ -92,6 +92,16 @@ struct Params {
     c_prev_scale: f32,     // dt / dt_prev (0 in a first step): the previous coefficients' scale
     solid_bp: f32,         // weight of the solids' term of the pressure force (mirroring)
     melt_decay: f32,       // exp(-dt / tau) of a melted particle's rest excess
+    // Radiation (crate::thermal::radiation, `heat.wgsl`).
+    sun: vec4<f32>,        // xyz: unit vector towards the sun; w: direct-normal irradiance I_b, W/m^2
+    rad: vec4<f32>,        // x: diffuse irradiance I_d, W/m^2; y: sky temperature, K; z: the stability rate's h_r temperature, K
+    rad_mat: vec4<f32>,    // albedo and emissivity of water (xy) and of ice (zw)
+    rad_cmin: vec4<f32>,   // the container whose walls shade, relative position, m
+    rad_cmax: vec4<f32>,
+    has_radiation: u32,    // [sun] or [sky]
+    has_sun: u32,
+    sky_is_air: u32,       // the sky at exactly the air's temperature
+    has_rad_walls: u32,    // a container whose walls occupy radiation's grid
 }
 
 @group(0) @binding(0) var<uniform> P: Params;
@@ -210,6 +220,11 @@ const C_HEAT_SUB: u32 = 13u; // sub-steps whose sums are written in this submiss
 const C_MELTED: u32 = 14u;  // particles that melted in this heat stage
 const C_RC_ARG: u32 = 15u;  // the first particle of the largest conduction rate (integer min)
 const C_FROZEN: u32 = 16u;  // particles that froze in this heat stage
+// The box of the occupied cells of radiation's grid: its lower and upper corners' cells
+// (C_OCC_LO + axis, C_OCC_HI + axis), offset by OCC_BIAS (integer atomic min and max).
+const C_OCC_LO: u32 = 17u;
+const C_OCC_HI: u32 = 20u;
+const OCC_BIAS: i32 = 1073741824;
 
 // Phases of a step: each guarded pass runs only in its phase, so the tail of a step can
 // be submitted again when a solve needs more iterations than one submission holds.
@@ -252,19 +267,27 @@ const H_HC: u32 = 24u;
 const H_ALPHA: u32 = 25u; // diffusivity (seed), m^2/s
 const H_RB: u32 = 26u;    // HeatModel::freezing_rate_bound
 const H_BODY: u32 = 27u;  // its body (Particles::body), -1: none
-const N_HEAT_FIELDS: u32 = 28u;
+const H_ALB: u32 = 28u;   // shortwave albedo (MaterialProperties::albedo)
+const H_EMI: u32 = 29u;   // longwave emissivity
+const H_RF: u32 = 30u;    // radiating areas (radiation.rs RadiationGeometry): exposed faces A_faces, m^2
+const H_RS: u32 = 31u;    // view-factor-weighted A_sky, m^2
+const H_RL: u32 = 32u;    // sunlit, projected normal to the sun, A_sun, m^2
+const H_PR: u32 = 33u;    // radiation power (sunlight and longwave), W
+const N_HEAT_FIELDS: u32 = 34u;
 const KIND_WATER: f32 = 0.0;
 const KIND_MELTS: f32 = 1.0;
 const KIND_RIGID: f32 = 2.0;
 fn is_water(i: u32) -> bool { return hf[H_KIND * P.n + i] == KIND_WATER; }
 fn hfi(field: u32, i: u32) -> u32 { return field * P.n + i; }
-// Sub-step k's sums of air, ground, container and source powers, W.
-fn heat_sums_at(k: u32) -> u32 { return N_HEAT_FIELDS * P.n + 4u * k; }
+// Sub-step k's sums of air, ground, container, source and radiation powers, W
+// (SUM_WORDS words a sub-step, fluid.rs SUM_WORDS).
+const SUM_WORDS: u32 = 8u;
+fn heat_sums_at(k: u32) -> u32 { return N_HEAT_FIELDS * P.n + SUM_WORDS * k; }
 // Sub-steps whose sums one submission holds (fluid.rs SUBSTEPS_PER_SUBMIT).
 const SUBSTEPS_PER_SUBMIT: u32 = 64u;
 // Body b's rotation from its frame to the world, a unit quaternion (x, y, z, w).
 fn body_frame(b: u32) -> vec4<f32> {
-    let at = N_HEAT_FIELDS * P.n + 4u * SUBSTEPS_PER_SUBMIT + 4u * b;
+    let at = N_HEAT_FIELDS * P.n + SUM_WORDS * SUBSTEPS_PER_SUBMIT + 4u * b;
     return vec4<f32>(hf[at], hf[at + 1u], hf[at + 2u], hf[at + 3u]);
 }
 // v rotated by the inverse of the unit quaternion q (world to the body's frame).

@@ -45,8 +45,12 @@ const F_WDEN: u64 = 7;
 const F_DOUT: u64 = 8;
 const F_EXCESS: u64 = 14;
 /// Heat fields (`N_HEAT_FIELDS`, `H_*` in `common.wgsl`).
-const HEAT_FIELDS: u64 = 28;
+const HEAT_FIELDS: u64 = 34;
 const H_BODY: u64 = 27;
+const H_ALB: u64 = 28;
+const H_EMI: u64 = 29;
+/// The first of the radiating areas `A_faces`, `A_sky`, `A_sun` (`H_RF .. H_RF + 2`).
+const H_RF: u64 = 30;
 const H_S: u64 = 0;
 const H_T: u64 = 1;
 const H_VOL: u64 = 2;
@@ -65,12 +69,17 @@ const KIND_MELTS: f32 = 1.0;
 const KIND_RIGID: f32 = 2.0;
 /// Thermal sub-steps encoded per submission (their sums are read back after each).
 const SUBSTEPS_PER_SUBMIT: usize = 64;
+/// Words of one sub-step's sums (`SUM_WORDS` of `common.wgsl`): air, ground, container,
+/// sources, radiation, and three unused.
+const SUM_WORDS: usize = 8;
+/// The sums of the ledger a sub-step reports (`GpuHeatReport::sums`).
+pub const LEDGER_SUMS: usize = 5;
 /// A second-moment tensor within this of the identity marks a full neighbourhood on the
 /// device (the CPU's 1e-9 in double precision; the device's sums of a lattice
 /// neighbourhood round to a few 1e-7).
 const FULL_NEIGHBOURHOOD_TOLERANCE_F32: f32 = 1e-5;
 /// Control words (`C_*` in `common.wgsl`).
-const CONTROL_WORDS: usize = 20;
+const CONTROL_WORDS: usize = 26;
 const C_FLAGS: usize = 7;
 const C_HEAT_RC: usize = 11;
 const C_HEAT_RN: usize = 12;
@@ -78,6 +87,9 @@ const C_HEAT_SUB: usize = 13;
 const C_MELTED: usize = 14;
 const C_RC_ARG: usize = 15;
 const C_FROZEN: usize = 16;
+/// The lower corner of the box of the occupied cells of radiation's grid (`C_OCC_LO`;
+/// `C_OCC_HI` after it).
+const C_OCC_LO: usize = 17;
 const PH_DIV: u32 = 1;
 const PH_DONE: u32 = 5;
 /// Flags of the control word `C_FLAGS`.
@@ -190,7 +202,19 @@ struct Params {
     c_prev_scale: f32,
     solid_bp: f32,
     melt_decay: f32,
+    sun: [f32; 4],
+    rad: [f32; 4],
+    rad_mat: [f32; 4],
+    rad_cmin: [f32; 4],
+    rad_cmax: [f32; 4],
+    has_radiation: u32,
+    has_sun: u32,
+    sky_is_air: u32,
+    has_rad_walls: u32,
 }
+
+// The uniform's layout of `common.wgsl` rounds its size to 16 bytes.
+const _: () = assert!(std::mem::size_of::<Params>().is_multiple_of(16));
 
 /// What one device step reported.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -212,9 +236,9 @@ pub struct GpuStepReport {
 /// What a heat stage's sub-steps reported.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct GpuHeatReport {
-    /// Each sub-step's powers from the air, the ground, the container and the held
-    /// particles, W, in the sub-steps' order.
-    pub sums: Vec<[f64; 4]>,
+    /// Each sub-step's powers from the air, the ground, the container, the held
+    /// particles and radiation, W, in the sub-steps' order.
+    pub sums: Vec<[f64; LEDGER_SUMS]>,
     /// `FLAG_*` bits.
     pub flags: u32,
     /// Particles that melted (ice or snow that became water, `FLAG_MELT`).
@@ -246,6 +270,10 @@ pub struct HeatSetup {
     pub container: Option<(DVec3, DVec3)>,
     /// Temperatures outside these stop the run (`Simulation::temperature_bounds`), K.
     pub temperature_bounds: (f64, f64),
+    /// Sun, sky and the walls that shade, and the temperature of the stability rate's
+    /// longwave coefficient (`HeatModel::radiation_reference_temperature`), K; `None`
+    /// without `[sun]` and `[sky]`.
+    pub radiation: Option<(crate::thermal::radiation::RadiationParams, f64)>,
 }
 
 /// The scene's constants of the water's step, as the CPU's [`fluid::Fluid`] has them.
@@ -385,6 +413,8 @@ const STAGES: [(&str, &str, &[&str]); 8] = [
             "heat_rate_argmax",
             "heat_reduce_sums",
             "heat_sums_finish",
+            "occupancy_bounds",
+            "radiation_geometry",
         ],
     ),
 ];
@@ -659,6 +689,30 @@ impl GpuFluid {
             p.hc_min = rel(lo);
             p.hc_max = rel(hi);
         }
+        if let Some((r, t_ref)) = &h.radiation {
+            p.has_radiation = 1;
+            if let Some(sun) = r.sun {
+                let s = sun.direction;
+                p.has_sun = 1;
+                p.sun = [s.x as f32, s.y as f32, s.z as f32, sun.direct as f32];
+                p.rad[0] = sun.diffuse as f32;
+            }
+            p.rad[1] = r.sky_temperature as f32;
+            p.rad[2] = *t_ref as f32;
+            p.sky_is_air = u32::from(r.sky_temperature == w.air_temperature);
+            p.rad_mat = [
+                m.albedo as f32,
+                m.emissivity as f32,
+                ice.albedo as f32,
+                ice.emissivity as f32,
+            ];
+            if let Some((lo, hi)) = r.container {
+                p.has_rad_walls = 1;
+                p.rad_cmin = rel(lo);
+                p.rad_cmin[3] = (crate::fluid::boundary::WALL_LAYERS as f64 * d) as f32;
+                p.rad_cmax = rel(hi);
+            }
+        }
     }
 
     /// True when the heat stage runs on the device (the particles uploaded out of thermal
@@ -786,6 +840,8 @@ impl GpuFluid {
             hf[at(H_ALPHA)] = c.diffusivity as f32;
             hf[at(H_RB)] = c.rate_bound as f32;
             hf[at(H_BODY)] = p.body[i] as f32;
+            hf[at(H_ALB)] = c.albedo as f32;
+            hf[at(H_EMI)] = c.emissivity as f32;
         }
         let n_water = p.phase.iter().filter(|&&ph| ph == Phase::Water).count();
         q.write_buffer(&b.hf, 0, bytemuck::cast_slice(&hf));
@@ -821,18 +877,18 @@ impl GpuFluid {
         let nbj = self.storage("nbj", 4 * MAX_NEIGHBORS * n, read);
         let nbf = self.storage("nbf", 4 * MAX_NEIGHBORS * n, read);
         let ctl = self.storage("control", 4 * CONTROL_WORDS as u64, read);
-        // Four partial sums a workgroup (the heat stage's ledger).
-        let partials = self.storage("partials", 16 * n.div_ceil(256), read);
+        // Eight partial sums a workgroup (the heat stage's ledger).
+        let partials = self.storage("partials", 32 * n.div_ceil(256), read);
         let hf = self.storage(
             "heat",
             // The fields, the sub-steps' sums, and a rotation per body (at most n).
-            4 * (HEAT_FIELDS * n + 4 * SUBSTEPS_PER_SUBMIT as u64 + 4 * n),
+            4 * (HEAT_FIELDS * n + (SUM_WORDS * SUBSTEPS_PER_SUBMIT) as u64 + 4 * n),
             read,
         );
         let blocks = self.storage("blocks", 4 * (table / 256), read);
         let ctl_staging = self.dev.device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("control staging"),
-            size: 4 * (CONTROL_WORDS + 4 * SUBSTEPS_PER_SUBMIT) as u64,
+            size: 4 * (CONTROL_WORDS + SUM_WORDS * SUBSTEPS_PER_SUBMIT) as u64,
             usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
@@ -1064,7 +1120,7 @@ impl GpuFluid {
                 b.n
             )));
         }
-        let at = 4 * (HEAT_FIELDS * b.n + 4 * SUBSTEPS_PER_SUBMIT as u64);
+        let at = 4 * (HEAT_FIELDS * b.n + (SUM_WORDS * SUBSTEPS_PER_SUBMIT) as u64);
         self.dev
             .queue
             .write_buffer(&b.hf, at, bytemuck::cast_slice(&self.frames_scratch));
@@ -1108,6 +1164,12 @@ impl GpuFluid {
         q.write_buffer(&self.params_buf, 0, bytemuck::bytes_of(&params));
         q.write_buffer(&b.ctl, 0, bytemuck::cast_slice(&[0u32; CONTROL_WORDS]));
         q.write_buffer(&b.ctl, 4 * C_RC_ARG as u64, bytemuck::bytes_of(&u32::MAX));
+        // The occupied box starts empty (its lower corner above every cell).
+        q.write_buffer(
+            &b.ctl,
+            4 * C_OCC_LO as u64,
+            bytemuck::cast_slice(&[u32::MAX; 3]),
+        );
         let pg = ceil_div(b.n, 64);
         let rg = ceil_div(b.n, 256);
         let mut enc = self
@@ -1128,6 +1190,10 @@ impl GpuFluid {
                 pass.set_pipeline(self.pipelines.get(name));
                 pass.dispatch_workgroups(groups, 1, 1);
             };
+            if self.params.has_radiation != 0 {
+                run("occupancy_bounds", pg);
+                run("radiation_geometry", pg);
+            }
             run("heat_geometry", pg);
             run("heat_powers", pg);
             run("heat_reduce_rates", rg);
@@ -1281,7 +1347,7 @@ impl GpuFluid {
         mut enc: wgpu::CommandEncoder,
         b: &Buffers,
         sums: usize,
-    ) -> Result<([u32; CONTROL_WORDS], Vec<[f64; 4]>), GpuError> {
+    ) -> Result<([u32; CONTROL_WORDS], Vec<[f64; LEDGER_SUMS]>), GpuError> {
         let cw = 4 * CONTROL_WORDS as u64;
         enc.copy_buffer_to_buffer(&b.ctl, 0, &b.ctl_staging, 0, cw);
         if sums > 0 {
@@ -1290,7 +1356,7 @@ impl GpuFluid {
                 4 * HEAT_FIELDS * b.n,
                 &b.ctl_staging,
                 cw,
-                16 * sums as u64,
+                (4 * SUM_WORDS * sums) as u64,
             );
         }
         self.dev.queue.submit([enc.finish()]);
@@ -1306,7 +1372,7 @@ impl GpuFluid {
             out.copy_from_slice(&words[..CONTROL_WORDS]);
             let f = |k: usize| f64::from(f32::from_bits(words[CONTROL_WORDS + k]));
             for s in 0..sums {
-                list.push([f(4 * s), f(4 * s + 1), f(4 * s + 2), f(4 * s + 3)]);
+                list.push(std::array::from_fn(|k| f(SUM_WORDS * s + k)));
             }
         }
         b.ctl_staging.unmap();
@@ -1597,6 +1663,29 @@ impl GpuFluid {
             });
         let e: Vec<f32> = super::read_back(&self.dev, enc, &copies)?;
         Ok(e.into_iter().map(f64::from).collect())
+    }
+
+    /// Each particle's radiating areas from the last heat stage's start, m^2, as the
+    /// CPU's [`crate::thermal::radiation::RadiationGeometry`] has them (exposed faces
+    /// `A_faces`, view-factor-weighted `A_sky`, sunlit and projected `A_sun`), read back
+    /// for comparisons; zeros without radiation.
+    pub fn radiating_areas(&self) -> Result<[Vec<f64>; 3], GpuError> {
+        let b = self.buffers()?;
+        let n = b.n;
+        let enc = self
+            .dev
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("radiating areas"),
+            });
+        let a: Vec<f32> = super::read_back(&self.dev, enc, &[(&b.hf, 4 * H_RF * n, 12 * n)])?;
+        let nu = n as usize;
+        Ok(std::array::from_fn(|k| {
+            a[k * nu..(k + 1) * nu]
+                .iter()
+                .map(|&x| f64::from(x))
+                .collect()
+        }))
     }
 
     /// The position and velocity buffers of the particles (`vec4<f32>` each, positions

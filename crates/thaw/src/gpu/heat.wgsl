@@ -16,6 +16,14 @@
 // - fixed-order reductions: the largest stability rates (for the sub-step count) and each
 //   sub-step's powers from the air, the ground, the container and the held particles (the
 //   energy ledger, summed in f64 on the host).
+// - `occupancy_bounds`, `radiation_geometry` (with `[sun]` or `[sky]`): radiation.rs's
+//   occupancy grid of cell d, read from the neighbour search's grid (a cell is occupied
+//   when a particle of any phase lies in it, or a container wall), and each particle's
+//   radiating areas: exposed faces, their sky view factors (Liu & Jordan 1963) and the
+//   faces lit by the sun, each lit face's ray marched through the cells towards the sun
+//   (Amanatides & Woo 1987); `heat_powers` adds absorbed sunlight and the longwave
+//   exchange with the sky and the surroundings (Stefan–Boltzmann with Kirchhoff's law),
+//   relaxed with Newton's terms, as thermal/mod.rs does.
 // Heat neighbours are every particle within H_h, from the grid of the neighbour search
 // (cells of the water's support h, `heat_reach` cells each way).
 
@@ -367,10 +375,18 @@ fn heat_powers(@builtin(global_invocation_id) gid: vec3<u32>) {
     let ha = hf[hfi(H_HA, i)] * hf[hfi(H_AAIR, i)];
     let hg = hf[hfi(H_HG, i)] * hf[hfi(H_AGND, i)];
     let hc = hf[hfi(H_HC, i)] * hf[hfi(H_ACONT, i)];
-    let newton = (ha + hg + hc) / mc;
+    var newton = (ha + hg + hc) / mc;
     // Exact on the sensible branches, explicit on the melting plateau.
+    let plateau = on_plateau(i);
     var phi = 1.0;
-    if (!on_plateau(i)) { phi = relax(P.sdt * newton); }
+    if (P.has_radiation != 0u) {
+        let r = radiation_power(i, ti, mc, ha, hg, hc, plateau);
+        phi = r.y;
+        hf[hfi(H_PR, i)] = r.x;
+        newton = r.z;
+    } else if (!plateau) {
+        phi = relax(P.sdt * newton);
+    }
     hf[hfi(H_PC, i)] = pc;
     hf[hfi(H_PA, i)] = ha * (P.t_air - ti) * phi;
     hf[hfi(H_PG, i)] = hg * (P.t_ground - ti) * phi;
@@ -405,7 +421,8 @@ fn heat_update(@builtin(global_invocation_id) gid: vec3<u32>) {
     let i = gid.x;
     if (i >= P.n) { return; }
     if (held(i)) { return; }
-    let total = hf[hfi(H_PC, i)] + hf[hfi(H_PA, i)] + hf[hfi(H_PG, i)] + hf[hfi(H_PK, i)];
+    var total = hf[hfi(H_PC, i)] + hf[hfi(H_PA, i)] + hf[hfi(H_PG, i)] + hf[hfi(H_PK, i)];
+    if (P.has_radiation != 0u) { total += hf[hfi(H_PR, i)]; }
     var s = hf[hfi(H_S, i)] + P.sdt * total / pos[i].w;
     let kind = hf[hfi(H_KIND, i)];
     var t: f32;
@@ -422,6 +439,8 @@ fn heat_update(@builtin(global_invocation_id) gid: vec3<u32>) {
         hf[hfi(H_HC, i)] = P.ice_h.z;
         hf[hfi(H_ALPHA, i)] = P.alpha_ice;
         hf[hfi(H_RB, i)] = P.ice_h.w;
+        hf[hfi(H_ALB, i)] = P.rad_mat.z;
+        hf[hfi(H_EMI, i)] = P.rad_mat.w;
         atomicOr(&ctl[C_FLAGS], FLAG_FREEZE);
         atomicAdd(&ctl[C_FROZEN], 1u);
     } else if (kind == KIND_WATER) {
@@ -444,6 +463,8 @@ fn heat_update(@builtin(global_invocation_id) gid: vec3<u32>) {
         hf[hfi(H_HC, i)] = P.h_cont;
         hf[hfi(H_ALPHA, i)] = P.alpha_w;
         hf[hfi(H_RB, i)] = P.rate_bound;
+        hf[hfi(H_ALB, i)] = P.rad_mat.x;
+        hf[hfi(H_EMI, i)] = P.rad_mat.y;
         atomicOr(&ctl[C_FLAGS], FLAG_MELT);
         atomicAdd(&ctl[C_MELTED], 1u);
     } else if (kind == KIND_MELTS && s >= 0.0) {
@@ -459,6 +480,8 @@ fn heat_update(@builtin(global_invocation_id) gid: vec3<u32>) {
 }
 
 fn heat_tree(lid: u32, v: vec4<f32>, take_max: bool) -> vec4<f32> {
+    // A tree before may still be read (its result, heat_tmp[0]).
+    workgroupBarrier();
     heat_tmp[lid] = v;
     workgroupBarrier();
     for (var s = 128u; s > 0u; s = s / 2u) {
@@ -513,24 +536,28 @@ fn heat_rate_argmax(@builtin(global_invocation_id) gid: vec3<u32>) {
     if (rc > 0.0 && hf[hfi(H_RC, i)] == rc) { atomicMin(&ctl[C_RC_ARG], i); }
 }
 
-// Air, ground, container and sources (the conduction out of held particles).
+// Air, ground, container, sources (the conduction out of held particles) and radiation.
 @compute @workgroup_size(256)
 fn heat_reduce_sums(@builtin(local_invocation_id) lid: vec3<u32>,
                     @builtin(global_invocation_id) gid: vec3<u32>,
                     @builtin(workgroup_id) wid: vec3<u32>) {
     var v = vec4<f32>(0.0);
+    var w = vec4<f32>(0.0);
     let i = gid.x;
     if (i < P.n) {
         if (hf[hfi(H_FIXED, i)] != 0.0) {
             v = vec4<f32>(0.0, 0.0, 0.0, -hf[hfi(H_PC, i)]);
         } else {
             v = vec4<f32>(hf[hfi(H_PA, i)], hf[hfi(H_PG, i)], hf[hfi(H_PK, i)], 0.0);
+            if (P.has_radiation != 0u) { w.x = hf[hfi(H_PR, i)]; }
         }
     }
     let s = heat_tree(lid.x, v, false);
+    let r = heat_tree(lid.x, w, false);
     if (lid.x == 0u) {
         let groups = heat_groups();
         for (var k = 0u; k < 4u; k++) { partials[k * groups + wid.x] = s[k]; }
+        partials[4u * groups + wid.x] = r.x;
     }
 }
 
@@ -538,10 +565,211 @@ fn heat_reduce_sums(@builtin(local_invocation_id) lid: vec3<u32>,
 fn heat_sums_finish() {
     let groups = heat_groups();
     let slot = atomicLoad(&ctl[C_HEAT_SUB]);
-    for (var k = 0u; k < 4u; k++) {
+    for (var k = 0u; k < 5u; k++) {
         var s = 0.0;
         for (var g = 0u; g < groups; g++) { s += partials[k * groups + g]; }
         hf[heat_sums_at(slot) + k] = s;
     }
     atomicStore(&ctl[C_HEAT_SUB], slot + 1u);
+}
+
+// ---- Radiation (crate::thermal::radiation) ----
+
+// Stefan–Boltzmann constant, W/(m^2 K^4) (CODATA 2018; radiation.rs STEFAN_BOLTZMANN).
+const STEFAN_BOLTZMANN: f32 = 5.670374419e-8;
+// Larger than any ray parameter: an axis the ray does not cross.
+const NEVER: f32 = 3.0e38;
+
+// The lattice cell of cell size d that holds x (radiation.rs `cell`; relative positions,
+// the scene's centre a multiple of d: the CPU's cells offset by a whole number).
+fn rad_cell(x: vec3<f32>) -> vec3<i32> {
+    return vec3<i32>(floor(x / P.d));
+}
+
+// A cell whose centre is a site of the container's walls (radiation.rs `geometry_into`:
+// inside the box grown by the walls' layers, except upward, and not inside the box, open
+// at the top). `rad_cmin.w`: the walls' thickness, m.
+fn wall_cell(k: vec3<i32>) -> bool {
+    let c = (vec3<f32>(k) + 0.5) * P.d;
+    let lo = P.rad_cmin.xyz;
+    let hi = P.rad_cmax.xyz;
+    let m = P.rad_cmin.w;
+    let olo = lo - vec3<f32>(m);
+    let ohi = vec3<f32>(hi.x + m, hi.y, hi.z + m);
+    let band = all(c > olo) && all(c < ohi);
+    let inside = c.x > lo.x && c.x < hi.x && c.y > lo.y && c.z > lo.z && c.z < hi.z;
+    return band && !inside;
+}
+
+// Occupied: a wall, or a particle of any phase in cell k (the neighbour search's grid
+// holds every particle; cells of h = 2 d hold whole cells of d).
+fn occupied(k: vec3<i32>) -> bool {
+    if (P.has_rad_walls != 0u && wall_cell(k)) { return true; }
+    let run = cell_run(cell_of((vec3<f32>(k) + 0.5) * P.d));
+    let sorted = sorted_at();
+    for (var t = run.x; t < run.y; t++) {
+        let j = ints[sorted + t];
+        if (all(rad_cell(pos[j].xyz) == k)) { return true; }
+    }
+    return false;
+}
+
+fn occ_include(k: vec3<i32>) {
+    for (var a = 0u; a < 3u; a++) {
+        let w = u32(k[a] + OCC_BIAS);
+        atomicMin(&ctl[C_OCC_LO + a], w);
+        atomicMax(&ctl[C_OCC_HI + a], w);
+    }
+}
+
+// The box of the occupied cells (integer atomics: the same box in any order), walls
+// included; the rays leave the grid once outside it.
+@compute @workgroup_size(64)
+fn occupancy_bounds(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let i = gid.x;
+    if (i == 0u && P.has_rad_walls != 0u) {
+        let m = P.rad_cmin.w;
+        let lo = P.rad_cmin.xyz - vec3<f32>(m);
+        let hi = P.rad_cmax.xyz;
+        occ_include(rad_cell(lo));
+        occ_include(rad_cell(vec3<f32>(hi.x + m, hi.y, hi.z + m)));
+    }
+    if (i >= P.n) { return; }
+    occ_include(rad_cell(pos[i].xyz));
+}
+
+fn occ_corner(at: u32) -> vec3<i32> {
+    return vec3<i32>(
+        i32(atomicLoad(&ctl[at])) - OCC_BIAS,
+        i32(atomicLoad(&ctl[at + 1u])) - OCC_BIAS,
+        i32(atomicLoad(&ctl[at + 2u])) - OCC_BIAS);
+}
+
+// One axis of the voxel traversal: (step, first crossing, crossing interval) in cells,
+// from the start's place `f` within its cell (0 .. 1) and the ray's component `s`.
+fn ray_axis(s: f32, f: f32) -> vec3<f32> {
+    if (s > 0.0) { return vec3<f32>(1.0, (1.0 - f) / s, 1.0 / s); }
+    if (s < 0.0) { return vec3<f32>(-1.0, f / -s, -1.0 / s); }
+    return vec3<f32>(0.0, NEVER, NEVER);
+}
+
+// True when the ray towards the sun from the centre of the face with outward normal `n`
+// of cell `k0 - n`, a millionth of a spacing into cell `k0` beyond it, meets an occupied
+// cell before it leaves the box [lo, hi] (radiation.rs `blocked`, Amanatides & Woo 1987;
+// on ties the x crossing first, then y).
+fn shadowed(k0: vec3<i32>, n: vec3<i32>, lo: vec3<i32>, hi: vec3<i32>) -> bool {
+    let s = P.sun.xyz;
+    let f = vec3<f32>(0.5) - vec3<f32>(n) * (0.5 - 1e-6);
+    let ax = ray_axis(s.x, f.x);
+    let ay = ray_axis(s.y, f.y);
+    let az = ray_axis(s.z, f.z);
+    let step = vec3<i32>(i32(ax.x), i32(ay.x), i32(az.x));
+    var t = vec3<f32>(ax.y, ay.y, az.y);
+    let dt = vec3<f32>(ax.z, ay.z, az.z);
+    var k = k0;
+    // Each crossing moves one cell along one axis, never back: the box's side lengths
+    // bound the crossings before the ray leaves it.
+    let cap = (hi.x - lo.x) + (hi.y - lo.y) + (hi.z - lo.z) + 3;
+    for (var it = 0; it < cap; it++) {
+        if (any(k < lo) || any(k > hi)) { return false; }
+        if (occupied(k)) { return true; }
+        if (t.x <= t.y && t.x <= t.z) {
+            k.x += step.x;
+            t.x += dt.x;
+        } else if (t.y <= t.z) {
+            k.y += step.y;
+            t.y += dt.y;
+        } else {
+            k.z += step.z;
+            t.z += dt.z;
+        }
+    }
+    return false;
+}
+
+// Each particle's radiating areas (radiation.rs `geometry_into`): a face is exposed when
+// the cell beyond it is empty and, for a downward face, the particle does not rest on the
+// ground; its sky view factor (1 + cos beta) / 2 (Liu & Jordan 1963); lit, with Lambert's
+// cos = n . s, when it faces the sun and its ray reaches the sky.
+@compute @workgroup_size(64)
+fn radiation_geometry(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let i = gid.x;
+    if (i >= P.n) { return; }
+    let x = pos[i].xyz;
+    let k = rad_cell(x);
+    let on_gr = P.has_heat_ground != 0u && on_ground_face(x);
+    // The grid's box: the occupied cells' and one cell more on every side.
+    let lo = occ_corner(C_OCC_LO) - vec3<i32>(1);
+    let hi = occ_corner(C_OCC_HI) + vec3<i32>(1);
+    let face = P.d * P.d;
+    var faces = 0.0;
+    var sky = 0.0;
+    var lit = 0.0;
+    // +x, -x, +y, -y, +z, -z (radiation.rs FACES).
+    for (var q = 0u; q < 6u; q++) {
+        let a = q / 2u;
+        var sgn = 1;
+        if (q % 2u == 1u) { sgn = -1; }
+        let n = vec3<i32>(select(0, sgn, a == 0u), select(0, sgn, a == 1u), select(0, sgn, a == 2u));
+        if (occupied(k + n) || (n.y == -1 && on_gr)) { continue; }
+        faces += face;
+        sky += face * 0.5 * (1.0 + f32(n.y));
+        if (P.has_sun != 0u) {
+            let c = dot(vec3<f32>(n), P.sun.xyz);
+            if (c > 0.0 && !shadowed(k + n, n, lo, hi)) { lit += face * c; }
+        }
+    }
+    hf[hfi(H_RF, i)] = faces;
+    hf[hfi(H_RS, i)] = sky;
+    hf[hfi(H_RL, i)] = lit;
+}
+
+// The longwave coefficient eps sigma (T_env^2 + T^2)(T_env + T), W/(m^2 K): the
+// linearisation of eps sigma (T_env^4 - T^4) = h_r (T_env - T).
+fn longwave_h(emissivity: f32, t_env: f32, t: f32) -> f32 {
+    return emissivity * STEFAN_BOLTZMANN * (t_env * t_env + t * t) * (t_env + t);
+}
+
+// Particle i's radiation power (x, W), the relaxation factor of its Newton terms with the
+// longwave's (y) and its Newton stability rate (z, 1/s), at temperature t, m c, and the
+// air's, ground's and container's h A (thermal/mod.rs, `compute_powers`): absorbed
+// sunlight (1 - albedo)(I_b A_sun + I_d A_sky), explicit; the longwave exchange
+// eps sigma A_faces (T_env^4 - T^4), T_env^4 = (A_sky T_sky^4 + (A_faces - A_sky) T_air^4)
+// / A_faces, as h_r A_faces (T_env - T) with h_r at the sub-step's midpoint temperature
+// predicted from its start, relaxed with the Newton terms; the rate takes h_r at the
+// reference temperature (4 eps sigma T_ref^3).
+fn radiation_power(i: u32, t: f32, mc: f32, ha: f32, hg: f32, hc: f32, plateau: bool) -> vec3<f32> {
+    let a_faces = hf[hfi(H_RF, i)];
+    let a_sky = hf[hfi(H_RS, i)];
+    let emissivity = hf[hfi(H_EMI, i)];
+    var shortwave = 0.0;
+    if (P.has_sun != 0u) {
+        shortwave = (1.0 - hf[hfi(H_ALB, i)]) * (P.sun.w * hf[hfi(H_RL, i)] + P.rad.x * a_sky);
+    }
+    var t_env = t;
+    var hr_area = 0.0;
+    if (a_faces > 0.0 && emissivity > 0.0) {
+        if (P.sky_is_air != 0u) {
+            t_env = P.t_air;
+        } else {
+            let sky2 = P.rad.y * P.rad.y;
+            let air2 = P.t_air * P.t_air;
+            t_env = sqrt(sqrt((a_sky * (sky2 * sky2) + (a_faces - a_sky) * (air2 * air2)) / a_faces));
+        }
+        let hr0 = longwave_h(emissivity, t_env, t) * a_faces;
+        if (plateau || P.sdt <= 0.0) {
+            hr_area = hr0;
+        } else {
+            let phi0 = relax(P.sdt * ((ha + hg + hc + hr0) / mc));
+            let gain = (ha * (P.t_air - t) + hg * (P.t_ground - t) + hc * (P.t_cont - t)
+                + hr0 * (t_env - t)) * phi0 + shortwave;
+            let t_mid = max(t + 0.5 * P.sdt * gain / mc, 0.5 * t);
+            hr_area = longwave_h(emissivity, t_env, t_mid) * a_faces;
+        }
+    }
+    var phi = 1.0;
+    if (!plateau) { phi = relax(P.sdt * ((ha + hg + hc + hr_area) / mc)); }
+    let t_ref = P.rad.z;
+    let hr_ref = 4.0 * emissivity * STEFAN_BOLTZMANN * (t_ref * t_ref * t_ref) * a_faces;
+    return vec3<f32>(shortwave + hr_area * (t_env - t) * phi, phi, (ha + hg + hc + hr_ref) / mc);
 }

@@ -205,9 +205,9 @@ fn open(adapter: wgpu::Adapter) -> Result<GpuDevice, GpuError> {
 /// any temperatures of the particles, the air, the ground and the container (the heat
 /// stage runs on the device: conduction, exchange with air, ground and container, ice and
 /// snow melting into the water and, with `freezing = true`, water freezing into ice,
-/// handed over on the host), without radiation (no sun or sky out of equilibrium).
+/// handed over on the host) and radiation (sunlight with its shadows, the sky's
+/// longwave exchange).
 pub fn unsupported(sim: &Simulation) -> Option<(String, String)> {
-    let f = &sim.scene.file;
     let p = &sim.particles;
     if (0..p.len()).any(|i| {
         p.phase[i] != Phase::Water
@@ -218,10 +218,6 @@ pub fn unsupported(sim: &Simulation) -> Option<(String, String)> {
             "object".into(),
             "solid particles of no body that move".into(),
         ));
-    }
-    if (f.sun.is_some() || f.sky.is_some()) && !sim.heat.in_equilibrium(&sim.particles) {
-        let key = if f.sun.is_some() { "sun" } else { "sky" };
-        return Some((key.into(), "radiation".into()));
     }
     None
 }
@@ -236,6 +232,9 @@ pub fn heat_setup(sim: &Simulation) -> HeatSetup {
         ground: hp.ground.map(|g| g.0),
         container: hp.container.map(|c| (c.min, c.max)),
         temperature_bounds: sim.temperature_bounds(),
+        radiation: hp
+            .radiation
+            .map(|r| (r, sim.heat.radiation_reference_temperature(&r))),
     }
 }
 

@@ -322,6 +322,7 @@ impl Simulation {
             t.ground += sdt * s[1];
             t.container += sdt * s[2];
             t.sources += sdt * s[3];
+            t.radiation += sdt * s[4];
         }
         self.stage_times.add(Stage::Heat, t0);
         if r.flags & (FLAG_MELT | FLAG_FREEZE) != 0 {

@@ -180,6 +180,9 @@ pub struct ParticleHeatConstants {
     pub h_container: f64,
     /// [`HeatModel::freezing_rate_bound`].
     pub rate_bound: f64,
+    /// Shortwave albedo and longwave emissivity (dimensionless, [`radiation`]).
+    pub albedo: f64,
+    pub emissivity: f64,
     /// False for rigid material.
     pub melts: bool,
 }
@@ -716,11 +719,7 @@ impl HeatModel {
         // The stability rate takes `h_r` at a fixed temperature, the warmest of the
         // surroundings and the melting point, so that the thermal step depends on the
         // positions and materials alone (as without radiation).
-        let t_ref = rad
-            .sky_temperature
-            .max(t_air)
-            .max(self.materials.melting_point)
-            .max(self.params.ground.map_or(0.0, |g| g.1));
+        let t_ref = self.radiation_reference_temperature(rad);
         let hr_ref = 4.0 * pr.emissivity * STEFAN_BOLTZMANN * t_ref.powi(3) * a_faces;
         Powers {
             conduction: cond,
@@ -731,6 +730,16 @@ impl HeatModel {
             conduction_rate,
             newton_rate: sf * (ha + hg + hc + hr_ref) / mc,
         }
+    }
+
+    /// The temperature at which the stability rate takes the longwave coefficient `h_r`,
+    /// K: the warmest of the sky, the air, the ground and the melting point, so that the
+    /// thermal step depends on the positions and materials alone.
+    pub fn radiation_reference_temperature(&self, rad: &RadiationParams) -> f64 {
+        rad.sky_temperature
+            .max(self.params.air_temperature)
+            .max(self.materials.melting_point)
+            .max(self.params.ground.map_or(0.0, |g| g.1))
     }
 
     /// Factor on a particle's conduction rate that bounds what it becomes while the step
@@ -919,6 +928,8 @@ impl HeatModel {
             h_ground: self.ground_htc(pr),
             h_container: self.container_htc(pr),
             rate_bound: self.freezing_rate_bound(phase, pr),
+            albedo: pr.albedo,
+            emissivity: pr.emissivity,
             melts,
         }
     }

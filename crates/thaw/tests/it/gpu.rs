@@ -385,12 +385,18 @@ temperature = 300.0
     let scene = parse_scene_str(&freezing, "freezing.toml", Path::new("."))
         .unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(unsupported(&new_sim(&scene)), None);
-    // Sunlight on water out of equilibrium: radiation.
-    let sun = format!("{src}[sun]\nelevation = 45.0\n");
-    let scene = parse_scene_str(&sun, "sun.toml", Path::new(".")).unwrap_or_else(|e| panic!("{e}"));
-    let (key, what) = unsupported(&new_sim(&scene)).expect("radiation is not on the GPU yet");
-    assert_eq!(key, "sun");
-    let e = GpuError::Unsupported { key, what };
+    // Sunlight on water out of equilibrium, and a sky colder than the air: radiation.
+    for extra in ["[sun]\nelevation = 45.0\n", "[sky]\ntemperature = 250.0\n"] {
+        let sun = format!("{src}{extra}");
+        let scene =
+            parse_scene_str(&sun, "sun.toml", Path::new(".")).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(unsupported(&new_sim(&scene)), None, "{extra}");
+    }
+    // What is still refused names the key and the way out.
+    let e = GpuError::Unsupported {
+        key: "object".into(),
+        what: "solid particles of no body that move".into(),
+    };
     assert!(e.to_string().contains("--device cpu"), "{e}");
     // Water that does not flow runs there (heat only).
     let still = format!("{src}[fluid]\nflow = false\n");
@@ -670,6 +676,11 @@ fn one_heat_step_on_both(scene: &Scene, dt: f64, steps: usize) -> (f64, f64, usi
             hc.sources - h0c.sources,
             hg.sources - h0g.sources,
         ),
+        (
+            "radiation",
+            hc.radiation - h0c.radiation,
+            hg.radiation - h0g.radiation,
+        ),
     ];
     let mut worst = 0.0f64;
     for (what, c, g) in pairs {
@@ -750,7 +761,8 @@ fn fast_clock(mut scene: Scene) -> Scene {
 /// `(energy - energy at the start) - (heats booked)`, J, and the heats booked, J.
 fn imbalance(sim: &Simulation, e0: f64) -> (f64, f64) {
     let st = sim.stats(0);
-    let booked = st.heat_air + st.heat_ground + st.heat_container + st.heat_sources;
+    let booked =
+        st.heat_air + st.heat_ground + st.heat_container + st.heat_sources + st.heat_radiation;
     ((st.energy - e0) - booked, booked)
 }
 
@@ -2289,4 +2301,258 @@ temperature = 273.15
         sg.melted_mass,
         sc.melted_mass
     );
+}
+
+/// A fixed ice block and a puddle of water on cold ground beside a fixed rigid post that
+/// shades part of them from a low sun, under a sky colder than the air (d = 4 mm, 264
+/// particles), or (`container`) the block and the water in a tank whose walls shade:
+/// sunlight, a shadow, diffuse sky light and the longwave exchange, with conduction and
+/// the air's, ground's and container's exchange.
+fn sunlit_scene(container: bool) -> Scene {
+    let surroundings = if container {
+        "[container]\nmin = [-0.012, 0.0, -0.008]\nmax = [0.06, 0.02, 0.032]\n\
+         temperature = 278.15\nheat_transfer_coefficient = 30.0\n"
+    } else {
+        "[ground]\nheight = 0.0\ntemperature = 278.15\n\
+         [[object]]\nname = \"post\"\nshape = \"box\"\nmin = [-0.02, 0.0, 0.0]\n\
+         max = [-0.012, 0.032, 0.008]\nmaterial = \"rigid\"\ntemperature = 290.0\nfixed = true\n"
+    };
+    let src = format!(
+        r#"format = 1
+[simulation]
+particle_spacing = 0.004
+duration = 0.2
+frame_rate = 20
+thermal_time_scale = 2000.0
+[air]
+temperature = 285.15
+[sun]
+elevation = 28.0
+azimuth = 205.0
+irradiance = 900.0
+diffuse_fraction = 0.2
+[sky]
+temperature = 250.0
+{surroundings}
+[[object]]
+name = "block"
+shape = "box"
+min = [0.0, 0.0, 0.0]
+max = [0.024, 0.016, 0.024]
+material = "ice"
+temperature = 268.15
+fixed = true
+[[object]]
+name = "puddle"
+shape = "box"
+min = [0.024, 0.0, 0.0]
+max = [0.056, 0.008, 0.024]
+material = "water"
+temperature = 276.15
+"#
+    );
+    parse_scene_str(&src, "gpu-sun.toml", Path::new(".")).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// The CPU's radiating areas of the particles at `x` of `sim`'s scene.
+fn cpu_radiating(sim: &Simulation, x: &[DVec3]) -> thaw::thermal::radiation::RadiationGeometry {
+    let hp = &sim.heat.params;
+    let mut g = thaw::thermal::radiation::RadiationGeometry::default();
+    let r = hp
+        .radiation
+        .unwrap_or_else(|| panic!("the scene has no radiation"));
+    thaw::thermal::radiation::geometry_into(&mut g, x, hp.spacing, hp.ground.map(|g| g.0), &r);
+    g
+}
+
+#[test]
+fn gpu_radiation_matches_the_cpu_on_the_same_particles() {
+    for (container, what) in [(false, "ground, post"), (true, "container")] {
+        let scene = sunlit_scene(container);
+        // The radiating areas on the device after a step, from its start (the upload).
+        let start = new_sim(&scene);
+        let mut gpu = copy(&start);
+        gpu.attach_gpu(device()).unwrap_or_else(|e| panic!("{e}"));
+        gpu.step(2e-3).unwrap_or_else(|e| panic!("{e}"));
+        let x = &start.particles.position;
+        let cpu = cpu_radiating(&start, x);
+        let dev = gpu
+            .gpu()
+            .unwrap_or_else(|| panic!("no device"))
+            .radiating_areas()
+            .unwrap_or_else(|e| panic!("{e}"));
+        let face = 0.004f64 * 0.004;
+        let mut worst = [0.0f64; 3];
+        for (k, c) in [&cpu.faces, &cpu.sky, &cpu.sun].into_iter().enumerate() {
+            assert_eq!(dev[k].len(), c.len());
+            for (g, c) in dev[k].iter().zip(c) {
+                worst[k] = worst[k].max((g - c).abs() / face);
+            }
+        }
+        // Shadows: particles lit less than without what shades them (the post, or the
+        // tank's walls: the CPU's geometry without the container).
+        let unshaded = if container {
+            let mut s = start
+                .heat
+                .params
+                .radiation
+                .unwrap_or_else(|| panic!("no sun"));
+            s.container = None;
+            let mut g = thaw::thermal::radiation::RadiationGeometry::default();
+            thaw::thermal::radiation::geometry_into(&mut g, x, 0.004, None, &s);
+            g.sun
+        } else {
+            let p = &start.particles;
+            let keep: Vec<usize> = (0..p.len()).filter(|&i| p.object[i] != 0).collect();
+            let xs: Vec<DVec3> = keep.iter().map(|&i| x[i]).collect();
+            let g = cpu_radiating(&start, &xs);
+            let mut sun = cpu.sun.clone();
+            for (k, &i) in keep.iter().enumerate() {
+                sun[i] = g.sun[k];
+            }
+            sun
+        };
+        let shaded = (0..x.len())
+            .filter(|&i| unshaded[i] > cpu.sun[i] + 1e-3 * face)
+            .count();
+        let lit = cpu.sun.iter().filter(|&&a| a > 0.0).count();
+        eprintln!(
+            "{what}: {} particles, {lit} lit, {shaded} shaded; the device's areas within \
+             {:.1e} / {:.1e} / {:.1e} of a face (faces, sky, sun)",
+            x.len(),
+            worst[0],
+            worst[1],
+            worst[2]
+        );
+        assert!(shaded >= 10, "{what}: only {shaded} particles shaded");
+        assert!(lit >= 20, "{what}: only {lit} particles lit");
+        // Single precision of d^2 sums of a few faces.
+        for (k, w) in worst.iter().enumerate() {
+            assert!(*w < 1e-5, "{what}: area {k} {w:e} of a face apart");
+        }
+
+        // One heat stage from the same jittered particles: temperatures and the ledger's
+        // heats, radiation's among them.
+        let (t, ledger, subs) = one_heat_step_on_both(&scene, 5e-4, 6);
+        eprintln!(
+            "{what}: {subs} sub-steps, temperatures {t:.2e} of the change apart, heats \
+             {ledger:.2e}"
+        );
+        assert!(t < 1e-3, "{what}: temperatures {t:e} of the change apart");
+        assert!(ledger < 1e-5, "{what}: heats {ledger:e} apart");
+    }
+}
+
+/// The CPU's energy-balance scene with sun, sky, air, ground, a heat source, an ice
+/// block and a snowball free to move (the bodies of the device's still-water step) on
+/// the device: its melt, its heats and the ledger against the CPU's, and two GPU runs bit
+/// for bit.
+#[test]
+fn a_sunlit_melt_on_the_gpu_follows_the_cpu_closes_its_ledger_and_repeats() {
+    let src = r#"format = 1
+[fluid]
+flow = false
+[simulation]
+particle_spacing = 0.004
+thermal_time_scale = 500.0
+gravity = [0.0, 0.0, 0.0]
+frame_rate = 10
+[air]
+temperature = 285.15
+[ground]
+height = 0.0
+temperature = 278.15
+[sun]
+elevation = 35.0
+azimuth = 60.0
+irradiance = 900.0
+diffuse_fraction = 0.2
+[sky]
+temperature = 250.0
+[[object]]
+name = "plate"
+shape = "box"
+min = [0.0, 0.0, 0.0]
+max = [0.02, 0.004, 0.02]
+material = "rigid"
+temperature = 300.0
+fixed = true
+fixed_temperature = true
+[[object]]
+name = "cube"
+shape = "box"
+min = [0.0, 0.004, 0.0]
+max = [0.02, 0.024, 0.02]
+material = "ice"
+temperature = 265.15
+[[object]]
+name = "snowball"
+shape = "sphere"
+center = [0.04, 0.012, 0.01]
+radius = 0.012
+material = "snow"
+snow_content = 0.7
+temperature = 268.15
+"#;
+    let scene =
+        parse_scene_str(src, "gpu-sun-melt.toml", Path::new(".")).unwrap_or_else(|e| panic!("{e}"));
+    let mut cpu = new_sim(&scene);
+    let mut gpu = new_sim(&scene);
+    let mut again = new_sim(&scene);
+    let e0 = cpu.stats(0).energy;
+    gpu.attach_gpu(device()).unwrap_or_else(|e| panic!("{e}"));
+    again.attach_gpu(device()).unwrap_or_else(|e| panic!("{e}"));
+    let frames = 5;
+    run_frames(&mut cpu, frames);
+    run_frames(&mut gpu, frames);
+    run_frames(&mut again, frames);
+    let (sc, sg) = (cpu.stats(frames), gpu.stats(frames));
+    eprintln!(
+        "sunlit melt after {} s: water cpu {} gpu {}, melted {:.6e} / {:.6e} kg, radiation \
+         {:.6e} / {:.6e} J, air {:.6e} / {:.6e} J, ground {:.6e} / {:.6e} J, sources \
+         {:.6e} / {:.6e} J",
+        cpu.time,
+        sc.water,
+        sg.water,
+        sc.melted_mass,
+        sg.melted_mass,
+        sc.heat_radiation,
+        sg.heat_radiation,
+        sc.heat_air,
+        sg.heat_air,
+        sc.heat_ground,
+        sg.heat_ground,
+        sc.heat_sources,
+        sg.heat_sources
+    );
+    assert!(sc.water > 0, "no melt to compare: {sc:?}");
+    assert!(sc.heat_radiation > 0.0, "the sun gave no heat: {sc:?}");
+    for (what, c, g) in [
+        ("radiation", sc.heat_radiation, sg.heat_radiation),
+        ("air", sc.heat_air, sg.heat_air),
+        ("ground", sc.heat_ground, sg.heat_ground),
+        ("sources", sc.heat_sources, sg.heat_sources),
+    ] {
+        assert!(
+            (g - c).abs() <= 1e-4 * c.abs(),
+            "{what}: gpu {g} J, cpu {c} J"
+        );
+    }
+    assert!(
+        (sg.melted_mass - sc.melted_mass).abs() <= 0.02 * sc.melted_mass,
+        "melted {} kg on the device, {} kg on the CPU",
+        sg.melted_mass,
+        sc.melted_mass
+    );
+    // The ledger against everything exchanged (the issue's measure).
+    let exchanged =
+        sg.heat_air.abs() + sg.heat_ground.abs() + sg.heat_sources.abs() + sg.heat_radiation.abs();
+    let (ig, _) = imbalance(&gpu, e0);
+    eprintln!("gpu ledger {ig:.3e} J of {exchanged:.4e} J exchanged");
+    assert!(
+        ig.abs() <= 1e-5 * exchanged,
+        "gpu ledger {ig} J of {exchanged} J"
+    );
+    assert_ledgers_close(&cpu, &gpu, e0);
+    assert_same_run(&again, &gpu);
 }
