@@ -2090,7 +2090,9 @@ fn a_floating_ice_cube_on_the_gpu_floats_as_on_the_cpu() {
 /// pool's offset, and the gap is that correction's: the surface measured around the
 /// floating cube is within 0.03 mm of the CPU's, but the plain pool (water only, 1 s)
 /// reads 0.24 mm lower on the device than on the CPU. With the CPU's correction the
-/// device's fractions would be 0.912 and 0.925. Not resolved yet.
+/// device's fractions would be 0.912 and 0.925. The plain pool's bulk is the same on both
+/// backends (its mean height within 1e-6 m at 0.8 s, the same solver iterations); its
+/// surface measure follows the few particles still moving at 1 s (docs/gpu.md).
 #[test]
 #[ignore = "48 minutes on lavapipe; fails on the displaced fraction (0.959): docs/gpu.md"]
 fn a_floating_ice_cube_on_the_gpu_displaces_its_density_ratio() {
