@@ -26,8 +26,8 @@ use wgpu::util::DeviceExt;
 const SHADER: &str = include_str!("bodies.wgsl");
 /// Invocations of a `body_place` workgroup (`@workgroup_size` in `bodies.wgsl`).
 const PLACE_WG: u64 = 256;
-/// Bindings of `bodies.wgsl`: the uniform and eleven storage buffers.
-const BINDINGS: u32 = 12;
+/// Bindings of `bodies.wgsl`: the uniform and twelve storage buffers.
+const BINDINGS: u32 = 13;
 /// Words of a water-contact pair (`pairs` in `bodies.wgsl`).
 const PAIR_WORDS: usize = 8;
 /// Vectors per body in the transform buffer (`xf` in `bodies.wgsl`).
@@ -40,6 +40,20 @@ struct BodyParams {
     nb: u32,
     cap: u32,
     reach2: f32,
+    has_grid: u32,
+    table_mask: u32,
+    h: f32,
+    pad: u32,
+}
+
+/// The water's step's buffers a run's bodies bind: positions, velocities, and its grid
+/// with the grid's bucket mask and cell size (m).
+struct Shared {
+    pos: wgpu::Buffer,
+    vel: wgpu::Buffer,
+    grid: wgpu::Buffer,
+    table_mask: u32,
+    h: f32,
 }
 
 struct BodyBuffers {
@@ -128,7 +142,7 @@ impl GpuBodies {
         });
         let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("bodies"),
-            source: wgpu::ShaderSource::Wgsl(SHADER.into()),
+            source: wgpu::ShaderSource::Wgsl(format!("{}\n{SHADER}", super::fluid::HASH).into()),
         });
         let pipe = |entry: &str| {
             device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
@@ -198,7 +212,14 @@ impl GpuBodies {
                 p.len()
             )));
         }
-        let shared = (pos.clone(), vel.clone());
+        let (grid, table_mask, h) = fluid.grid_buffer()?;
+        let shared = Shared {
+            pos: pos.clone(),
+            vel: vel.clone(),
+            grid: grid.clone(),
+            table_mask,
+            h,
+        };
         self.upload_with(fluid.device(), p, bodies, reach, cap, Some(shared));
         Ok(())
     }
@@ -215,7 +236,7 @@ impl GpuBodies {
         bodies: &Bodies,
         reach: f64,
         cap: usize,
-        shared: Option<(wgpu::Buffer, wgpu::Buffer)>,
+        shared: Option<Shared>,
     ) {
         let list = bodies.list();
         let n = p.len();
@@ -265,11 +286,21 @@ impl GpuBodies {
                 usage,
             })
         };
+        // The water's grid finds every water particle within the reach when its cells are
+        // no smaller.
+        let grid_of = shared
+            .as_ref()
+            .filter(|s| f64::from(s.h) >= reach)
+            .map(|s| (s.table_mask, s.h));
         let params = BodyParams {
             n: n as u32,
             nb: nb as u32,
             cap: cap as u32,
             reach2: (reach * reach) as f32,
+            has_grid: u32::from(grid_of.is_some()),
+            table_mask: grid_of.map_or(0, |g| g.0),
+            h: grid_of.map_or(0.0, |g| g.1),
+            pad: 0,
         };
         let params_buf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("thaw body params"),
@@ -279,8 +310,8 @@ impl GpuBodies {
         let body_of = init("thaw body of", &bytes_of(&body_of));
         let offset = init("thaw body offsets", &bytes_of(&offset));
         let xf = init("thaw body transforms", &bytes_of(&self.transforms(bodies)));
-        let (pos, vel) = match shared {
-            Some(buffers) => buffers,
+        let (pos, vel, grid) = match shared {
+            Some(s) => (s.pos, s.vel, s.grid),
             None => {
                 let pos: Vec<[f32; 4]> =
                     p.position.iter().map(|&x| vec4(x - self.centre)).collect();
@@ -288,6 +319,7 @@ impl GpuBodies {
                 (
                     init("thaw body positions", &bytes_of(&pos)),
                     init("thaw body velocities", &bytes_of(&vel)),
+                    init("thaw body no grid", &bytes_of(&[0u32; 4])),
                 )
             }
         };
@@ -313,6 +345,7 @@ impl GpuBodies {
             &sums,
             &pairs,
             &pair_count,
+            &grid,
         ];
         let entries: Vec<wgpu::BindGroupEntry> = bound
             .iter()

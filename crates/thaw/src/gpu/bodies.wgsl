@@ -11,6 +11,13 @@ struct BodyParams {
     cap: u32,
     // Squared distance of a water contact (`Bodies::water_reach`), m^2.
     reach2: f32,
+    // 1: `grid` is the water's step's neighbour grid, sorted from the current positions
+    // (cells of `h` at least the reach); 0: none, every water particle is looked at.
+    has_grid: u32,
+    // Its bucket count minus one, and its cell size, m.
+    table_mask: u32,
+    h: f32,
+    pad: u32,
 }
 
 @group(0) @binding(0) var<uniform> BP: BodyParams;
@@ -37,6 +44,9 @@ struct BodyParams {
 @group(0) @binding(10) var<storage, read_write> pairs: array<u32>;
 // The pairs found (more than `cap` is an overflow; an integer atomic).
 @group(0) @binding(11) var<storage, read_write> pair_count: array<atomic<u32>>;
+// The water's step's grid (`ints` of `common.wgsl`): keys [0, n), bucket starts from n,
+// then the particles sorted by bucket.
+@group(0) @binding(12) var<storage, read> grid: array<u32>;
 
 const BODY_WATER: i32 = -1;
 
@@ -94,27 +104,48 @@ fn body_sums(@builtin(local_invocation_id) lid: vec3<u32>,
     }
 }
 
+// Body particle i and water particle j, if within the reach: a pair of the list.
+fn water_pair(i: u32, xi: vec3<f32>, j: u32) {
+    if (body_of[j] != BODY_WATER) { return; }
+    let xj = bpos[j].xyz;
+    let r = xi - xj;
+    if (dot(r, r) >= BP.reach2) { return; }
+    let slot = atomicAdd(&pair_count[0], 1u);
+    if (slot >= BP.cap) { return; }
+    pairs[8u * slot] = i;
+    pairs[8u * slot + 1u] = j;
+    pairs[8u * slot + 2u] = bitcast<u32>(xj.x);
+    pairs[8u * slot + 3u] = bitcast<u32>(xj.y);
+    pairs[8u * slot + 4u] = bitcast<u32>(xj.z);
+}
+
 // `Bodies::detect` (bodies/mod.rs): the water particles within `Bodies::water_reach` of a
-// moving body's particle, for its water contacts. Each body particle looks at every water
-// particle in index order; slots come from an integer atomic counter, so the host sorts
-// the list by (body particle, water particle), which fixes its order.
+// moving body's particle, for its water contacts. With the grid, each body particle looks
+// at the particles of the 27 cells around its own (cells of h >= the reach hold every
+// particle within it), each once (a particle of another cell that shares a bucket fails
+// the cell test); without, at every water particle. Slots come from an integer atomic
+// counter, so the host sorts the list by (body particle, water particle), which fixes its
+// order: the same list either way.
 @compute @workgroup_size(256)
 fn body_water_pairs(@builtin(global_invocation_id) gid: vec3<u32>) {
     let i = gid.x;
     if (i >= BP.n) { return; }
     if (body_of[i] < 0) { return; }
     let xi = bpos[i].xyz;
-    for (var j = 0u; j < BP.n; j = j + 1u) {
-        if (body_of[j] != BODY_WATER) { continue; }
-        let r = xi - bpos[j].xyz;
-        if (dot(r, r) >= BP.reach2) { continue; }
-        let slot = atomicAdd(&pair_count[0], 1u);
-        if (slot >= BP.cap) { continue; }
-        let xj = bpos[j].xyz;
-        pairs[8u * slot] = i;
-        pairs[8u * slot + 1u] = j;
-        pairs[8u * slot + 2u] = bitcast<u32>(xj.x);
-        pairs[8u * slot + 3u] = bitcast<u32>(xj.y);
-        pairs[8u * slot + 4u] = bitcast<u32>(xj.z);
+    if (BP.has_grid == 0u) {
+        for (var j = 0u; j < BP.n; j = j + 1u) { water_pair(i, xi, j); }
+        return;
+    }
+    let c = grid_cell_of(xi, BP.h);
+    let sorted = BP.n + BP.table_mask + 2u;
+    for (var q = 0; q < 27; q++) {
+        let cc = c + vec3<i32>(q % 3, (q / 3) % 3, q / 9) - vec3<i32>(1);
+        let key = grid_bucket(cc, BP.table_mask);
+        let run = vec2<u32>(grid[BP.n + key], grid[BP.n + key + 1u]);
+        for (var t = run.x; t < run.y; t++) {
+            let j = grid[sorted + t];
+            if (any(grid_cell_of(bpos[j].xyz, BP.h) != cc)) { continue; }
+            water_pair(i, xi, j);
+        }
     }
 }

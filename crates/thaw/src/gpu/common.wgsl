@@ -337,13 +337,12 @@ fn is_finite(x: f32) -> bool {
 }
 
 fn cell_of(x: vec3<f32>) -> vec3<i32> {
-    return vec3<i32>(floor(x / P.h));
+    return grid_cell_of(x, P.h);
 }
 
-// Bucket of a grid cell (cells of size h, hashed into the table).
+// Bucket of a grid cell (cells of size h, hashed into the table; `hash.wgsl`).
 fn bucket(c: vec3<i32>) -> u32 {
-    let u = bitcast<vec3<u32>>(c);
-    return ((u.x * 73856093u) ^ (u.y * 19349663u) ^ (u.z * 83492791u)) & P.table_mask;
+    return grid_bucket(c, P.table_mask);
 }
 
 // How many cells lie within `reach` cells of one (itself included): `(2 reach + 1)^3`.

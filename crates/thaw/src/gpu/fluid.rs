@@ -28,6 +28,8 @@ use glam::DVec3;
 use wgpu::util::DeviceExt;
 
 const COMMON: &str = include_str!("common.wgsl");
+/// The grid's cell and bucket functions, shared with `bodies.wgsl`.
+pub(crate) const HASH: &str = include_str!("hash.wgsl");
 const BOUNDARY: &str = include_str!("boundary.wgsl");
 
 /// Water neighbours a particle may have on the device (`MAXN` in `common.wgsl`); more
@@ -509,7 +511,7 @@ impl GpuFluid {
         });
         let mut map = Vec::new();
         for (name, src, points) in STAGES {
-            let source = format!("{COMMON}\n{BOUNDARY}\n{src}");
+            let source = format!("{HASH}\n{COMMON}\n{BOUNDARY}\n{src}");
             let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
                 label: Some(name),
                 source: wgpu::ShaderSource::Wgsl(source.into()),
@@ -1686,6 +1688,44 @@ impl GpuFluid {
                 .map(|&x| f64::from(x))
                 .collect()
         }))
+    }
+
+    /// The neighbour search's grid (`ints`: keys, bucket starts from word `n`, the sorted
+    /// particles after them), its bucket mask and cell size h (m), for the bodies' search
+    /// of the water near their particles (`body_water_pairs`), after
+    /// [`GpuFluid::rebuild_grid`].
+    pub(crate) fn grid_buffer(&self) -> Result<(&wgpu::Buffer, u32, f32), GpuError> {
+        let b = self.buffers()?;
+        Ok((&b.ints, self.params.table_mask, self.params.h))
+    }
+
+    /// Sort the particles into the grid from their current positions (after a step,
+    /// before the bodies' search of the water near their particles). The next step sorts
+    /// them again (the bodies move in between): call it only after a step, whose own grid
+    /// it replaces.
+    pub fn rebuild_grid(&self) -> Result<(), GpuError> {
+        let b = self.buffers()?;
+        // The particle count and the table's (the last step's parameters, unchanged).
+        self.dev
+            .queue
+            .write_buffer(&self.params_buf, 0, bytemuck::bytes_of(&self.params));
+        let mut enc = self
+            .dev
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("grid"),
+            });
+        enc.clear_buffer(&b.cells, 0, None);
+        {
+            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some("grid"),
+                timestamp_writes: None,
+            });
+            pass.set_bind_group(0, &b.bind, &[]);
+            self.encode_grid(&mut pass, b);
+        }
+        self.dev.queue.submit([enc.finish()]);
+        Ok(())
     }
 
     /// The position and velocity buffers of the particles (`vec4<f32>` each, positions

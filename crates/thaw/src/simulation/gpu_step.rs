@@ -521,6 +521,8 @@ impl Simulation {
         };
         // No water, no water contacts (and no search over every particle).
         let mut pairs = if water {
+            // From the grid of the positions after the water's step.
+            g.rebuild_grid().map_err(device_error)?;
             gb.water_pairs(dev).map_err(device_error)?
         } else {
             crate::gpu::bodies::WaterPairs::default()

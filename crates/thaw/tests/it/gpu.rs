@@ -1476,6 +1476,17 @@ fn gpu_water_contact_pairs_match_the_cpu_on_a_floating_cube() {
             let small = gb.water_pairs(&dev).unwrap_or_else(|e| panic!("{e}"));
             assert!(small.overflow && small.found == want.len() && small.pairs.len() == 8);
         }
+        // Bound to the water's step's buffers (as a run has them), the search looks in
+        // its grid, sorted from the same positions: the same list.
+        let g = sim.device_fluid(device()).unwrap_or_else(|e| panic!("{e}"));
+        let mut gr = GpuBodies::new(g.device(), sim.gpu_centre()).unwrap_or_else(|e| panic!("{e}"));
+        gr.upload_into(&g, p, &sim.bodies, reach, cap)
+            .unwrap_or_else(|e| panic!("{e}"));
+        g.rebuild_grid().unwrap_or_else(|e| panic!("{e}"));
+        let from_grid = gr.water_pairs(g.device()).unwrap_or_else(|e| panic!("{e}"));
+        let ij: Vec<(usize, usize)> = from_grid.pairs.iter().map(|&(i, j, _)| (i, j)).collect();
+        assert_eq!(ij, want, "the grid's pairs");
+        assert_eq!(from_grid.pairs, got.pairs);
     }
 }
 
