@@ -102,6 +102,10 @@ struct Params {
     has_sun: u32,
     sky_is_air: u32,       // the sky at exactly the air's temperature
     has_rad_walls: u32,    // a container whose walls occupy radiation's grid
+    heat_slots: u32,       // slots of each particle's heat-neighbour list (`nbj`, `nbf`)
+    pad0: u32,
+    pad1: u32,
+    pad2: u32,
 }
 
 @group(0) @binding(0) var<uniform> P: Params;
@@ -273,7 +277,10 @@ const H_RF: u32 = 30u;    // radiating areas (radiation.rs RadiationGeometry): e
 const H_RS: u32 = 31u;    // view-factor-weighted A_sky, m^2
 const H_RL: u32 = 32u;    // sunlit, projected normal to the sun, A_sun, m^2
 const H_PR: u32 = 33u;    // radiation power (sunlight and longwave), W
-const N_HEAT_FIELDS: u32 = 34u;
+// Heat neighbours in the particle's list (`heat_pairs`); more than P.heat_slots: the list
+// is incomplete and the sums search the grid.
+const H_HN: u32 = 34u;
+const N_HEAT_FIELDS: u32 = 35u;
 const KIND_WATER: f32 = 0.0;
 const KIND_MELTS: f32 = 1.0;
 const KIND_RIGID: f32 = 2.0;

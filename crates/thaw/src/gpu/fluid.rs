@@ -47,7 +47,7 @@ const F_WDEN: u64 = 7;
 const F_DOUT: u64 = 8;
 const F_EXCESS: u64 = 14;
 /// Heat fields (`N_HEAT_FIELDS`, `H_*` in `common.wgsl`).
-const HEAT_FIELDS: u64 = 34;
+const HEAT_FIELDS: u64 = 35;
 const H_BODY: u64 = 27;
 const H_ALB: u64 = 28;
 const H_EMI: u64 = 29;
@@ -213,6 +213,8 @@ struct Params {
     has_sun: u32,
     sky_is_air: u32,
     has_rad_walls: u32,
+    heat_slots: u32,
+    pad: [u32; 3],
 }
 
 // The uniform's layout of `common.wgsl` rounds its size to 16 bytes.
@@ -293,6 +295,9 @@ pub struct SceneConstants {
 struct Buffers {
     n: u64,
     table: u64,
+    /// Slots of each particle's rows in `nbj` and `nbf`: the water's neighbours and,
+    /// with the heat stage on, its heat neighbours.
+    slots: u64,
     pos: wgpu::Buffer,
     vel: wgpu::Buffer,
     sf: wgpu::Buffer,
@@ -408,6 +413,7 @@ const STAGES: [(&str, &str, &[&str]); 8] = [
         include_str!("heat.wgsl"),
         &[
             "heat_geometry",
+            "heat_pairs",
             "heat_powers",
             "heat_update",
             "heat_reduce_rates",
@@ -459,6 +465,27 @@ pub struct GpuFluid {
     /// moved at the last [`GpuFluid::set_coupled`]); `None` after an upload, which resets
     /// the codes. Unchanged, the codes are not written again.
     coupled_codes: Option<Vec<bool>>,
+}
+
+/// Slots of each particle's list of heat neighbours (`heat_pairs`): the lattice's
+/// neighbours within a heat support of `spacings` particle spacings, 1.4 times over (for
+/// compressed or jittered water) and 8 more, at most 256; a particle with more is summed
+/// by a search of the grid instead (the same sum).
+fn heat_slots(spacings: f64) -> u32 {
+    let r = spacings.ceil() as i64;
+    let s2 = spacings * spacings;
+    let mut lattice = 0u32;
+    for i in -r..=r {
+        for j in -r..=r {
+            for k in -r..=r {
+                let q = (i * i + j * j + k * k) as f64;
+                if q > 0.0 && q < s2 {
+                    lattice += 1;
+                }
+            }
+        }
+    }
+    ((1.4 * f64::from(lattice)).ceil() as u32 + 8).min(256)
 }
 
 /// A particle's kind on the device (`H_KIND`).
@@ -653,6 +680,7 @@ impl GpuFluid {
         p.has_cont_heat = u32::from(h.container.is_some());
         p.has_heat_ground = u32::from(h.ground.is_some());
         p.hh = w.support as f32;
+        p.heat_slots = heat_slots(w.support / d);
         p.lap_c = w.laplacian as f32;
         p.lap_gamma = w.gamma as f32;
         p.sf = w.thermal_time_scale as f32;
@@ -776,13 +804,24 @@ impl GpuFluid {
         );
         if n.div_ceil(64) > most || table / 256 > most {
             return Err(GpuError::Device(format!(
-                "{n} particles are more than the GPU backend dispatches on {} (at most {}                  particles); run with --device cpu",
+                "{n} particles are more than the GPU backend dispatches on {} (at most {} particles); run with --device cpu",
                 self.dev.info.name,
                 64 * most
             )));
         }
-        if self.bufs.as_ref().is_none_or(|b| b.n != n) {
-            self.bufs = Some(self.make_buffers(n, table));
+        // The heat stage's neighbour lists share the water's rows (they are used at
+        // different times within a step).
+        let slots = if heat_on {
+            MAX_NEIGHBORS.max(u64::from(self.params.heat_slots))
+        } else {
+            MAX_NEIGHBORS
+        };
+        if self
+            .bufs
+            .as_ref()
+            .is_none_or(|b| b.n != n || b.slots != slots)
+        {
+            self.bufs = Some(self.make_buffers(n, table, slots));
         }
         let c = self.consts.centre;
         let pos: Vec<[f32; 4]> = (0..p.len())
@@ -866,7 +905,7 @@ impl GpuFluid {
         Ok(())
     }
 
-    fn make_buffers(&self, n: u64, table: u64) -> Buffers {
+    fn make_buffers(&self, n: u64, table: u64, slots: u64) -> Buffers {
         let read = wgpu::BufferUsages::empty();
         let pos = self.storage("pos", 16 * n, read);
         let vel = self.storage("vel", 16 * n, read);
@@ -876,8 +915,8 @@ impl GpuFluid {
         let vf = self.storage("vectors", 16 * VECTOR_FIELDS * n, read);
         let cells = self.storage("cells", 8 * table, read);
         let ints = self.storage("ints", 4 * (3 * n + table + 1), read);
-        let nbj = self.storage("nbj", 4 * MAX_NEIGHBORS * n, read);
-        let nbf = self.storage("nbf", 4 * MAX_NEIGHBORS * n, read);
+        let nbj = self.storage("nbj", 4 * slots * n, read);
+        let nbf = self.storage("nbf", 4 * slots * n, read);
         let ctl = self.storage("control", 4 * CONTROL_WORDS as u64, read);
         // Eight partial sums a workgroup (the heat stage's ledger).
         let partials = self.storage("partials", 32 * n.div_ceil(256), read);
@@ -912,6 +951,7 @@ impl GpuFluid {
         Buffers {
             n,
             table,
+            slots,
             pos,
             vel,
             sf,
@@ -1197,6 +1237,7 @@ impl GpuFluid {
                 run("radiation_geometry", pg);
             }
             run("heat_geometry", pg);
+            run("heat_pairs", pg);
             run("heat_powers", pg);
             run("heat_reduce_rates", rg);
             run("heat_rates_finish", 1);

@@ -295,22 +295,37 @@ fn on_plateau(i: u32) -> bool {
     return kind == KIND_MELTS && s >= 0.0 && s < P.latent;
 }
 
+// The geometric factor of the pair (i, j) at squared distance r2 and offset r: the
+// kernel Laplacian times the surface correction c_ij (1 between two full
+// neighbourhoods).
+fn pair_factor(qi: array<f32, 6>, qi_id: bool, j: u32, r: vec3<f32>, r2: f32) -> f32 {
+    let w = heat_lap(sqrt(r2));
+    let qj = q_of(j);
+    var cij = 1.0;
+    if (!(qi_id && q_is_identity(qj))) {
+        var s: array<f32, 6>;
+        for (var k = 0u; k < 6u; k++) { s[k] = qi[k] + qj[k]; }
+        cij = pair_correction(s, r, r2);
+    }
+    return w * cij;
+}
+
+// Each particle's heat neighbours (every particle within H_h, in the order of the grid's
+// cells and runs) and their geometric factors, once per heat stage (the positions do not
+// change within it): the sub-steps' sums read the list instead of searching the grid
+// (the same terms in the same order). The list shares the water's rows (`nbj`, `nbf`,
+// slot-major), which the water's step rebuilds after the heat stage; a particle with
+// more than P.heat_slots neighbours keeps its count (over the slots) and is summed by
+// the search.
 @compute @workgroup_size(64)
-fn heat_powers(@builtin(global_invocation_id) gid: vec3<u32>) {
+fn heat_pairs(@builtin(global_invocation_id) gid: vec3<u32>) {
     let i = gid.x;
     if (i >= P.n) { return; }
     let xi = pos[i].xyz;
-    let mi = pos[i].w;
-    let ti = hf[hfi(H_T, i)];
-    let vi = hf[hfi(H_VOL, i)];
-    var qi = q_of(i);
+    let qi = q_of(i);
     let qi_id = q_is_identity(qi);
-    let ki = conduction_entry(i);
-    let hi = held(i);
-    let ki_max = largest_facing(ki);
     let hh2 = P.hh * P.hh;
-    var power = 0.0;
-    var diag = 0.0;
+    var count = 0u;
     let c = cell_of(xi);
     let reach = i32(P.heat_reach);
     let sorted = sorted_at();
@@ -325,38 +340,83 @@ fn heat_powers(@builtin(global_invocation_id) gid: vec3<u32>) {
             let r = pj - xi;
             let r2 = dot(r, r);
             if (r2 >= hh2) { continue; }
-            let w = heat_lap(sqrt(r2));
-            var qj = q_of(j);
-            var cij = 1.0;
-            if (!(qi_id && q_is_identity(qj))) {
-                var s: array<f32, 6>;
-                for (var k = 0u; k < 6u; k++) { s[k] = qi[k] + qj[k]; }
-                cij = pair_correction(s, r, r2);
+            if (count < P.heat_slots) {
+                nbj[nb_at(i, count)] = j;
+                nbf[nb_at(i, count)] = pair_factor(qi, qi_id, j, r, r2);
             }
-            let tj = hf[hfi(H_T, j)];
-            let vj = hf[hfi(H_VOL, j)];
-            if (P.heat_formulation == 0u) {
-                // Cleary & Monaghan (1999, eq. 22): V_i V_j kbar (T_j - T_i) gamma
-                // lapW, kbar the harmonic mean of the conductivities each particle
-                // presents to the other.
-                let vw = (vi * vj) * (w * cij);
-                let kj = conduction_entry(j);
-                let hj = held(j);
-                var k: f32;
-                var k_max: f32;
-                if (ki >= 0.0 && kj >= 0.0) {
-                    k = pair_k(ki, hi, kj, hj);
-                    k_max = k;
-                } else {
-                    k = pair_k(facing(ki, tj > ti), hi, facing(kj, ti > tj), hj);
-                    k_max = pair_k(ki_max, hi, largest_facing(kj), hj);
-                }
-                power += (vw * k) * (tj - ti);
-                diag += vw * k_max;
-            } else {
-                let wv = (w * cij) * vj;
-                power += wv * (tj - ti);
-                diag += wv;
+            count++;
+        }
+    }
+    hf[hfi(H_HN, i)] = f32(count);
+}
+
+// The conduction term of pair (i, j) with geometric factor wc (`pair_factor`):
+// (power, its rate's diagonal).
+fn pair_conduction(ti: f32, vi: f32, ki: f32, hi: bool, ki_max: f32, j: u32, wc: f32) -> vec2<f32> {
+    let tj = hf[hfi(H_T, j)];
+    let vj = hf[hfi(H_VOL, j)];
+    if (P.heat_formulation == 0u) {
+        // Cleary & Monaghan (1999, eq. 22): V_i V_j kbar (T_j - T_i) gamma lapW, kbar the
+        // harmonic mean of the conductivities each particle presents to the other.
+        let vw = (vi * vj) * wc;
+        let kj = conduction_entry(j);
+        let hj = held(j);
+        var k: f32;
+        var k_max: f32;
+        if (ki >= 0.0 && kj >= 0.0) {
+            k = pair_k(ki, hi, kj, hj);
+            k_max = k;
+        } else {
+            k = pair_k(facing(ki, tj > ti), hi, facing(kj, ti > tj), hj);
+            k_max = pair_k(ki_max, hi, largest_facing(kj), hj);
+        }
+        return vec2<f32>((vw * k) * (tj - ti), vw * k_max);
+    }
+    let wv = wc * vj;
+    return vec2<f32>(wv * (tj - ti), wv);
+}
+
+@compute @workgroup_size(64)
+fn heat_powers(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let i = gid.x;
+    if (i >= P.n) { return; }
+    let xi = pos[i].xyz;
+    let mi = pos[i].w;
+    let ti = hf[hfi(H_T, i)];
+    let vi = hf[hfi(H_VOL, i)];
+    let ki = conduction_entry(i);
+    let hi = held(i);
+    let ki_max = largest_facing(ki);
+    var power = 0.0;
+    var diag = 0.0;
+    let count = u32(hf[hfi(H_HN, i)]);
+    if (count <= P.heat_slots) {
+        for (var e = 0u; e < count; e++) {
+            let t = pair_conduction(ti, vi, ki, hi, ki_max, nbj[nb_at(i, e)], nbf[nb_at(i, e)]);
+            power += t.x;
+            diag += t.y;
+        }
+    } else {
+        let qi = q_of(i);
+        let qi_id = q_is_identity(qi);
+        let hh2 = P.hh * P.hh;
+        let c = cell_of(xi);
+        let reach = i32(P.heat_reach);
+        let sorted = sorted_at();
+        for (var q = 0; q < cells_around(reach); q++) {
+            let cc = cell_around(c, reach, q);
+            let run = cell_run(cc);
+            for (var t = run.x; t < run.y; t++) {
+                let j = ints[sorted + t];
+                if (j == i) { continue; }
+                let pj = pos[j].xyz;
+                if (any(cell_of(pj) != cc)) { continue; }
+                let r = pj - xi;
+                let r2 = dot(r, r);
+                if (r2 >= hh2) { continue; }
+                let tc = pair_conduction(ti, vi, ki, hi, ki_max, j, pair_factor(qi, qi_id, j, r, r2));
+                power += tc.x;
+                diag += tc.y;
             }
         }
     }
