@@ -365,6 +365,17 @@ fn cell_around(c: vec3<i32>, reach: i32, q: i32) -> vec3<i32> {
     return c + vec3<i32>(q % side, (q / side) % side, q / (side * side)) - vec3<i32>(reach);
 }
 
+// True when every point of grid cell `cc` lies farther than `sqrt(r2)` from `x` (with a
+// margin of 1e-4 of r2 over single precision's rounding): none of its particles is within
+// that distance, and the cell need not be looked at. The sums skip only particles that
+// their own distance test would skip, so they are the same.
+fn cell_beyond(x: vec3<f32>, cc: vec3<i32>, r2: f32) -> bool {
+    let u = x / P.h;
+    let lo = vec3<f32>(cc);
+    let gap = max(max(lo - u, u - (lo + 1.0)), vec3<f32>(0.0));
+    return dot(gap, gap) * (P.h * P.h) > 1.0001 * r2;
+}
+
 // The run `[start, end)` of the sorted particles (`ints[sorted_at() + t]`) in cell `cc`'s
 // bucket; it may hold other cells' particles that share the bucket.
 fn cell_run(cc: vec3<i32>) -> vec2<u32> {

@@ -59,6 +59,7 @@ fn densities(@builtin(global_invocation_id) gid: vec3<u32>) {
     let sorted = sorted_at();
     for (var q = 0; q < cells_around(1); q++) {
         let cc = cell_around(c, 1, q);
+        if (cell_beyond(xi, cc, h2)) { continue; }
         let run = cell_run(cc);
         for (var t = run.x; t < run.y; t++) {
             let j = ints[sorted + t];

@@ -94,8 +94,10 @@ fn heat_geometry(@builtin(global_invocation_id) gid: vec3<u32>) {
     let c = cell_of(xi);
     let reach = i32(P.heat_reach);
     let sorted = sorted_at();
+    let cull2 = max(hh2, P.rc2);
     for (var q = 0; q < cells_around(reach); q++) {
         let cc = cell_around(c, reach, q);
+        if (cell_beyond(xi, cc, cull2)) { continue; }
         let run = cell_run(cc);
         for (var t = run.x; t < run.y; t++) {
             let j = ints[sorted + t];
@@ -331,6 +333,7 @@ fn heat_pairs(@builtin(global_invocation_id) gid: vec3<u32>) {
     let sorted = sorted_at();
     for (var q = 0; q < cells_around(reach); q++) {
         let cc = cell_around(c, reach, q);
+        if (cell_beyond(xi, cc, hh2)) { continue; }
         let run = cell_run(cc);
         for (var t = run.x; t < run.y; t++) {
             let j = ints[sorted + t];
@@ -405,6 +408,7 @@ fn heat_powers(@builtin(global_invocation_id) gid: vec3<u32>) {
         let sorted = sorted_at();
         for (var q = 0; q < cells_around(reach); q++) {
             let cc = cell_around(c, reach, q);
+            if (cell_beyond(xi, cc, hh2)) { continue; }
             let run = cell_run(cc);
             for (var t = run.x; t < run.y; t++) {
                 let j = ints[sorted + t];
