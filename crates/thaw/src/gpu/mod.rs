@@ -66,6 +66,9 @@ pub struct GpuDevice {
     pub device: wgpu::Device,
     pub queue: wgpu::Queue,
     pub info: wgpu::AdapterInfo,
+    /// The staging buffer of [`read_back`], kept between calls (a step with moving
+    /// bodies reads back several times) and grown when a read needs more.
+    staging: std::sync::Mutex<Option<wgpu::Buffer>>,
 }
 
 impl GpuDevice {
@@ -194,6 +197,7 @@ fn open(adapter: wgpu::Adapter) -> Result<GpuDevice, GpuError> {
         device,
         queue,
         info,
+        staging: std::sync::Mutex::new(None),
     })
 }
 
@@ -240,8 +244,13 @@ pub fn heat_setup(sim: &Simulation) -> HeatSetup {
 
 /// Map `staging` for reading and wait for the device to have filled it.
 pub(crate) fn wait_map(dev: &GpuDevice, staging: &wgpu::Buffer) -> Result<(), GpuError> {
+    wait_map_slice(dev, staging.slice(..))
+}
+
+/// Map `slice` of a staging buffer for reading and wait for the device to have filled it.
+fn wait_map_slice(dev: &GpuDevice, slice: wgpu::BufferSlice<'_>) -> Result<(), GpuError> {
     let (tx, rx) = std::sync::mpsc::channel();
-    staging.slice(..).map_async(wgpu::MapMode::Read, move |r| {
+    slice.map_async(wgpu::MapMode::Read, move |r| {
         let _ = tx.send(r);
     });
     dev.device
@@ -258,9 +267,11 @@ pub(crate) fn wait_map(dev: &GpuDevice, staging: &wgpu::Buffer) -> Result<(), Gp
     }
 }
 
-/// Append to `enc` the copies `(buffer, byte offset, bytes)` into one fresh staging
+/// Append to `enc` the copies `(buffer, byte offset, bytes)` into the device's staging
 /// buffer, one after the other, submit it and read the staging buffer back as `T`s
-/// (`u32` words, or `f32` components of `vec4<f32>` records).
+/// (`u32` words, or `f32` components of `vec4<f32>` records). The staging buffer is
+/// reused from call to call and replaced by a larger one (a power of two of bytes) when
+/// a read needs more.
 pub(crate) fn read_back<T: bytemuck::Pod>(
     dev: &GpuDevice,
     mut enc: wgpu::CommandEncoder,
@@ -271,27 +282,37 @@ pub(crate) fn read_back<T: bytemuck::Pod>(
         dev.queue.submit([enc.finish()]);
         return Ok(Vec::new());
     }
-    let staging = dev.device.create_buffer(&wgpu::BufferDescriptor {
-        label: Some("thaw read-back staging"),
-        size,
-        usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-        mapped_at_creation: false,
-    });
+    let mut slot = dev
+        .staging
+        .lock()
+        .map_err(|_| GpuError::Device("the staging buffer's lock is poisoned".into()))?;
+    if slot.as_ref().is_none_or(|b| b.size() < size) {
+        *slot = Some(dev.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("thaw read-back staging"),
+            size: size.next_power_of_two().max(256),
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        }));
+    }
+    let Some(staging) = slot.as_ref() else {
+        return Err(GpuError::Device("no staging buffer".into()));
+    };
     let mut at = 0;
     for &(buf, offset, bytes) in copies {
-        enc.copy_buffer_to_buffer(buf, offset, &staging, at, bytes);
+        enc.copy_buffer_to_buffer(buf, offset, staging, at, bytes);
         at += bytes;
     }
     dev.queue.submit([enc.finish()]);
-    wait_map(dev, &staging)?;
-    let out = {
-        let view = staging
-            .get_mapped_range(..)
-            .map_err(|e| GpuError::Device(format!("reading back from the device: {e}")))?;
-        bytemuck::cast_slice::<u8, T>(&view).to_vec()
+    wait_map_slice(dev, staging.slice(..size))?;
+    // Unmapped whatever the outcome: the next read maps it again.
+    let out = match staging.get_mapped_range(..size) {
+        Ok(mapped) => Ok(bytemuck::cast_slice::<u8, T>(&mapped).to_vec()),
+        Err(e) => Err(GpuError::Device(format!(
+            "reading back from the device: {e}"
+        ))),
     };
     staging.unmap();
-    Ok(out)
+    out
 }
 
 /// The `xyz` of each `vec4<f32>` record of `f`, in double precision.
