@@ -13,9 +13,13 @@ The scenes:
   1000, so that its bottom and surface melt within a short run and the meltwater runs off
   the plate.
 
-Reported for each scene and backend: particles, steps, ms per step, wall seconds per
-simulated second and the GPU's speed-up over the CPU backend; the adapter the GPU runs
-read back from `run.json`. The CPU runs use every core (`--threads`).
+Each scene runs for `--duration` and for twice it on each backend, and the figures are of
+the difference (the second half's steps): the setup (voxelising, opening the adapter,
+compiling the shaders, the first frame) is left out, as is most of what a short run
+would otherwise measure. Reported for each scene and backend: particles, the steps of
+the second half, ms per step, wall seconds per simulated second and the GPU's speed-up
+over the CPU backend; the adapter the GPU runs read back from `run.json`. The CPU runs use
+every core (`--threads`).
 
     python3 bench/gpu.py                                   # every scene, both backends
     python3 bench/gpu.py --scenes dam30k sculpture --particles 30000 --duration 0.02
@@ -23,7 +27,6 @@ read back from `run.json`. The CPU runs use every core (`--threads`).
 """
 
 import argparse
-import subprocess
 import tempfile
 from pathlib import Path
 
@@ -58,9 +61,10 @@ def mesh_volume(path: Path) -> float:
     return abs(vol)
 
 
-def sculpture_scene(particles: int, height: float, duration: float) -> str:
+def sculpture_scene(particles: int, height: float, duration: float, frame_rate: float) -> str:
     """The melting bunny on a warm plate at the spacing that gives it about `particles`
-    particles (the bunny of examples/bunny.obj is 1 high at scale 1)."""
+    particles (the bunny of examples/bunny.obj is 1 high at scale 1; the volume of its
+    overlapping shells, `mesh_volume`, is more than the voxels fill, so it gets fewer)."""
     d = (mesh_volume(BUNNY) * height**3 / particles) ** (1.0 / 3.0)
     plate = 3 * d
     half_x, half_z = 0.6 * height, 0.4 * height
@@ -70,7 +74,7 @@ format = 1
 [simulation]
 particle_spacing = {d!r}
 duration = {duration!r}
-frame_rate = {2.0 / duration!r}
+frame_rate = {frame_rate!r}
 thermal_time_scale = 1000.0
 
 [air]
@@ -101,19 +105,33 @@ temperature = 273.05
 """
 
 
-def run(exe, name, text, duration, threads, work, device):
-    path = work / f"{name}.toml"
-    path.write_text(text)
-    info = run_scene(exe, path, work / f"{name}-{device}", threads, device)
-    steps = max(info["steps"], 1)
+def scene_text(name, a, duration):
+    # Two frames per `--duration`: the output is part of what is measured.
+    rate = 2.0 / a.duration
+    if name in DAM_EDGE:
+        return dam_scene(DAM_EDGE[name], duration, 0.0).replace("frame_rate = 10", f"frame_rate = {rate!r}")
+    return sculpture_scene(a.particles, a.height, duration, rate)
+
+
+def run(exe, name, a, work, device):
+    """The scene `name` for `--duration` and for twice it on `device`: the second half's
+    steps and wall time."""
+    infos = []
+    for k in (1, 2):
+        path = work / f"{name}-{k}.toml"
+        path.write_text(scene_text(name, a, k * a.duration))
+        infos.append(run_scene(exe, path, work / f"{name}-{k}-{device}", a.threads, device))
+    first, both = infos
+    steps = both["steps"] - first["steps"]
+    wall = both["wall_seconds"] - first["wall_seconds"]
     return {
-        "particles": info["particles"],
-        "steps": info["steps"],
-        "wall": info["wall_seconds"],
-        "ms_per_step": 1000.0 * info["wall_seconds"] / steps,
-        "per_simulated_second": info["wall_seconds"] / duration,
-        "water": int(float(info["last"].get("water", "0"))),
-        "device": info.get("device", "cpu"),
+        "particles": both["particles"],
+        "steps": steps,
+        "wall": wall,
+        "ms_per_step": 1000.0 * wall / max(steps, 1),
+        "per_simulated_second": wall / a.duration,
+        "water": int(float(both["last"].get("water", "0"))),
+        "device": both.get("device", "cpu"),
     }
 
 
@@ -141,17 +159,13 @@ def main():
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
         for name in a.scenes:
-            if name in DAM_EDGE:
-                # Two frames after the first, as the sculpture's: the output is measured too.
-                text = dam_scene(DAM_EDGE[name], a.duration, 0.0).replace(
-                    "frame_rate = 10", f"frame_rate = {2.0 / a.duration!r}"
-                )
-            else:
-                text = sculpture_scene(a.particles, a.height, a.duration)
-            g = run(a.thaw, name, text, a.duration, a.threads, work, "gpu")
-            c = None if a.skip_cpu else run(a.thaw, name, text, a.duration, a.threads, work, "cpu")
+            g = run(a.thaw, name, a, work, "gpu")
+            c = None if a.skip_cpu else run(a.thaw, name, a, work, "cpu")
             rows.append((name, g, c))
-    print(f"GPU backend on {adapter(rows[0][1]['device'])}; {a.duration} s simulated per run; CPU threads {a.threads or 'all'}")
+    print(
+        f"GPU backend on {adapter(rows[0][1]['device'])}; the second {a.duration} s of {2 * a.duration} s "
+        f"simulated; CPU threads {a.threads or 'all'}"
+    )
     print("| scene | particles | backend | steps | ms per step | wall s per simulated s | water at the end | GPU speed-up |")
     print("| --- | --- | --- | --- | --- | --- | --- | --- |")
     for name, g, c in rows:

@@ -365,14 +365,18 @@ fn cell_around(c: vec3<i32>, reach: i32, q: i32) -> vec3<i32> {
     return c + vec3<i32>(q % side, (q / side) % side, q / (side * side)) - vec3<i32>(reach);
 }
 
-// True when every point of grid cell `cc` lies farther than `sqrt(r2)` from `x` (with a
-// margin of 1e-4 of r2 over single precision's rounding): none of its particles is within
-// that distance, and the cell need not be looked at. The sums skip only particles that
-// their own distance test would skip, so they are the same.
+// True when every point of grid cell `cc` lies farther than `sqrt(r2)` from `x`: none of
+// its particles is within that distance, and the cell need not be looked at. The gap is
+// shortened by single precision's rounding of positions this far from the centre (a few
+// ulps of |x / h| cells: the division, the particles' own cells, their offsets) and the
+// distance given a margin of 1e-4 of r2, so that the sums skip only particles their own
+// distance test would skip: they are the same.
 fn cell_beyond(x: vec3<f32>, cc: vec3<i32>, r2: f32) -> bool {
     let u = x / P.h;
     let lo = vec3<f32>(cc);
-    let gap = max(max(lo - u, u - (lo + 1.0)), vec3<f32>(0.0));
+    let au = abs(u);
+    let slack = 1e-6 * (max(max(au.x, au.y), au.z) + 1.0);
+    let gap = max(max(lo - u, u - (lo + 1.0)) - vec3<f32>(slack), vec3<f32>(0.0));
     return dot(gap, gap) * (P.h * P.h) > 1.0001 * r2;
 }
 

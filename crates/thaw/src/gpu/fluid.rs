@@ -469,8 +469,9 @@ pub struct GpuFluid {
 
 /// Slots of each particle's list of heat neighbours (`heat_pairs`): the lattice's
 /// neighbours within a heat support of `spacings` particle spacings, 1.4 times over (for
-/// compressed or jittered water) and 8 more, at most 256; a particle with more is summed
-/// by a search of the grid instead (the same sum).
+/// compressed or jittered water) and 8 more; none (every particle summed by a search of
+/// the grid, the same sum) when that is more than 256, as for a support of 4 spacings
+/// and more, whose lists would hold too few of the particles to pay.
 fn heat_slots(spacings: f64) -> u32 {
     let r = spacings.ceil() as i64;
     let s2 = spacings * spacings;
@@ -485,7 +486,8 @@ fn heat_slots(spacings: f64) -> u32 {
             }
         }
     }
-    ((1.4 * f64::from(lattice)).ceil() as u32 + 8).min(256)
+    let slots = (1.4 * f64::from(lattice)).ceil() as u32 + 8;
+    if slots > 256 { 0 } else { slots }
 }
 
 /// A particle's kind on the device (`H_KIND`).
@@ -816,6 +818,23 @@ impl GpuFluid {
         } else {
             MAX_NEIGHBORS
         };
+        // The largest buffers a shader binds: the vector fields, the rows, the heat
+        // fields, the grid.
+        let largest = (16 * VECTOR_FIELDS * n)
+            .max(4 * slots * n)
+            .max(4 * (HEAT_FIELDS * n + (SUM_WORDS * SUBSTEPS_PER_SUBMIT) as u64 + 4 * n))
+            .max(4 * (3 * n + table + 1));
+        let limits = self.dev.device.limits();
+        let allowed = limits
+            .max_storage_buffer_binding_size
+            .min(limits.max_buffer_size);
+        if largest > allowed {
+            return Err(GpuError::Device(format!(
+                "{n} particles need a buffer of {largest} bytes on the device, more than the \
+                 {allowed} bytes {} binds; run with --device cpu",
+                self.dev.info.name
+            )));
+        }
         if self
             .bufs
             .as_ref()
@@ -997,39 +1016,15 @@ impl GpuFluid {
         warm_ratio: f64,
         pressure_scale: f64,
     ) -> Result<GpuStepReport, GpuError> {
-        let Some(b) = &self.bufs else {
-            return Err(GpuError::Device(
-                "the particles are not on the device".into(),
-            ));
-        };
-        if !self.uploaded {
-            return Err(GpuError::Device(
-                "the particles are not on the device".into(),
-            ));
-        }
+        self.buffers()?;
         self.params.dt = dt as f32;
         self.params.warm_ratio = warm_ratio as f32;
         self.params.c_prev_scale = pressure_scale as f32;
         self.params.melt_decay = (-dt / self.melt_relaxation_time).exp() as f32;
-        let q = &self.dev.queue;
-        q.write_buffer(&self.params_buf, 0, bytemuck::bytes_of(&self.params));
-        let mut ctl = [0u32; CONTROL_WORDS];
-        ctl[0] = PH_DIV;
-        q.write_buffer(&b.ctl, 0, bytemuck::cast_slice(&ctl));
+        let (mut enc, grid) = self.open_pass("step")?;
+        let b = self.buffers()?;
         let n = b.n;
         let pg = ceil_div(n, 64);
-        let mut enc = self
-            .dev
-            .device
-            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
-                label: Some("step"),
-            });
-        // The grid of a heat stage that ran from these positions is reused.
-        let grid = !self.grid_fresh;
-        self.grid_fresh = false;
-        if grid {
-            enc.clear_buffer(&b.cells, 0, None);
-        }
         {
             let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
                 label: Some("neighbours and densities"),
@@ -1101,32 +1096,8 @@ impl GpuFluid {
     /// does not flow (`[fluid] flow = false`), as the CPU computes them for its frames.
     /// Returns the pass's flags (`FLAG_OVERFLOW`).
     pub fn densities(&mut self) -> Result<u32, GpuError> {
-        let Some(b) = &self.bufs else {
-            return Err(GpuError::Device(
-                "the particles are not on the device".into(),
-            ));
-        };
-        if !self.uploaded {
-            return Err(GpuError::Device(
-                "the particles are not on the device".into(),
-            ));
-        }
-        let q = &self.dev.queue;
-        q.write_buffer(&self.params_buf, 0, bytemuck::bytes_of(&self.params));
-        let mut ctl = [0u32; CONTROL_WORDS];
-        ctl[0] = PH_DIV;
-        q.write_buffer(&b.ctl, 0, bytemuck::cast_slice(&ctl));
-        let grid = !self.grid_fresh;
-        self.grid_fresh = false;
-        let mut enc = self
-            .dev
-            .device
-            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
-                label: Some("densities"),
-            });
-        if grid {
-            enc.clear_buffer(&b.cells, 0, None);
-        }
+        let (mut enc, grid) = self.open_pass("densities")?;
+        let b = self.buffers()?;
         {
             let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
                 label: Some("densities"),
@@ -1141,6 +1112,29 @@ impl GpuFluid {
         }
         let ctl = self.submit_and_read_control(enc, b)?;
         Ok(ctl[7])
+    }
+
+    /// The opening of a pass from the current positions (a step's, or the densities
+    /// alone): the parameters and the control words written (the step's first phase), and
+    /// an encoder with the grid cleared, unless a heat stage sorted these very positions
+    /// (its grid is reused); true when the pass must sort them.
+    fn open_pass(&mut self, label: &str) -> Result<(wgpu::CommandEncoder, bool), GpuError> {
+        let b = self.buffers()?;
+        let q = &self.dev.queue;
+        q.write_buffer(&self.params_buf, 0, bytemuck::bytes_of(&self.params));
+        let mut ctl = [0u32; CONTROL_WORDS];
+        ctl[0] = PH_DIV;
+        q.write_buffer(&b.ctl, 0, bytemuck::cast_slice(&ctl));
+        let mut enc = self
+            .dev
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some(label) });
+        let grid = !self.grid_fresh;
+        if grid {
+            enc.clear_buffer(&b.cells, 0, None);
+        }
+        self.grid_fresh = false;
+        Ok((enc, grid))
     }
 
     /// Each body's rotation from its frame to the world (by body index, as

@@ -645,9 +645,16 @@ const STEFAN_BOLTZMANN: f32 = 5.670374419e-8;
 const NEVER: f32 = 3.0e38;
 
 // The lattice cell of cell size d that holds x (radiation.rs `cell`; relative positions,
-// the scene's centre a multiple of d: the CPU's cells offset by a whole number).
+// the scene's centre a multiple of d: the CPU's cells offset by a whole number), taken
+// from x / h with h = 2 d (fluid's kernel support), so that it lies in the grid cell
+// `cell_of(x)` whatever the division's rounding: floor(floor(2 u) / 2) = floor(u).
 fn rad_cell(x: vec3<f32>) -> vec3<i32> {
-    return vec3<i32>(floor(x / P.d));
+    return vec3<i32>(floor((x / P.h) * 2.0));
+}
+
+// The grid cell (of size h = 2 d) that holds lattice cell k.
+fn grid_cell_of_lattice(k: vec3<i32>) -> vec3<i32> {
+    return vec3<i32>(floor(vec3<f32>(k) * 0.5));
 }
 
 // A cell whose centre is a site of the container's walls (radiation.rs `geometry_into`:
@@ -669,7 +676,7 @@ fn wall_cell(k: vec3<i32>) -> bool {
 // holds every particle; cells of h = 2 d hold whole cells of d).
 fn occupied(k: vec3<i32>) -> bool {
     if (P.has_rad_walls != 0u && wall_cell(k)) { return true; }
-    let run = cell_run(cell_of((vec3<f32>(k) + 0.5) * P.d));
+    let run = cell_run(grid_cell_of_lattice(k));
     let sorted = sorted_at();
     for (var t = run.x; t < run.y; t++) {
         let j = ints[sorted + t];
