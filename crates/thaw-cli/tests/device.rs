@@ -30,7 +30,7 @@ fn show(args: &[&str], o: &Output) -> String {
     )
 }
 
-/// 8 ice particles in sunlight (radiation is not on the GPU backend).
+/// 8 ice particles in sunlight.
 const ICE: &str = r#"format = 1
 [simulation]
 particle_spacing = 0.01
@@ -79,33 +79,61 @@ fn run_json(out: &Path) -> serde_json::Value {
     serde_json::from_str(&json).expect("run.json is JSON")
 }
 
+/// Sunlit ice runs on the device (radiation is on the GPU backend): two runs byte for
+/// byte the same, the sunlight booked as on the CPU.
+#[cfg(feature = "gpu")]
 #[test]
-fn device_gpu_refuses_a_scene_with_sunlit_ice_naming_the_key_and_writes_nothing() {
+fn device_gpu_runs_a_scene_with_sunlit_ice_as_the_cpu_and_repeats_byte_for_byte() {
     let dir = TempDir::new("gpu-ice");
+    let out = gpu_runs_repeat(&dir, ICE);
+    let info = run_json(&out);
+    assert!(info["device_note"].is_null(), "{info}");
     let scene = write_scene(dir.path(), "ice.toml", ICE);
-    let out = dir.path().join("out");
-    let out_s = out.to_string_lossy().into_owned();
+    let cpu = dir.path().join("cpu");
+    let cpu_s = cpu.to_string_lossy().into_owned();
     let args = [
         "run",
         &scene,
         "-o",
-        &out_s,
+        &cpu_s,
         "-q",
         "--no-preview",
         "--device",
-        "gpu",
+        "cpu",
     ];
     let o = thaw(&args);
-    assert_eq!(o.status.code(), Some(2), "{}", show(&args, &o));
-    let err = String::from_utf8_lossy(&o.stderr);
-    for want in ["sun", "radiation", "--device cpu"] {
-        assert!(err.contains(want), "no '{want}' in: {}", show(&args, &o));
-    }
-    assert!(!out.exists(), "a refused run wrote {}", out.display());
+    assert_eq!(o.status.code(), Some(0), "{}", show(&args, &o));
+    let (g, c) = (
+        last_value(&out, "heat_radiation"),
+        last_value(&cpu, "heat_radiation"),
+    );
+    assert!(c > 0.0, "the sun gave the ice no heat on the CPU: {c} J");
+    assert!(
+        (g - c).abs() <= 1e-4 * c,
+        "sunlight {g} J on the device, {c} J on the CPU"
+    );
 }
 
+/// `column` of the last row of `out`'s stats.csv.
+#[cfg(feature = "gpu")]
+fn last_value(out: &Path, column: &str) -> f64 {
+    let stats = std::fs::read_to_string(out.join("stats.csv")).expect("read stats.csv");
+    let mut lines = stats.lines();
+    let header: Vec<&str> = lines.next().unwrap_or_default().split(',').collect();
+    let last: Vec<&str> = lines.last().unwrap_or_default().split(',').collect();
+    let k = header
+        .iter()
+        .position(|&h| h == column)
+        .unwrap_or_else(|| panic!("no {column} in stats.csv: {header:?}"));
+    last.get(k)
+        .and_then(|s| s.parse().ok())
+        .unwrap_or_else(|| panic!("{column} of the last row: {last:?}"))
+}
+
+/// `--device cpu` runs on the CPU; `--device auto` on a hardware GPU adapter if there is
+/// one, else on the CPU, saying so (lavapipe, a software adapter, is not one).
 #[test]
-fn device_auto_and_cpu_run_a_scene_with_sunlit_ice_on_the_cpu() {
+fn device_auto_and_cpu_run_a_scene_with_sunlit_ice() {
     let dir = TempDir::new("auto-ice");
     let scene = write_scene(dir.path(), "ice.toml", ICE);
     for device in ["auto", "cpu"] {
@@ -116,7 +144,6 @@ fn device_auto_and_cpu_run_a_scene_with_sunlit_ice_on_the_cpu() {
             &scene,
             "-o",
             &out_s,
-            "-q",
             "--no-preview",
             "--device",
             device,
@@ -124,20 +151,19 @@ fn device_auto_and_cpu_run_a_scene_with_sunlit_ice_on_the_cpu() {
         let o = thaw(&args);
         assert_eq!(o.status.code(), Some(0), "{}", show(&args, &o));
         let info = run_json(&out);
-        assert_eq!(info["device"], "cpu", "{}", show(&args, &o));
-        if device == "auto" && cfg!(feature = "gpu") {
-            // The log and run.json say why the CPU.
-            let note = info["device_note"].as_str().unwrap_or_default();
-            assert!(note.contains("sun"), "{info}");
-            let args = ["run", &scene, "-o", &out_s, "--no-preview", "--force"];
-            let o = thaw(&args);
-            let err = String::from_utf8_lossy(&o.stderr);
+        let err = String::from_utf8_lossy(&o.stderr);
+        if device == "cpu" || !cfg!(feature = "gpu") {
+            assert_eq!(info["device"], "cpu", "{}", show(&args, &o));
+        } else if info["device"] == "cpu" {
             assert!(
-                err.contains("device: cpu (--device auto: "),
+                err.contains("device: cpu (no hardware GPU adapter)"),
                 "{}",
                 show(&args, &o)
             );
+        } else {
+            assert_ne!(info["device"]["type"], "Cpu", "{}", show(&args, &o));
         }
+        assert!(info["device_note"].is_null(), "{info}");
     }
 }
 
