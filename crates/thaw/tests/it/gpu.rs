@@ -705,6 +705,18 @@ fn one_heat_step_on_both(scene: &Scene, dt: f64, steps: usize) -> (f64, f64, usi
     (gap / change, worst, rc.thermal_substeps)
 }
 
+/// [`one_heat_step_on_both`] of `scene` (`what` names it) within the bounds of the
+/// single-precision device: temperatures 1e-3 of their change apart, heats 1e-5.
+fn assert_heat_stage_matches(scene: &Scene, dt: f64, steps: usize, what: &str) {
+    let (t, ledger, subs) = one_heat_step_on_both(scene, dt, steps);
+    eprintln!(
+        "{what}: {subs} sub-steps, temperatures {t:.2e} of the change apart, heats \
+         {ledger:.2e}"
+    );
+    assert!(t < 1e-3, "{what}: temperatures {t:e} of the change apart");
+    assert!(ledger < 1e-5, "{what}: heats {ledger:e} apart");
+}
+
 #[test]
 fn gpu_heat_matches_the_cpu_on_the_same_particles() {
     for (scene, what) in [
@@ -963,13 +975,7 @@ fn gpu_heat_with_fixed_solids_matches_the_cpu_on_the_same_particles() {
         // for a heat stage over it.
         let mut scene = scene;
         scene.file.simulation.thermal_time_scale = 1e4;
-        let (t, ledger, subs) = one_heat_step_on_both(&scene, 4e-4, 6);
-        eprintln!(
-            "{what}: {subs} sub-steps, temperatures {t:.2e} of the change apart, heats \
-             {ledger:.2e}"
-        );
-        assert!(t < 1e-3, "{what}: temperatures {t:e} of the change apart");
-        assert!(ledger < 1e-5, "{what}: heats {ledger:e} apart");
+        assert_heat_stage_matches(&scene, 4e-4, 6, what);
     }
 }
 
@@ -2446,69 +2452,24 @@ fn gpu_radiation_matches_the_cpu_on_the_same_particles() {
 
         // One heat stage from the same jittered particles: temperatures and the ledger's
         // heats, radiation's among them.
-        let (t, ledger, subs) = one_heat_step_on_both(&scene, 5e-4, 6);
-        eprintln!(
-            "{what}: {subs} sub-steps, temperatures {t:.2e} of the change apart, heats \
-             {ledger:.2e}"
-        );
-        assert!(t < 1e-3, "{what}: temperatures {t:e} of the change apart");
-        assert!(ledger < 1e-5, "{what}: heats {ledger:e} apart");
+        assert_heat_stage_matches(&scene, 5e-4, 6, what);
     }
 }
 
-/// The CPU's energy-balance scene with sun, sky, air, ground, a heat source, an ice
+/// The CPU's energy-balance scene ([`crate::radiation::SUNLIT_BALANCE_SCENE`]) with sun,
+/// sky, air, ground, a heat source, an ice
 /// block and a snowball free to move (the bodies of the device's still-water step) on
 /// the device: its melt, its heats and the ledger against the CPU's, and two GPU runs bit
 /// for bit.
 #[test]
 fn a_sunlit_melt_on_the_gpu_follows_the_cpu_closes_its_ledger_and_repeats() {
-    let src = r#"format = 1
-[fluid]
-flow = false
-[simulation]
-particle_spacing = 0.004
-thermal_time_scale = 500.0
-gravity = [0.0, 0.0, 0.0]
-frame_rate = 10
-[air]
-temperature = 285.15
-[ground]
-height = 0.0
-temperature = 278.15
-[sun]
-elevation = 35.0
-azimuth = 60.0
-irradiance = 900.0
-diffuse_fraction = 0.2
-[sky]
-temperature = 250.0
-[[object]]
-name = "plate"
-shape = "box"
-min = [0.0, 0.0, 0.0]
-max = [0.02, 0.004, 0.02]
-material = "rigid"
-temperature = 300.0
-fixed = true
-fixed_temperature = true
-[[object]]
-name = "cube"
-shape = "box"
-min = [0.0, 0.004, 0.0]
-max = [0.02, 0.024, 0.02]
-material = "ice"
-temperature = 265.15
-[[object]]
-name = "snowball"
-shape = "sphere"
-center = [0.04, 0.012, 0.01]
-radius = 0.012
-material = "snow"
-snow_content = 0.7
-temperature = 268.15
-"#;
-    let scene =
-        parse_scene_str(src, "gpu-sun-melt.toml", Path::new(".")).unwrap_or_else(|e| panic!("{e}"));
+    let mut scene = parse_scene_str(
+        crate::radiation::SUNLIT_BALANCE_SCENE,
+        "gpu-sun-melt.toml",
+        Path::new("."),
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
+    scene.file.simulation.frame_rate = 10.0;
     let mut cpu = new_sim(&scene);
     let mut gpu = new_sim(&scene);
     let mut again = new_sim(&scene);

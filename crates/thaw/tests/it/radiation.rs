@@ -283,12 +283,9 @@ fixed = true
     );
 }
 
-/// Energy balance of a melting run with sun, sky, air, ground and a heat source: the
-/// change of `sum m e` equals the heat from air, ground, sources and radiation to 1e-9 of
-/// the heat exchanged.
-#[test]
-fn energy_balance_with_sun_sky_air_and_ground() {
-    let mut s = sim(r#"format = 1
+/// A melting run with sun, sky, air, ground, a heat source (a plate held at 300 K), an
+/// ice block and a snowball, the water still (also run on the device, `gpu.rs`).
+pub(crate) const SUNLIT_BALANCE_SCENE: &str = r#"format = 1
 [fluid]
 flow = false
 [simulation]
@@ -331,7 +328,14 @@ radius = 0.012
 material = "snow"
 snow_content = 0.7
 temperature = 268.15
-"#);
+"#;
+
+/// Energy balance of a melting run with sun, sky, air, ground and a heat source: the
+/// change of `sum m e` equals the heat from air, ground, sources and radiation to 1e-9 of
+/// the heat exchanged.
+#[test]
+fn energy_balance_with_sun_sky_air_and_ground() {
+    let mut s = sim(SUNLIT_BALANCE_SCENE);
     let e0 = s.stats(0).energy;
     advance(&mut s, 2.0);
     let st = s.stats(0);
