@@ -343,13 +343,8 @@ impl Simulation {
         }
         // The moving bodies' velocities are unknowns of the water's pressure solves
         // (strong coupling, `couple.wgsl`), as `Simulation::step_cpu` has them.
-        let water = true;
         if self.gpu_bodies.is_some() {
-            if water {
-                self.bodies.coupled(dt, &mut self.coupled);
-            } else {
-                self.coupled.clear();
-            }
+            self.bodies.coupled(dt, &mut self.coupled);
             g.set_coupled(&self.particles, &self.coupled)
                 .map_err(device_error)?;
         }
@@ -393,15 +388,7 @@ impl Simulation {
             self.check_mechanics(&report, dt)?;
         }
         // The bodies stage on the CPU, from the device's per-body sums.
-        let mut body_out = false;
-        if let Some(mut gb) = self.gpu_bodies.take() {
-            let moved = self.bodies_on_device(g, &mut gb, dt, water);
-            self.gpu_bodies = Some(gb);
-            // A body particle that left the domain: its body is retired as on the CPU.
-            let (p, dom) = (&self.particles, &self.domain);
-            body_out = moved?
-                && (0..p.len()).any(|i| p.body[i] >= 0 && !super::inside(dom, p.position[i]));
-        }
+        let body_out = self.bodies_stage_on(g, dt, true)?;
         let outside = r.flags & FLAG_OUTSIDE != 0 || body_out;
         if frame || outside {
             self.read_back_from(g)?;
@@ -422,6 +409,20 @@ impl Simulation {
             phase_changes,
             fluid: report,
         })
+    }
+
+    /// The moving bodies' stage of a step on the device, if there are any
+    /// ([`Simulation::bodies_on_device`], with the water's forces when `water` flows).
+    /// Returns true when a body that moved has a particle outside the domain (its body is
+    /// then retired, as on the CPU, once the arrays are read back).
+    fn bodies_stage_on(&mut self, g: &GpuFluid, dt: f64, water: bool) -> Result<bool, SimError> {
+        let Some(mut gb) = self.gpu_bodies.take() else {
+            return Ok(false);
+        };
+        let moved = self.bodies_on_device(g, &mut gb, dt, water);
+        self.gpu_bodies = Some(gb);
+        let (p, dom) = (&self.particles, &self.domain);
+        Ok(moved? && (0..p.len()).any(|i| p.body[i] >= 0 && !super::inside(dom, p.position[i])))
     }
 
     /// The rest of a step on the device in which no water flows (`[fluid] flow = false`,
@@ -451,15 +452,7 @@ impl Simulation {
                 )));
             }
         }
-        let mut body_out = false;
-        if let Some(mut gb) = self.gpu_bodies.take() {
-            let moved = self.bodies_on_device(g, &mut gb, dt, false);
-            self.gpu_bodies = Some(gb);
-            // A body particle that left the domain: its body is retired as on the CPU.
-            let (p, dom) = (&self.particles, &self.domain);
-            body_out = moved?
-                && (0..p.len()).any(|i| p.body[i] >= 0 && !super::inside(dom, p.position[i]));
-        }
+        let body_out = self.bodies_stage_on(g, dt, false)?;
         if frame || body_out {
             self.read_back_from(g)?;
         }
